@@ -1,0 +1,222 @@
+//! Exact Euclidean distance transform.
+//!
+//! P. F. Felzenszwalb and D. P. Huttenlocher, "Distance Transforms of Sampled Functions",
+//! Theory of Computing 8 (2012) 415-428: the squared distance is separable, so one exact 1-D
+//! pass down the columns (a two-way scan) and one lower-envelope-of-parabolas pass along the
+//! rows give the exact squared distance in time linear in the number of cells. Squared
+//! distances are whole numbers of cells, held exactly in `f64`, so `sqrt` of them equals what
+//! `scipy.ndimage.distance_transform_edt` computes.
+
+/// Squared distances and nearest features of a mask; see [`squared_edt`].
+pub struct Edt {
+    /// Squared distance in cells² to the nearest feature cell (`f64::INFINITY` when the mask has
+    /// no feature), row-major.
+    pub squared: Vec<f64>,
+    /// Flat index `row * cols + col` of a nearest feature cell (-1 when the mask has none),
+    /// present when asked for.
+    pub nearest: Option<Vec<i64>>,
+}
+
+/// Exact squared Euclidean distance, in cells², from every cell of a `rows x cols` row-major
+/// grid to the nearest cell where `features` is non-zero.
+pub fn squared_edt(features: &[u8], rows: usize, cols: usize, want_nearest: bool) -> Edt {
+    assert_eq!(
+        features.len(),
+        rows * cols,
+        "mask size does not match rows x cols"
+    );
+    let n = rows * cols;
+    // Pass 1, per column: distance in rows to the nearest feature in the same column, scanned
+    // downwards then upwards row by row so memory is read in order.
+    let none = u32::MAX;
+    let mut best_row = vec![none; n];
+    let mut last = vec![none; cols];
+    for r in 0..rows {
+        let line = &features[r * cols..(r + 1) * cols];
+        for c in 0..cols {
+            if line[c] != 0 {
+                last[c] = r as u32;
+            }
+            best_row[r * cols + c] = last[c];
+        }
+    }
+    last.fill(none);
+    for r in (0..rows).rev() {
+        let line = &features[r * cols..(r + 1) * cols];
+        for c in 0..cols {
+            if line[c] != 0 {
+                last[c] = r as u32;
+            }
+            let below = best_row[r * cols + c];
+            let above = last[c];
+            if above != none && (below == none || (above as usize - r) < (r - below as usize)) {
+                best_row[r * cols + c] = above;
+            }
+        }
+    }
+    // Pass 2, per row: lower envelope of the parabolas (c - q)² + f(q).
+    let mut squared = vec![f64::INFINITY; n];
+    let mut nearest = if want_nearest {
+        Some(vec![-1i64; n])
+    } else {
+        None
+    };
+    let mut f = vec![0.0f64; cols];
+    let mut v = vec![0usize; cols];
+    let mut z = vec![0.0f64; cols + 1];
+    for r in 0..rows {
+        let br = &best_row[r * cols..(r + 1) * cols];
+        let mut any = false;
+        for c in 0..cols {
+            f[c] = if br[c] == none {
+                f64::INFINITY
+            } else {
+                any = true;
+                let d = (br[c] as f64) - (r as f64);
+                d * d
+            };
+        }
+        if !any {
+            continue;
+        }
+        let mut k = 0usize;
+        let mut started = false;
+        for q in 0..cols {
+            if f[q].is_infinite() {
+                continue;
+            }
+            if !started {
+                v[0] = q;
+                z[0] = f64::NEG_INFINITY;
+                z[1] = f64::INFINITY;
+                started = true;
+                continue;
+            }
+            let qf = q as f64;
+            loop {
+                let p = v[k] as f64;
+                let s = ((f[q] + qf * qf) - (f[v[k]] + p * p)) / (2.0 * (qf - p));
+                if s <= z[k] && k > 0 {
+                    k -= 1;
+                    continue;
+                }
+                if s <= z[k] {
+                    // k == 0 and z[0] = -inf: cannot happen, s is finite.
+                    unreachable!("lower envelope lost its first parabola");
+                }
+                k += 1;
+                v[k] = q;
+                z[k] = s;
+                z[k + 1] = f64::INFINITY;
+                break;
+            }
+        }
+        let out = &mut squared[r * cols..(r + 1) * cols];
+        k = 0;
+        for (c, o) in out.iter_mut().enumerate() {
+            let cf = c as f64;
+            while z[k + 1] < cf {
+                k += 1;
+            }
+            let p = v[k] as f64;
+            *o = (cf - p) * (cf - p) + f[v[k]];
+        }
+        if let Some(nn) = nearest.as_mut() {
+            k = 0;
+            let line = &mut nn[r * cols..(r + 1) * cols];
+            for (c, o) in line.iter_mut().enumerate() {
+                while z[k + 1] < c as f64 {
+                    k += 1;
+                }
+                *o = br[v[k]] as i64 * cols as i64 + v[k] as i64;
+            }
+        }
+    }
+    Edt { squared, nearest }
+}
+
+/// Exact Euclidean distance [m] from every cell to the nearest feature cell, for square cells of
+/// `resolution_m`; `f64::INFINITY` everywhere when there is no feature.
+pub fn distance(features: &[u8], rows: usize, cols: usize, resolution_m: f64) -> Vec<f64> {
+    let mut d = squared_edt(features, rows, cols, false).squared;
+    for x in d.iter_mut() {
+        *x = x.sqrt() * resolution_m;
+    }
+    d
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Brute force: the minimum over all features of the squared distance.
+    fn brute(features: &[u8], rows: usize, cols: usize) -> Vec<f64> {
+        let mut out = vec![f64::INFINITY; rows * cols];
+        for r in 0..rows {
+            for c in 0..cols {
+                for fr in 0..rows {
+                    for fc in 0..cols {
+                        if features[fr * cols + fc] != 0 {
+                            let d = (r as f64 - fr as f64).powi(2) + (c as f64 - fc as f64).powi(2);
+                            out[r * cols + c] = out[r * cols + c].min(d);
+                        }
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn single_feature_by_hand() {
+        // One feature at [1, 2] on a 3 x 4 grid: squared distances are (r-1)² + (c-2)².
+        let mut m = vec![0u8; 12];
+        m[6] = 1;
+        let e = squared_edt(&m, 3, 4, true);
+        #[rustfmt::skip]
+        let want = [5.0, 2.0, 1.0, 2.0,
+                    4.0, 1.0, 0.0, 1.0,
+                    5.0, 2.0, 1.0, 2.0];
+        assert_eq!(e.squared, want);
+        assert!(e.nearest.unwrap().iter().all(|&i| i == 6));
+    }
+
+    #[test]
+    fn empty_mask_is_infinite() {
+        let e = squared_edt(&[0; 6], 2, 3, true);
+        assert!(e.squared.iter().all(|x| x.is_infinite()));
+        assert!(e.nearest.unwrap().iter().all(|&i| i == -1));
+    }
+
+    #[test]
+    fn matches_brute_force_on_pseudo_random_masks() {
+        // A small linear congruential generator keeps the test free of dependencies.
+        let mut state = 12345u64;
+        for trial in 0..200 {
+            let rows = 1 + trial % 13;
+            let cols = 1 + (trial * 7) % 17;
+            let density = [1u64, 5, 20, 60][trial % 4];
+            let m: Vec<u8> = (0..rows * cols)
+                .map(|_| {
+                    state = state
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    ((state >> 33) % 100 < density) as u8
+                })
+                .collect();
+            let e = squared_edt(&m, rows, cols, true);
+            assert_eq!(e.squared, brute(&m, rows, cols), "trial {trial}");
+            let nn = e.nearest.unwrap();
+            for (i, &j) in nn.iter().enumerate() {
+                if j < 0 {
+                    assert!(e.squared[i].is_infinite());
+                    continue;
+                }
+                let (r, c, fr, fc) = (i / cols, i % cols, j as usize / cols, j as usize % cols);
+                assert_eq!(m[j as usize], 1);
+                let d = (r as f64 - fr as f64).powi(2) + (c as f64 - fc as f64).powi(2);
+                assert_eq!(d, e.squared[i]);
+            }
+        }
+    }
+}

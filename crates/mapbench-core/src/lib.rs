@@ -1,0 +1,13 @@
+//! mapbench-core: the computing kernels of mapbench, in pure Rust (no Python).
+//!
+//! Every kernel takes plain slices in row-major (C) order, indexed `[row, col]` with row 0 at
+//! the map origin, and never modifies its input. The Python package `mapbench` validates its
+//! inputs and calls these through the thin bindings crate `mapbench-py`.
+
+pub mod edt;
+pub mod error;
+pub mod grid;
+pub mod raster;
+
+pub use error::{Error, Result};
+pub use grid::GridSpec;

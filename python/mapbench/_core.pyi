@@ -1,0 +1,18 @@
+"""Type stubs of the compiled kernels (crate ``mapbench-py``). Inputs are validated by the
+Python callers: arrays are C-contiguous and of the dtypes given here."""
+
+import numpy as np
+from numpy.typing import NDArray
+
+_Spec = tuple[float, float, float, float, int, int]
+
+def world_to_cell(
+    spec: _Spec, x_m: NDArray[np.float64], y_m: NDArray[np.float64]
+) -> NDArray[np.int64]: ...
+def cell_to_world(
+    spec: _Spec, rows: NDArray[np.int64], cols: NDArray[np.int64]
+) -> NDArray[np.float64]: ...
+def fill_even_odd(spec: _Spec, rings: list[NDArray[np.float64]]) -> NDArray[np.uint8]: ...
+def distance_transform(
+    features: NDArray[np.uint8], resolution_m: float, return_indices: bool
+) -> tuple[NDArray[np.float64], NDArray[np.int64] | None]: ...
