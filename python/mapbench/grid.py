@@ -164,12 +164,12 @@ def _as_probabilities(data: ArrayLike, what: str) -> NDArray[np.float32]:
         raise InvalidInputError(f"{what} must hold numbers in [0, 1], got dtype {arr.dtype}")
     out = np.array(arr, dtype=np.float32, order="C", copy=True)
     if not np.isfinite(out).all():
-        bad = np.argwhere(~np.isfinite(out))[0]
-        raise InvalidInputError(f"{what} holds a non-finite value at [row, col] {tuple(bad)}")
+        bad = tuple(int(i) for i in np.argwhere(~np.isfinite(out))[0])
+        raise InvalidInputError(f"{what} holds a non-finite value at [row, col] {bad}")
     if out.size and (out.min() < 0.0 or out.max() > 1.0):
-        bad = np.argwhere((out < 0.0) | (out > 1.0))[0]
+        bad = tuple(int(i) for i in np.argwhere((out < 0.0) | (out > 1.0))[0])
         raise InvalidInputError(
-            f"{what} holds {out[tuple(bad)]} at [row, col] {tuple(bad)}; probabilities lie in [0, 1]"
+            f"{what} holds {out[bad]:g} at [row, col] {bad}; probabilities lie in [0, 1]"
         )
     return out
 
