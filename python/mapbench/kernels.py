@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -15,12 +16,15 @@ import numpy as np
 from mapbench import _core
 from mapbench.errors import InvalidInputError
 
+from mapbench.grid import GridSpec, OccupancyGrid
+
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike, NDArray
 
-    from mapbench.grid import GridSpec
+__all__ = ["VoronoiGraph", "distance_transform", "fill_polygons", "traversable_free", "voronoi_graph"]
 
-__all__ = ["distance_transform", "fill_polygons"]
+#: Node kinds of a :class:`VoronoiGraph`, by the code the kernel returns.
+NODE_KINDS = ("dead_end", "junction", "loop", "isolated")
 
 
 def _as_mask(mask: ArrayLike, name: str) -> NDArray[np.uint8]:
@@ -124,3 +128,218 @@ def fill_polygons(spec: GridSpec, rings: Sequence[ArrayLike]) -> NDArray[np.bool
             raise InvalidInputError(f"ring {i} holds non-finite coordinates")
         arrays.append(a)
     return _core.fill_even_odd(spec._tuple(), arrays).astype(bool)
+
+
+def _check_length(value: float, name: str, *, positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
+        raise InvalidInputError(f"{name} must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value) or value < 0 or (positive and value == 0):
+        raise InvalidInputError(f"{name} must be finite and {'>' if positive else '>='} 0, got {value}")
+    return value
+
+
+def traversable_free(grid: OccupancyGrid, *, unknown_traversable: bool = False) -> NDArray[np.bool_]:
+    """The cells a robot may stand on before any clearance test: free cells (``p < 0.5``), and
+    unknown ones (``p == 0.5``) too when ``unknown_traversable``."""
+    free = grid.free
+    return free | grid.unknown_cells if unknown_traversable else free
+
+
+@dataclass(frozen=True)
+class VoronoiGraph:
+    """The Voronoi graph of a map's traversable space (see :func:`voronoi_graph`).
+
+    Attributes
+    ----------
+    spec : GridSpec
+        The grid the graph lives on.
+    skeleton : (rows, cols) ndarray of bool
+        The skeleton cells.
+    clearance_m : (rows, cols) ndarray of float64
+        Distance of every cell to the nearest non-traversable cell [m] (``inf`` when there is
+        none).
+    node_cells : (N, 2) ndarray of int64
+        ``[row, col]`` of each node.
+    node_kinds : tuple of str
+        ``"dead_end"`` (one edge), ``"junction"`` (three or more), ``"loop"`` (a node on a cycle
+        that has no junction: two edges, or one edge from the node to itself) or
+        ``"isolated"`` (no edge).
+    edges : (E, 2) ndarray of int64
+        Node indices of each edge's ends (equal for a loop edge).
+    edge_lengths_m : (E,) ndarray of float64
+        Length of each edge's cell polyline [m].
+    edge_min_clearance_m : (E,) ndarray of float64
+        Smallest clearance along each edge [m].
+    edge_cells : tuple of (K, 2) ndarray of int64
+        Each edge's cells ``[row, col]``, from its first node to its second.
+    """
+
+    spec: GridSpec
+    skeleton: NDArray[np.bool_] = field(repr=False)
+    clearance_m: NDArray[np.float64] = field(repr=False)
+    node_cells: NDArray[np.int64]
+    node_kinds: tuple[str, ...]
+    edges: NDArray[np.int64]
+    edge_lengths_m: NDArray[np.float64]
+    edge_min_clearance_m: NDArray[np.float64]
+    edge_cells: tuple[NDArray[np.int64], ...] = field(repr=False)
+
+    @property
+    def n_nodes(self) -> int:
+        """Number of nodes."""
+        return len(self.node_kinds)
+
+    @property
+    def n_edges(self) -> int:
+        """Number of edges."""
+        return len(self.edges)
+
+    @property
+    def node_xy(self) -> NDArray[np.float64]:
+        """World ``(x_m, y_m)`` of each node, ``(N, 2)``."""
+        x, y = self.spec.cell_to_world(self.node_cells[:, 0], self.node_cells[:, 1])
+        return np.stack([x, y], axis=1).reshape(-1, 2)
+
+    def edge_xy(self, i: int) -> NDArray[np.float64]:
+        """World ``(x_m, y_m)`` polyline of edge ``i``, ``(K, 2)``."""
+        cells = self.edge_cells[i]
+        x, y = self.spec.cell_to_world(cells[:, 0], cells[:, 1])
+        return np.stack([x, y], axis=1).reshape(-1, 2)
+
+    def node_components(self) -> NDArray[np.int64]:
+        """The connected component of each node (0, 1, ... in order of first node)."""
+        parent = list(range(self.n_nodes))
+
+        def find(a: int) -> int:
+            while parent[a] != a:
+                parent[a] = parent[parent[a]]
+                a = parent[a]
+            return a
+
+        for a, b in self.edges:
+            ra, rb = find(int(a)), find(int(b))
+            if ra != rb:
+                parent[max(ra, rb)] = min(ra, rb)
+        roots: dict[int, int] = {}
+        return np.array([roots.setdefault(find(v), len(roots)) for v in range(self.n_nodes)], np.int64)
+
+    @property
+    def n_components(self) -> int:
+        """Number of connected components of the graph."""
+        comps = self.node_components()
+        return int(comps.max()) + 1 if comps.size else 0
+
+    @property
+    def n_cycles(self) -> int:
+        """Independent cycles: edges - nodes + components (the graph's cycle rank)."""
+        return self.n_edges - self.n_nodes + self.n_components
+
+    def to_dict(self) -> dict[str, Any]:
+        """Nodes and edges as plain lists (for JSON)."""
+        xy = self.node_xy
+        return {
+            "nodes": [
+                {"row": int(r), "col": int(c), "x_m": float(x), "y_m": float(y), "kind": k}
+                for (r, c), (x, y), k in zip(self.node_cells, xy, self.node_kinds, strict=True)
+            ],
+            "edges": [
+                {
+                    "a": int(a),
+                    "b": int(b),
+                    "length_m": float(length),
+                    "min_clearance_m": float(clear),
+                    "cells": self.edge_cells[i].tolist(),
+                }
+                for i, ((a, b), length, clear) in enumerate(
+                    zip(self.edges, self.edge_lengths_m, self.edge_min_clearance_m, strict=True)
+                )
+            ],
+        }
+
+
+def voronoi_graph(
+    grid: OccupancyGrid | ArrayLike,
+    *,
+    robot_radius_m: float = 0.26,
+    min_branch_m: float = 0.5,
+    unknown_traversable: bool = False,
+    resolution_m: float | None = None,
+) -> VoronoiGraph:
+    """The generalised Voronoi graph of a map's traversable space.
+
+    Parameters
+    ----------
+    grid : OccupancyGrid or (M, N) array_like of bool
+        A map (free cells ``p < 0.5`` are traversable, unknown ones too with
+        ``unknown_traversable``) or a boolean mask of traversable cells.
+    robot_radius_m : float, optional
+        Cells closer than this to a non-traversable cell are not traversable (default 0.26 m,
+        the Pioneer 3-DX).
+    min_branch_m : float, optional
+        Spurs (edges from a dead end to a junction) shorter than this are pruned (default
+        0.5 m), and so are cycles shorter than it.
+    unknown_traversable : bool, optional
+        Count unknown cells as traversable (maps only).
+    resolution_m : float, optional
+        Cell size for a mask (default 1.0, so lengths are in cells); must be omitted for a map.
+
+    Returns
+    -------
+    VoronoiGraph
+
+    Notes
+    -----
+    The GVD is the set of points with two or more nearest obstacle points. On the grid it is
+    the distance-ordered homotopic thinning (Pudney 1998) of the traversable cells, anchored
+    at the cells where the nearest obstacle point jumps by more than the clearance (an
+    integer-medial-axis test, Hesselink & Roerdink 2008): a one-cell-wide skeleton with exactly
+    the topology of the traversable space, on its ridge of clearance. Nodes are clusters of
+    skeleton cells with other than two skeleton neighbours; edges are the chains between them,
+    with their length (1 per step, sqrt(2) per diagonal step) and smallest clearance.
+
+    References
+    ----------
+    .. [1] H. Choset and J. Burdick, "Sensor-Based Exploration: The Hierarchical Generalized
+       Voronoi Graph", IJRR 19(2) (2000) 96-125.
+    .. [2] J. Pudney, "Distance-Ordered Homotopic Thinning", CVIU 72(3) (1998) 404-413.
+    .. [3] W. H. Hesselink and J. B. T. M. Roerdink, "Euclidean Skeletons of Digital Image and
+       Volume Data in Linear Time by the Integer Medial Axis Transform", IEEE TPAMI 30(12)
+       (2008) 2204-2217.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> free = np.zeros((7, 22), bool); free[1:6, 1:21] = True   # a corridor 5 cells wide
+    >>> g = voronoi_graph(free, robot_radius_m=0.0, min_branch_m=6.0)
+    >>> g.node_kinds, g.n_edges
+    (('dead_end', 'dead_end'), 1)
+    """
+    radius = _check_length(robot_radius_m, "robot_radius_m")
+    branch = _check_length(min_branch_m, "min_branch_m")
+    if isinstance(grid, OccupancyGrid):
+        if resolution_m is not None:
+            raise InvalidInputError("resolution_m is taken from the map; do not pass it")
+        spec = grid.spec
+        free = traversable_free(grid, unknown_traversable=unknown_traversable)
+    else:
+        res = 1.0 if resolution_m is None else _check_length(resolution_m, "resolution_m", positive=True)
+        free = _as_mask(grid, "traversable mask").astype(bool)
+        spec = GridSpec(res, rows=free.shape[0], cols=free.shape[1])
+    res = spec.resolution_m
+    skel, clear, node_cells, kinds, pairs, lengths, min_clear, cells, offsets = _core.voronoi_graph(
+        np.ascontiguousarray(free, dtype=np.uint8), radius / res, branch / res
+    )
+    cols = spec.cols
+    flat = [cells[offsets[i] : offsets[i + 1]] for i in range(len(pairs))]
+    return VoronoiGraph(
+        spec=spec,
+        skeleton=skel.astype(bool),
+        clearance_m=clear * res,
+        node_cells=np.stack([node_cells // max(cols, 1), node_cells % max(cols, 1)], axis=1),
+        node_kinds=tuple(NODE_KINDS[k] for k in kinds),
+        edges=pairs,
+        edge_lengths_m=lengths * res,
+        edge_min_clearance_m=min_clear * res,
+        edge_cells=tuple(np.stack([f // cols, f % cols], axis=1) for f in flat),
+    )

@@ -4,9 +4,9 @@
 //! calls these; here arrays are borrowed without copying, the GIL is released around every
 //! kernel, and kernel errors become Python exceptions in one place, [`to_py_err`].
 
-use mapbench_core::{edt, raster, Error, GridSpec};
+use mapbench_core::{edt, raster, voronoi, Error, GridSpec};
 use numpy::ndarray::Array2;
-use numpy::{PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyMemoryError, PyValueError};
 use pyo3::prelude::*;
 
@@ -147,11 +147,73 @@ fn distance_transform<'py>(
     Ok((to_2d(py, e.squared, rows, cols), idx))
 }
 
+/// The arrays of a Voronoi graph, see `voronoi_graph`.
+type GraphArrays<'py> = (
+    Bound<'py, PyArray2<u8>>,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray1<i64>>,
+    Bound<'py, PyArray1<u8>>,
+    Bound<'py, PyArray2<i64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<i64>>,
+    Bound<'py, PyArray1<i64>>,
+);
+
+/// The Voronoi skeleton and graph of the free cells whose clearance is at least
+/// `min_clearance_cells`. Returns (skeleton mask, clearance [cells], node cells, node kinds,
+/// edge node pairs (E, 2), edge lengths [cells], edge minimum clearances [cells], edge cells
+/// concatenated, offsets (E + 1) into them).
+#[pyfunction]
+fn voronoi_graph<'py>(
+    py: Python<'py>,
+    free: PyReadonlyArray2<'py, u8>,
+    min_clearance_cells: f64,
+    min_branch_cells: f64,
+) -> PyResult<GraphArrays<'py>> {
+    let (rows, cols) = (free.shape()[0], free.shape()[1]);
+    let m = slice(&free, "free")?;
+    let (mut skel, g) = py.detach(|| {
+        let skel = voronoi::skeleton(m, rows, cols, min_clearance_cells);
+        let g = voronoi::graph(&skel, rows, cols, min_branch_cells);
+        (skel, g)
+    });
+    for x in skel.clearance_sq.iter_mut() {
+        *x = x.sqrt();
+    }
+    let node_cells: Vec<i64> = g.nodes.iter().map(|n| n.cell as i64).collect();
+    let kinds: Vec<u8> = g.nodes.iter().map(|n| n.kind as u8).collect();
+    let mut pairs = Vec::with_capacity(2 * g.edges.len());
+    let mut cells = Vec::new();
+    let mut offsets = vec![0i64];
+    for e in &g.edges {
+        pairs.push(e.a as i64);
+        pairs.push(e.b as i64);
+        cells.extend(e.cells.iter().map(|&c| c as i64));
+        offsets.push(cells.len() as i64);
+    }
+    let lengths: Vec<f64> = g.edges.iter().map(|e| e.length_cells).collect();
+    let clear: Vec<f64> = g.edges.iter().map(|e| e.min_clearance_cells).collect();
+    let n_edges = g.edges.len();
+    Ok((
+        to_2d(py, skel.mask, rows, cols),
+        to_2d(py, skel.clearance_sq, rows, cols),
+        PyArray1::from_vec(py, node_cells),
+        PyArray1::from_vec(py, kinds),
+        to_2d(py, pairs, n_edges, 2),
+        PyArray1::from_vec(py, lengths),
+        PyArray1::from_vec(py, clear),
+        PyArray1::from_vec(py, cells),
+        PyArray1::from_vec(py, offsets),
+    ))
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(world_to_cell, m)?)?;
     m.add_function(wrap_pyfunction!(cell_to_world, m)?)?;
     m.add_function(wrap_pyfunction!(fill_even_odd, m)?)?;
     m.add_function(wrap_pyfunction!(distance_transform, m)?)?;
+    m.add_function(wrap_pyfunction!(voronoi_graph, m)?)?;
     Ok(())
 }

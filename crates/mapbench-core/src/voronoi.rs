@@ -1,0 +1,781 @@
+//! Generalised Voronoi diagram of a grid's traversable space, as a pixel skeleton and a graph.
+//!
+//! The skeleton is computed in three steps, each linear or near-linear in the number of cells:
+//!
+//! 1. The exact Euclidean feature transform of the obstacles (every non-free cell), from
+//!    [`crate::edt`]: each cell's clearance and a nearest obstacle cell.
+//! 2. Anchors, the cells where the nearest obstacle point jumps: for 4-neighbours `p`, `q` with
+//!    nearest obstacles `fp`, `fq`, the bisector of `fp` and `fq` passes between them; the one of
+//!    the two closer to that bisector is marked, as in the integer medial axis of W. H.
+//!    Hesselink and J. B. T. M. Roerdink, "Euclidean Skeletons of Digital Image and Volume Data
+//!    in Linear Time by the Integer Medial Axis Transform", IEEE TPAMI 30(12) (2008) 2204-2217.
+//!    A pair counts only when `|fp - fq|` exceeds both `sqrt(2)` cells and the clearance `d` of
+//!    the pair, i.e. when the two obstacle points subtend more than 60 degrees: a cell with two
+//!    nearest obstacle points in the sense of the GVD. The second condition keeps the staircase
+//!    of a digitised oblique wall, whose nearest cell jumps by a few cells, from seeding branches
+//!    in the middle of a room; it also drops the GVD's branches into corners of more than 120
+//!    degrees.
+//! 3. Distance-ordered homotopic thinning (J. Pudney, "Distance-Ordered Homotopic Thinning: A
+//!    Skeletonization Algorithm for 3D Digital Images", CVIU 72(3) (1998) 404-413) of the
+//!    traversable cells: cells are peeled in order of increasing clearance while they are simple
+//!    (removing them changes neither the 8-connected foreground nor the 4-connected background)
+//!    and are not anchors. The skeleton therefore has exactly the topology of the traversable
+//!    space (one connected skeleton per component, one loop per hole), lies on its ridge of
+//!    clearance, and reaches into every corridor and corner that holds anchors.
+//!
+//! The graph turns the skeleton into nodes (clusters of skeleton cells with other than two
+//! skeleton neighbours: junctions and dead ends) and edges (the chains of cells between them),
+//! then prunes spurs shorter than a given length.
+
+use crate::edt::squared_edt;
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
+
+/// Offsets of the 8 neighbours, clockwise from north: N, NE, E, SE, S, SW, W, NW as (drow, dcol).
+const N8: [(i64, i64); 8] = [
+    (1, 0),
+    (1, 1),
+    (0, 1),
+    (-1, 1),
+    (-1, 0),
+    (-1, -1),
+    (0, -1),
+    (1, -1),
+];
+
+/// For each of the 256 configurations of the 8 neighbours (bit i set = neighbour `N8[i]` is
+/// foreground), whether the centre is a simple point for (8, 4) connectivity.
+fn simple_table() -> [bool; 256] {
+    let mut table = [false; 256];
+    let adjacent8 = |a: usize, b: usize| {
+        let (ra, ca) = N8[a];
+        let (rb, cb) = N8[b];
+        (ra - rb).abs() <= 1 && (ca - cb).abs() <= 1
+    };
+    let adjacent4 = |a: usize, b: usize| {
+        let (ra, ca) = N8[a];
+        let (rb, cb) = N8[b];
+        (ra - rb).abs() + (ca - cb).abs() == 1
+    };
+    for (config, entry) in table.iter_mut().enumerate() {
+        let fg: Vec<usize> = (0..8).filter(|&i| config >> i & 1 == 1).collect();
+        let bg: Vec<usize> = (0..8).filter(|&i| config >> i & 1 == 0).collect();
+        let components = |set: &[usize], adj: &dyn Fn(usize, usize) -> bool, need_edge: bool| {
+            let mut seen = [false; 8];
+            let mut count = 0;
+            for &start in set {
+                if seen[start] {
+                    continue;
+                }
+                let mut stack = vec![start];
+                seen[start] = true;
+                let mut touches = false;
+                while let Some(a) = stack.pop() {
+                    // Edge neighbours (N, E, S, W) are the even indices.
+                    touches |= a % 2 == 0;
+                    for &b in set {
+                        if !seen[b] && adj(a, b) {
+                            seen[b] = true;
+                            stack.push(b);
+                        }
+                    }
+                }
+                if touches || !need_edge {
+                    count += 1;
+                }
+            }
+            count
+        };
+        *entry = components(&fg, &adjacent8, false) == 1 && components(&bg, &adjacent4, true) == 1;
+    }
+    table
+}
+
+#[inline]
+fn neighbour_config(mask: &[u8], rows: usize, cols: usize, r: usize, c: usize) -> usize {
+    let mut config = 0usize;
+    for (i, &(dr, dc)) in N8.iter().enumerate() {
+        let (rr, cc) = (r as i64 + dr, c as i64 + dc);
+        if rr >= 0 && cc >= 0 && (rr as usize) < rows && (cc as usize) < cols {
+            config |= (mask[rr as usize * cols + cc as usize] as usize) << i;
+        }
+    }
+    config
+}
+
+/// The Voronoi skeleton and the clearance it was computed from.
+pub struct Skeleton {
+    /// 1 on skeleton cells, row-major.
+    pub mask: Vec<u8>,
+    /// Squared clearance [cells²] of every cell: the distance to the nearest non-free cell.
+    pub clearance_sq: Vec<f64>,
+}
+
+/// The Voronoi skeleton of the traversable space: free cells (`free != 0`) whose clearance, the
+/// distance to the nearest non-free cell, is at least `min_clearance_cells`.
+pub fn skeleton(free: &[u8], rows: usize, cols: usize, min_clearance_cells: f64) -> Skeleton {
+    let n = rows * cols;
+    assert_eq!(free.len(), n, "mask size does not match rows x cols");
+    let obstacles: Vec<u8> = free.iter().map(|&f| (f == 0) as u8).collect();
+    let edt = squared_edt(&obstacles, rows, cols, true);
+    let nearest = edt.nearest.expect("asked for nearest obstacles");
+    let sq = edt.squared;
+    let min_sq = min_clearance_cells * min_clearance_cells;
+    let mut fg: Vec<u8> = (0..n)
+        .map(|i| (free[i] != 0 && sq[i] >= min_sq) as u8)
+        .collect();
+
+    let mut anchor = vec![false; n];
+    let coords = |i: i64| (i / cols as i64, i % cols as i64);
+    for r in 0..rows {
+        for c in 0..cols {
+            let p = r * cols + c;
+            if fg[p] == 0 || nearest[p] < 0 {
+                continue;
+            }
+            for q in [
+                if c + 1 < cols { Some(p + 1) } else { None },
+                if r + 1 < rows { Some(p + cols) } else { None },
+            ]
+            .into_iter()
+            .flatten()
+            {
+                if fg[q] == 0 || nearest[q] == nearest[p] || nearest[q] < 0 {
+                    continue;
+                }
+                let (fpr, fpc) = coords(nearest[p]);
+                let (fqr, fqc) = coords(nearest[q]);
+                let (dr, dc) = (fpr - fqr, fpc - fqc);
+                let chord_sq = (dr * dr + dc * dc) as f64;
+                if chord_sq <= 2.0 || chord_sq <= sq[p].min(sq[q]) {
+                    continue;
+                }
+                let (pr, pc) = coords(p as i64);
+                let (qr, qc) = coords(q as i64);
+                let crit = (pr + qr - fpr - fqr) * dr + (pc + qc - fpc - fqc) * dc;
+                if crit > 0 {
+                    anchor[q] = true;
+                } else {
+                    anchor[p] = true;
+                }
+            }
+        }
+    }
+
+    // Distance-ordered homotopic thinning; ties broken by index so the result is deterministic.
+    let simple = simple_table();
+    let mut queued = vec![false; n];
+    let mut heap: BinaryHeap<Reverse<(u64, usize)>> = BinaryHeap::new();
+    let key = |i: usize| sq[i] as u64;
+    for r in 0..rows {
+        for c in 0..cols {
+            let p = r * cols + c;
+            if fg[p] != 0 && !anchor[p] && neighbour_config(&fg, rows, cols, r, c) != 255 {
+                queued[p] = true;
+                heap.push(Reverse((key(p), p)));
+            }
+        }
+    }
+    while let Some(Reverse((_, p))) = heap.pop() {
+        queued[p] = false;
+        let (r, c) = (p / cols, p % cols);
+        if fg[p] == 0 || !simple[neighbour_config(&fg, rows, cols, r, c)] {
+            continue;
+        }
+        fg[p] = 0;
+        for &(dr, dc) in &N8 {
+            let (rr, cc) = (r as i64 + dr, c as i64 + dc);
+            if rr < 0 || cc < 0 || rr as usize >= rows || cc as usize >= cols {
+                continue;
+            }
+            let q = rr as usize * cols + cc as usize;
+            if fg[q] != 0 && !anchor[q] && !queued[q] {
+                queued[q] = true;
+                heap.push(Reverse((key(q), q)));
+            }
+        }
+    }
+    Skeleton {
+        mask: fg,
+        clearance_sq: sq,
+    }
+}
+
+/// What a graph node is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NodeKind {
+    /// One skeleton neighbour: the end of a branch.
+    DeadEnd = 0,
+    /// Three or more branches meet.
+    Junction = 1,
+    /// A node placed on a cycle that has no junction, so that the cycle is represented.
+    Loop = 2,
+    /// A skeleton of a single cluster with no branches (a round room).
+    Isolated = 3,
+}
+
+/// A node of the Voronoi graph.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Node {
+    /// Flat index of the node's cell (its cluster's cell of largest clearance).
+    pub cell: usize,
+    /// What the node is, after pruning.
+    pub kind: NodeKind,
+}
+
+/// An edge of the Voronoi graph: the chain of skeleton cells between two nodes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Edge {
+    /// Index of the first node.
+    pub a: usize,
+    /// Index of the second node (may equal `a` for a loop).
+    pub b: usize,
+    /// Flat indices of the cells from node `a`'s cell to node `b`'s cell.
+    pub cells: Vec<usize>,
+    /// Length of the polyline [cells]: 1 per edge step, sqrt(2) per diagonal step.
+    pub length_cells: f64,
+    /// Smallest clearance along the edge [cells].
+    pub min_clearance_cells: f64,
+}
+
+/// A Voronoi graph: nodes and edges.
+#[derive(Debug, Clone, Default)]
+pub struct Graph {
+    /// The nodes.
+    pub nodes: Vec<Node>,
+    /// The edges.
+    pub edges: Vec<Edge>,
+}
+
+fn step_length(a: usize, b: usize, cols: usize) -> f64 {
+    let (ar, ac) = ((a / cols) as i64, (a % cols) as i64);
+    let (br, bc) = ((b / cols) as i64, (b % cols) as i64);
+    let d = (ar - br).abs() + (ac - bc).abs();
+    match d {
+        0 => 0.0,
+        1 => 1.0,
+        2 if (ar - br).abs() == 1 => std::f64::consts::SQRT_2,
+        _ => (((ar - br).pow(2) + (ac - bc).pow(2)) as f64).sqrt(),
+    }
+}
+
+fn polyline_length(cells: &[usize], cols: usize) -> f64 {
+    cells
+        .windows(2)
+        .map(|w| step_length(w[0], w[1], cols))
+        .sum()
+}
+
+const NONE: usize = usize::MAX;
+
+struct Walker<'a> {
+    mask: &'a [u8],
+    rows: usize,
+    cols: usize,
+    clearance_sq: &'a [f64],
+}
+
+impl Walker<'_> {
+    fn neighbours(&self, p: usize) -> impl Iterator<Item = usize> + '_ {
+        let (r, c) = ((p / self.cols) as i64, (p % self.cols) as i64);
+        N8.iter().filter_map(move |&(dr, dc)| {
+            let (rr, cc) = (r + dr, c + dc);
+            if rr < 0 || cc < 0 || rr as usize >= self.rows || cc as usize >= self.cols {
+                return None;
+            }
+            let q = rr as usize * self.cols + cc as usize;
+            (self.mask[q] != 0).then_some(q)
+        })
+    }
+
+    /// Walks the chain that leaves node `start_node`'s cluster cell `from` through `first`,
+    /// until it enters a cluster.
+    fn trace(
+        &self,
+        start_node: usize,
+        first: usize,
+        from: usize,
+        cluster: &[usize],
+        nodes: &[Node],
+        visited: &mut [bool],
+    ) -> Edge {
+        let mut cells = vec![nodes[start_node].cell, from];
+        let (mut prev, mut cur) = (from, first);
+        let end_node;
+        loop {
+            cells.push(cur);
+            if cluster[cur] != NONE {
+                end_node = cluster[cur];
+                break;
+            }
+            visited[cur] = true;
+            // A chain cell has exactly two skeleton neighbours: the next one is the one that is
+            // neither `prev` nor walked already (nor the start cell).
+            match self
+                .neighbours(cur)
+                .find(|&q| q != prev && q != from && !visited[q])
+            {
+                Some(q) => {
+                    prev = cur;
+                    cur = q;
+                }
+                None => {
+                    // The chain ends next to a node cell (possibly the one it started from).
+                    match self
+                        .neighbours(cur)
+                        .find(|&q| cluster[q] != NONE && q != prev)
+                    {
+                        Some(q) => {
+                            cells.push(q);
+                            end_node = cluster[q];
+                        }
+                        None => end_node = start_node,
+                    }
+                    break;
+                }
+            }
+        }
+        cells.push(nodes[end_node].cell);
+        cells.dedup();
+        let min_sq = cells
+            .iter()
+            .map(|&i| self.clearance_sq[i])
+            .fold(f64::INFINITY, f64::min);
+        Edge {
+            a: start_node,
+            b: end_node,
+            length_cells: polyline_length(&cells, self.cols),
+            min_clearance_cells: min_sq.sqrt(),
+            cells,
+        }
+    }
+}
+
+/// Turns a skeleton into a graph and prunes spurs: an edge from a dead end to a junction shorter
+/// than `min_branch_cells` is removed (the longest branches of a junction are kept so that it
+/// keeps at least two), then nodes left with two edges are merged away.
+pub fn graph(skel: &Skeleton, rows: usize, cols: usize, min_branch_cells: f64) -> Graph {
+    let n = rows * cols;
+    let mask = &skel.mask;
+    let walker0 = Walker {
+        mask,
+        rows,
+        cols,
+        clearance_sq: &skel.clearance_sq,
+    };
+    let degree: Vec<u8> = (0..n)
+        .map(|p| {
+            if mask[p] != 0 {
+                walker0.neighbours(p).count() as u8
+            } else {
+                0
+            }
+        })
+        .collect();
+    // Node clusters: 8-connected groups of skeleton cells with a degree other than 2.
+    let mut cluster = vec![NONE; n];
+    let mut nodes: Vec<Node> = Vec::new();
+    for p in 0..n {
+        if mask[p] == 0 || degree[p] == 2 || cluster[p] != NONE {
+            continue;
+        }
+        let id = nodes.len();
+        let mut stack = vec![p];
+        cluster[p] = id;
+        let mut best = p;
+        while let Some(a) = stack.pop() {
+            if skel.clearance_sq[a] > skel.clearance_sq[best]
+                || (skel.clearance_sq[a] == skel.clearance_sq[best] && a < best)
+            {
+                best = a;
+            }
+            for b in walker0.neighbours(a) {
+                if degree[b] != 2 && cluster[b] == NONE {
+                    cluster[b] = id;
+                    stack.push(b);
+                }
+            }
+        }
+        let kind = if degree[p] == 0 {
+            NodeKind::Isolated
+        } else {
+            NodeKind::Junction
+        };
+        nodes.push(Node { cell: best, kind });
+    }
+    let mut visited = vec![false; n];
+    let mut edges: Vec<Edge> = Vec::new();
+    let walker = walker0;
+    // Edges leaving each cluster, in raster order of the cluster cells.
+    for p in 0..n {
+        let id = cluster[p];
+        if id == NONE {
+            continue;
+        }
+        for q in walker.neighbours(p) {
+            if cluster[q] == NONE && !visited[q] {
+                edges.push(walker.trace(id, q, p, &cluster, &nodes, &mut visited));
+            }
+        }
+    }
+    // Cycles of chain cells with no node: place a loop node on the cycle's first cell.
+    for p in 0..n {
+        if mask[p] != 0 && cluster[p] == NONE && !visited[p] {
+            let id = nodes.len();
+            nodes.push(Node {
+                cell: p,
+                kind: NodeKind::Loop,
+            });
+            cluster[p] = id;
+            visited[p] = true;
+            let first = walker
+                .neighbours(p)
+                .next()
+                .expect("a chain cell has two neighbours");
+            let mut e = walker.trace(id, first, p, &cluster, &nodes, &mut visited);
+            e.b = id;
+            edges.push(e);
+        }
+    }
+    let mut g = Graph { nodes, edges };
+    prune(&mut g, cols, min_branch_cells);
+    g
+}
+
+fn node_degrees(g: &Graph) -> Vec<usize> {
+    let mut deg = vec![0usize; g.nodes.len()];
+    for e in &g.edges {
+        deg[e.a] += 1;
+        deg[e.b] += 1;
+    }
+    deg
+}
+
+/// Removes short spurs, merges nodes of degree two, drops unused nodes and sets node kinds.
+fn prune(g: &mut Graph, cols: usize, min_branch_cells: f64) {
+    let deg = node_degrees(g);
+    // Spurs per junction, shortest first; keep the junction at degree >= 2.
+    let mut remove_edge = vec![false; g.edges.len()];
+    let mut remove_node = vec![false; g.nodes.len()];
+    let mut spurs: Vec<Vec<(f64, usize, usize)>> = vec![Vec::new(); g.nodes.len()];
+    for (i, e) in g.edges.iter().enumerate() {
+        if e.length_cells >= min_branch_cells {
+            continue;
+        }
+        if e.a == e.b {
+            // A cycle shorter than a branch cannot go around an obstacle that a robot could
+            // pass on both sides: an artefact of a thick cluster of skeleton cells.
+            remove_edge[i] = true;
+            continue;
+        }
+        let (end, hub) = if deg[e.a] == 1 && deg[e.b] >= 3 {
+            (e.a, e.b)
+        } else if deg[e.b] == 1 && deg[e.a] >= 3 {
+            (e.b, e.a)
+        } else {
+            continue;
+        };
+        spurs[hub].push((e.length_cells, i, end));
+    }
+    for (hub, list) in spurs.iter_mut().enumerate() {
+        list.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+        let mut d = deg[hub];
+        for &(_, i, end) in list.iter() {
+            if d <= 2 {
+                break;
+            }
+            remove_edge[i] = true;
+            remove_node[end] = true;
+            d -= 1;
+        }
+    }
+    let mut edges: Vec<Edge> = g
+        .edges
+        .drain(..)
+        .zip(remove_edge)
+        .filter(|(_, r)| !r)
+        .map(|(e, _)| e)
+        .collect();
+    // Merge nodes of degree two (not loop nodes on their own cycle), repeatedly.
+    loop {
+        let mut deg = vec![0usize; g.nodes.len()];
+        for e in &edges {
+            deg[e.a] += 1;
+            deg[e.b] += 1;
+        }
+        let Some(v) = (0..g.nodes.len()).find(|&v| {
+            !remove_node[v] && deg[v] == 2 && !edges.iter().any(|e| e.a == v && e.b == v)
+        }) else {
+            break;
+        };
+        let ids: Vec<usize> = edges
+            .iter()
+            .enumerate()
+            .filter(|(_, e)| e.a == v || e.b == v)
+            .map(|(i, _)| i)
+            .collect();
+        let (i, j) = (ids[0], ids[1]);
+        let mut e1 = edges[i].clone();
+        let mut e2 = edges[j].clone();
+        if e1.b != v {
+            e1.cells.reverse();
+            std::mem::swap(&mut e1.a, &mut e1.b);
+        }
+        if e2.a != v {
+            e2.cells.reverse();
+            std::mem::swap(&mut e2.a, &mut e2.b);
+        }
+        let mut cells = e1.cells;
+        cells.extend_from_slice(&e2.cells[1..]);
+        let merged = Edge {
+            a: e1.a,
+            b: e2.b,
+            length_cells: polyline_length(&cells, cols),
+            min_clearance_cells: e1.min_clearance_cells.min(e2.min_clearance_cells),
+            cells,
+        };
+        edges.remove(j.max(i));
+        edges.remove(j.min(i));
+        edges.push(merged);
+        remove_node[v] = true;
+        // A merge that closes a cycle on one node leaves a loop node.
+        let last = edges.last().unwrap();
+        if last.a == last.b {
+            g.nodes[last.a].kind = NodeKind::Loop;
+        }
+    }
+    // Renumber the kept nodes and set their kinds from their degree.
+    let mut new_id = vec![usize::MAX; g.nodes.len()];
+    let mut nodes = Vec::new();
+    for (v, node) in g.nodes.iter().enumerate() {
+        if !remove_node[v] {
+            new_id[v] = nodes.len();
+            nodes.push(node.clone());
+        }
+    }
+    for e in edges.iter_mut() {
+        e.a = new_id[e.a];
+        e.b = new_id[e.b];
+    }
+    let mut deg = vec![0usize; nodes.len()];
+    for e in &edges {
+        deg[e.a] += 1;
+        deg[e.b] += 1;
+    }
+    for (v, node) in nodes.iter_mut().enumerate() {
+        node.kind = match deg[v] {
+            0 => NodeKind::Isolated,
+            1 => NodeKind::DeadEnd,
+            2 => NodeKind::Loop,
+            _ => NodeKind::Junction,
+        };
+    }
+    // Deterministic order: edges by their endpoints and first cells.
+    edges.sort_by(|x, y| {
+        (x.a.min(x.b), x.a.max(x.b), &x.cells).cmp(&(y.a.min(y.b), y.a.max(y.b), &y.cells))
+    });
+    g.nodes = nodes;
+    g.edges = edges;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Parses a hand-drawn grid: '.' free, '#' obstacle; the first text line is the top row.
+    fn parse(drawing: &str) -> (Vec<u8>, usize, usize) {
+        let lines: Vec<&str> = drawing
+            .lines()
+            .map(str::trim)
+            .filter(|l| !l.is_empty())
+            .collect();
+        let (rows, cols) = (lines.len(), lines[0].len());
+        let mut free = vec![0u8; rows * cols];
+        for (i, line) in lines.iter().enumerate() {
+            let r = rows - 1 - i;
+            for (c, ch) in line.chars().enumerate() {
+                free[r * cols + c] = (ch == '.') as u8;
+            }
+        }
+        (free, rows, cols)
+    }
+
+    fn draw(mask: &[u8], free: &[u8], rows: usize, cols: usize) -> String {
+        let mut out = String::new();
+        for r in (0..rows).rev() {
+            for c in 0..cols {
+                let i = r * cols + c;
+                out.push(if mask[i] != 0 {
+                    'o'
+                } else if free[i] != 0 {
+                    '.'
+                } else {
+                    '#'
+                });
+            }
+            out.push('\n');
+        }
+        out
+    }
+
+    fn components(mask: &[u8], rows: usize, cols: usize) -> usize {
+        let mut seen = vec![false; mask.len()];
+        let mut count = 0;
+        for s in 0..mask.len() {
+            if mask[s] == 0 || seen[s] {
+                continue;
+            }
+            count += 1;
+            let mut stack = vec![s];
+            seen[s] = true;
+            while let Some(p) = stack.pop() {
+                let (r, c) = ((p / cols) as i64, (p % cols) as i64);
+                for (dr, dc) in N8 {
+                    let (rr, cc) = (r + dr, c + dc);
+                    if rr >= 0 && cc >= 0 && (rr as usize) < rows && (cc as usize) < cols {
+                        let q = rr as usize * cols + cc as usize;
+                        if mask[q] != 0 && !seen[q] {
+                            seen[q] = true;
+                            stack.push(q);
+                        }
+                    }
+                }
+            }
+        }
+        count
+    }
+
+    #[test]
+    fn simple_points() {
+        let t = simple_table();
+        assert!(!t[0], "an isolated cell is not simple");
+        assert!(!t[255], "an interior cell is not simple");
+        assert!(t[1], "the end of a line (one neighbour, N) is simple");
+        assert!(
+            !t[1 | 1 << 4],
+            "the middle of a vertical line (N and S) is not simple"
+        );
+        assert!(
+            t[1 | 1 << 1 | 1 << 2],
+            "N, NE, E: a corner of a blob is simple"
+        );
+    }
+
+    #[test]
+    fn corridor_is_one_edge_between_two_dead_ends() {
+        // A corridor 5 cells wide and 20 long: the skeleton is its middle row; both ends reach
+        // into the corners as short spurs, which the pruning (6 cells) removes.
+        let (free, rows, cols) = parse(
+            "
+            ######################
+            #....................#
+            #....................#
+            #....................#
+            #....................#
+            #....................#
+            ######################",
+        );
+        let s = skeleton(&free, rows, cols, 0.0);
+        let picture = draw(&s.mask, &free, rows, cols);
+        assert_eq!(components(&s.mask, rows, cols), 1, "{picture}");
+        // The middle row (row 3) is on the skeleton from column 4 to 17 at least.
+        for c in 4..18 {
+            assert_eq!(s.mask[3 * cols + c], 1, "{picture}");
+        }
+        let g = graph(&s, rows, cols, 6.0);
+        assert_eq!(g.edges.len(), 1, "{picture}{g:?}");
+        assert_eq!(g.nodes.len(), 2);
+        assert!(g.nodes.iter().all(|n| n.kind == NodeKind::DeadEnd));
+        assert!(g.edges[0].length_cells >= 14.0);
+        assert!(
+            (g.edges[0].min_clearance_cells - 1.0).abs() < 1e-9
+                || g.edges[0].min_clearance_cells >= 1.0
+        );
+    }
+
+    #[test]
+    fn ring_keeps_its_hole() {
+        // A square ring corridor around a solid block: one loop in the skeleton.
+        let (free, rows, cols) = parse(
+            "
+            ##############
+            #............#
+            #............#
+            #............#
+            #...######...#
+            #...######...#
+            #...######...#
+            #...######...#
+            #............#
+            #............#
+            #............#
+            ##############",
+        );
+        let s = skeleton(&free, rows, cols, 0.0);
+        let picture = draw(&s.mask, &free, rows, cols);
+        assert_eq!(components(&s.mask, rows, cols), 1, "{picture}");
+        let g = graph(&s, rows, cols, 4.0);
+        let cycles = g.edges.len() as i64 - g.nodes.len() as i64 + 1;
+        assert_eq!(cycles, 1, "{picture}{g:?}");
+    }
+
+    #[test]
+    fn t_junction_has_three_branches() {
+        // A T of corridors 3 cells wide: one junction, three dead ends.
+        let (free, rows, cols) = parse(
+            "
+            #######################
+            #.....................#
+            #.....................#
+            #.....................#
+            #########...###########
+            #########...###########
+            #########...###########
+            #########...###########
+            #########...###########
+            #########...###########
+            #########...###########
+            #######################",
+        );
+        let s = skeleton(&free, rows, cols, 0.0);
+        let picture = draw(&s.mask, &free, rows, cols);
+        let g = graph(&s, rows, cols, 3.0);
+        let kinds: Vec<NodeKind> = g.nodes.iter().map(|n| n.kind).collect();
+        assert_eq!(
+            kinds.iter().filter(|&&k| k == NodeKind::Junction).count(),
+            1,
+            "{picture}{g:?}"
+        );
+        assert_eq!(
+            kinds.iter().filter(|&&k| k == NodeKind::DeadEnd).count(),
+            3,
+            "{picture}{g:?}"
+        );
+        assert_eq!(g.edges.len(), 3);
+    }
+
+    #[test]
+    fn clearance_threshold_cuts_a_narrow_door() {
+        // Two rooms joined by a door one cell wide: with a clearance of 1.5 cells the door is
+        // not traversable and the skeleton falls apart into one piece per room.
+        let (free, rows, cols) = parse(
+            "
+            ###############
+            #.....#.......#
+            #.....#.......#
+            #.............#
+            #.....#.......#
+            #.....#.......#
+            ###############",
+        );
+        let open = skeleton(&free, rows, cols, 0.0);
+        assert_eq!(components(&open.mask, rows, cols), 1);
+        let narrow = skeleton(&free, rows, cols, 1.5);
+        assert_eq!(
+            components(&narrow.mask, rows, cols),
+            2,
+            "{}",
+            draw(&narrow.mask, &free, rows, cols)
+        );
+    }
+}
