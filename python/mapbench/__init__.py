@@ -7,8 +7,7 @@ map against the ideal one. See ``README.md`` and ``DESIGN.md`` for the whole pic
 from mapbench.errors import FileFormatError, InvalidInputError, MapbenchError
 from mapbench.grid import UNKNOWN, GridSpec, OccupancyGrid
 from mapbench.kernels import distance_transform
-
-
+from mapbench.mapfiles import read_map, write_map
 __version__ = "0.1.0"
 
 __all__ = [
@@ -20,6 +19,8 @@ __all__ = [
     "OccupancyGrid",
     "__version__",
     "distance_transform",
+    "read_map",
+    "write_map",
 
 
 ]

@@ -56,6 +56,75 @@ def _cmd_worlds(args: argparse.Namespace) -> int:
     return 0
 
 
+def _load_ideal(name_or_path: str):  # type: ignore[no-untyped-def]
+    from mapbench import worlds
+
+    return worlds.load(name_or_path).rasterise()
+
+
+def _fmt(value: object, digits: int = 4) -> str:
+    if value is None:
+        return "n/a"
+    if isinstance(value, float):
+        return f"{value:.{digits}f}"
+    return str(value)
+
+
+def _cmd_score(args: argparse.Namespace) -> int:
+    import json
+
+    from mapbench.mapfiles import read_map
+    from mapbench.metrics import score
+
+    ideal = _load_ideal(args.ideal)
+    generated = read_map(args.generated)
+    result = score(
+        ideal,
+        generated,
+        robot_radius_m=args.robot_radius,
+        detect_range_m=args.detect_range,
+        min_branch_m=args.min_branch,
+        unknown_traversable=args.unknown_traversable,
+        start=tuple(args.start) if args.start else None,
+        align=args.align,
+    )
+    if args.plot is not None:
+        from mapbench.report.figures import save_score_figure
+
+        save_score_figure(ideal, result, args.plot)
+    d = result.to_dict()
+    if args.json:
+        print(json.dumps(d, indent=2, sort_keys=True))
+        return 0
+    pa = d["path_analysis"]
+    rows = [
+        ("cross correlation", _fmt(d["cross_correlation"])),
+        ("map score", f"{_fmt(d['map_score'], 2)} (worst map {_fmt(d['map_score_worst'], 2)})"),
+        ("map score, normalised", _fmt(d["map_score_normalised"])),
+        ("occupied map score", f"{_fmt(d['occupied_map_score'], 2)} "
+         f"(worst map {_fmt(d['occupied_map_score_worst'], 2)})"),
+        ("occupied map score, normalised", _fmt(d["occupied_map_score_normalised"])),
+        ("path endpoints", _fmt(pa["endpoints"])),
+        ("pairs failed (false negatives)", f"{pa['failed_pairs']} of {pa['pairs']} "
+         f"(rate {_fmt(pa['false_negative_rate'], 3)})"),
+        ("path length ratio, mean", _fmt(pa["path_length_ratio_mean"], 3)),
+        ("edges colliding (false positives)", f"{pa['colliding_edges']} of {pa['edges']} "
+         f"(rate {_fmt(pa['false_positive_rate'], 3)}, by length "
+         f"{_fmt(pa['false_positive_length_rate'], 3)})"),
+    ]
+    if "alignment" in d:
+        a = d["alignment"]
+        rows.append(("alignment", f"x {a['x_m']:.3f} m, y {a['y_m']:.3f} m, yaw "
+                     f"{a['yaw_rad']:.4f} rad; residual {a['residual_m']:.3f} m, "
+                     f"inliers {a['inlier_fraction']:.0%}"))
+    width = max(len(k) for k, _ in rows)
+    for key, value in rows:
+        print(f"{key:<{width}}  {value}")
+    if args.plot is not None:
+        print(f"{'figure':<{width}}  {args.plot}")
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="mapbench",
@@ -66,7 +135,8 @@ def _parser() -> argparse.ArgumentParser:
 
     w = sub.add_parser("worlds", help="list, describe or save the built-in worlds")
     g = w.add_mutually_exclusive_group()
-    g.add_argument("--describe", metavar="NAME|FILE", help="print size, resolution, free area")
+    g.add_argument("--describe", metavar="NAME|FILE",
+                   help="print size, resolution, free area and difficulty figures")
     g.add_argument("--save", metavar="NAME|FILE", help="write the ideal map (with -o)")
     w.add_argument("-o", "--output", type=Path, help="output map file (.yaml or .npz)")
     w.add_argument(
@@ -74,6 +144,24 @@ def _parser() -> argparse.ArgumentParser:
         help="cell size [m] (default: 0.05 for built-in worlds, the file's own for map files)",
     )
     w.set_defaults(func=_cmd_worlds)
+
+    sc = sub.add_parser("score", help="score a generated map against the ideal map")
+    sc.add_argument("ideal", metavar="IDEAL", help="ideal map file (.yaml/.npz) or world name")
+    sc.add_argument("generated", metavar="GENERATED", type=Path, help="generated map file")
+    sc.add_argument("--align", action="store_true", help="estimate an SE(2) alignment first")
+    sc.add_argument("--robot-radius", type=float, default=0.26, metavar="M",
+                    help="robot radius [m] (default 0.26)")
+    sc.add_argument("--detect-range", type=float, default=5.0, metavar="M",
+                    help="sensor range for the worst map [m] (default 5)")
+    sc.add_argument("--min-branch", type=float, default=0.5, metavar="M",
+                    help="prune Voronoi spurs shorter than this [m] (default 0.5)")
+    sc.add_argument("--unknown-traversable", action="store_true",
+                    help="unknown cells of the generated map count as traversable")
+    sc.add_argument("--start", type=float, nargs=2, metavar=("X", "Y"),
+                    help="start position [m]: the reachable space is its component")
+    sc.add_argument("--json", action="store_true", help="print one JSON object")
+    sc.add_argument("--plot", type=Path, metavar="OUT.png", help="write a figure")
+    sc.set_defaults(func=_cmd_score)
     return p
 
 
