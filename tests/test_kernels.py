@@ -40,7 +40,9 @@ def test_edt_memory_layout_does_not_matter() -> None:
     rng = np.random.default_rng(3)
     m = rng.random((30, 50)) < 0.1
     np.testing.assert_array_equal(distance_transform(m), distance_transform(np.asfortranarray(m)))
-    np.testing.assert_array_equal(distance_transform(m[:, ::2]), distance_transform(m[:, ::2].copy()))
+    np.testing.assert_array_equal(
+        distance_transform(m[:, ::2]), distance_transform(m[:, ::2].copy())
+    )
 
 
 def test_edt_resolution_scales() -> None:

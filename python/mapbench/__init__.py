@@ -8,6 +8,7 @@ from mapbench.errors import FileFormatError, InvalidInputError, MapbenchError
 from mapbench.grid import UNKNOWN, GridSpec, OccupancyGrid
 from mapbench.kernels import distance_transform
 from mapbench.mapfiles import read_map, write_map
+
 __version__ = "0.1.0"
 
 __all__ = [
@@ -21,6 +22,4 @@ __all__ = [
     "distance_transform",
     "read_map",
     "write_map",
-
-
 ]

@@ -16,3 +16,23 @@ def fill_even_odd(spec: _Spec, rings: list[NDArray[np.float64]]) -> NDArray[np.u
 def distance_transform(
     features: NDArray[np.uint8], resolution_m: float, return_indices: bool
 ) -> tuple[NDArray[np.float64], NDArray[np.int64] | None]: ...
+def voronoi_graph(
+    free: NDArray[np.uint8], min_clearance_cells: float, min_branch_cells: float
+) -> tuple[
+    NDArray[np.uint8],
+    NDArray[np.float64],
+    NDArray[np.int64],
+    NDArray[np.uint8],
+    NDArray[np.int64],
+    NDArray[np.float64],
+    NDArray[np.float64],
+    NDArray[np.int64],
+    NDArray[np.int64],
+]: ...
+def label(mask: NDArray[np.uint8], eight_connected: bool) -> tuple[NDArray[np.uint32], int]: ...
+def grid_distances(
+    traversable: NDArray[np.uint8], sources: NDArray[np.int64], resolution_m: float
+) -> NDArray[np.float64]: ...
+def seen_from(
+    region: NDArray[np.uint8], occluders: NDArray[np.uint8], range_cells: float
+) -> NDArray[np.uint8]: ...

@@ -29,7 +29,10 @@ def _cmd_worlds(args: argparse.Namespace) -> int:
             raise MapbenchError("worlds --save needs -o/--output FILE.yaml (or .npz)")
         grid = _rasterise(worlds.load(args.save), args.resolution)
         grid.write(args.output)
-        print(f"wrote {args.output}: {grid.spec.rows} x {grid.spec.cols} cells of {grid.resolution_m:g} m")
+        print(
+            f"wrote {args.output}: {grid.spec.rows} x {grid.spec.cols} cells "
+            f"of {grid.resolution_m:g} m"
+        )
         return 0
     if args.describe is not None:
         world = worlds.load(args.describe)
@@ -41,8 +44,11 @@ def _cmd_worlds(args: argparse.Namespace) -> int:
             ("size", f"{grid.spec.width_m:.2f} x {grid.spec.height_m:.2f} m"),
             ("grid", f"{grid.spec.cols} x {grid.spec.rows} cells (cols x rows)"),
             ("resolution", f"{grid.resolution_m:g} m"),
-            ("free area", f"{grid.free_area_m2:.2f} m² (grid), "
-             f"{float(info['free_area_m2']):.2f} m² (geometry)"),
+            (
+                "free area",
+                f"{grid.free_area_m2:.2f} m² (grid), "
+                f"{float(info['free_area_m2']):.2f} m² (geometry)",
+            ),
             ("occupied cells", f"{int(grid.occupied.sum())}"),
             ("unknown cells", f"{int(grid.unknown_cells.sum())}"),
             ("start pose", "x {:.2f} m, y {:.2f} m, theta {:.3f} rad".format(*info["start"])),
@@ -101,22 +107,35 @@ def _cmd_score(args: argparse.Namespace) -> int:
         ("cross correlation", _fmt(d["cross_correlation"])),
         ("map score", f"{_fmt(d['map_score'], 2)} (worst map {_fmt(d['map_score_worst'], 2)})"),
         ("map score, normalised", _fmt(d["map_score_normalised"])),
-        ("occupied map score", f"{_fmt(d['occupied_map_score'], 2)} "
-         f"(worst map {_fmt(d['occupied_map_score_worst'], 2)})"),
+        (
+            "occupied map score",
+            f"{_fmt(d['occupied_map_score'], 2)} "
+            f"(worst map {_fmt(d['occupied_map_score_worst'], 2)})",
+        ),
         ("occupied map score, normalised", _fmt(d["occupied_map_score_normalised"])),
         ("path endpoints", _fmt(pa["endpoints"])),
-        ("pairs failed (false negatives)", f"{pa['failed_pairs']} of {pa['pairs']} "
-         f"(rate {_fmt(pa['false_negative_rate'], 3)})"),
+        (
+            "pairs failed (false negatives)",
+            f"{pa['failed_pairs']} of {pa['pairs']} (rate {_fmt(pa['false_negative_rate'], 3)})",
+        ),
         ("path length ratio, mean", _fmt(pa["path_length_ratio_mean"], 3)),
-        ("edges colliding (false positives)", f"{pa['colliding_edges']} of {pa['edges']} "
-         f"(rate {_fmt(pa['false_positive_rate'], 3)}, by length "
-         f"{_fmt(pa['false_positive_length_rate'], 3)})"),
+        (
+            "edges colliding (false positives)",
+            f"{pa['colliding_edges']} of {pa['edges']} "
+            f"(rate {_fmt(pa['false_positive_rate'], 3)}, by length "
+            f"{_fmt(pa['false_positive_length_rate'], 3)})",
+        ),
     ]
     if "alignment" in d:
         a = d["alignment"]
-        rows.append(("alignment", f"x {a['x_m']:.3f} m, y {a['y_m']:.3f} m, yaw "
-                     f"{a['yaw_rad']:.4f} rad; residual {a['residual_m']:.3f} m, "
-                     f"inliers {a['inlier_fraction']:.0%}"))
+        rows.append(
+            (
+                "alignment",
+                f"x {a['x_m']:.3f} m, y {a['y_m']:.3f} m, yaw "
+                f"{a['yaw_rad']:.4f} rad; residual {a['residual_m']:.3f} m, "
+                f"inliers {a['inlier_fraction']:.0%}",
+            )
+        )
     width = max(len(k) for k, _ in rows)
     for key, value in rows:
         print(f"{key:<{width}}  {value}")
@@ -135,12 +154,18 @@ def _parser() -> argparse.ArgumentParser:
 
     w = sub.add_parser("worlds", help="list, describe or save the built-in worlds")
     g = w.add_mutually_exclusive_group()
-    g.add_argument("--describe", metavar="NAME|FILE",
-                   help="print size, resolution, free area and difficulty figures")
+    g.add_argument(
+        "--describe",
+        metavar="NAME|FILE",
+        help="print size, resolution, free area and difficulty figures",
+    )
     g.add_argument("--save", metavar="NAME|FILE", help="write the ideal map (with -o)")
     w.add_argument("-o", "--output", type=Path, help="output map file (.yaml or .npz)")
     w.add_argument(
-        "--resolution", type=float, default=None, metavar="M",
+        "--resolution",
+        type=float,
+        default=None,
+        metavar="M",
         help="cell size [m] (default: 0.05 for built-in worlds, the file's own for map files)",
     )
     w.set_defaults(func=_cmd_worlds)
@@ -149,16 +174,39 @@ def _parser() -> argparse.ArgumentParser:
     sc.add_argument("ideal", metavar="IDEAL", help="ideal map file (.yaml/.npz) or world name")
     sc.add_argument("generated", metavar="GENERATED", type=Path, help="generated map file")
     sc.add_argument("--align", action="store_true", help="estimate an SE(2) alignment first")
-    sc.add_argument("--robot-radius", type=float, default=0.26, metavar="M",
-                    help="robot radius [m] (default 0.26)")
-    sc.add_argument("--detect-range", type=float, default=5.0, metavar="M",
-                    help="sensor range for the worst map [m] (default 5)")
-    sc.add_argument("--min-branch", type=float, default=0.5, metavar="M",
-                    help="prune Voronoi spurs shorter than this [m] (default 0.5)")
-    sc.add_argument("--unknown-traversable", action="store_true",
-                    help="unknown cells of the generated map count as traversable")
-    sc.add_argument("--start", type=float, nargs=2, metavar=("X", "Y"),
-                    help="start position [m]: the reachable space is its component")
+    sc.add_argument(
+        "--robot-radius",
+        type=float,
+        default=0.26,
+        metavar="M",
+        help="robot radius [m] (default 0.26)",
+    )
+    sc.add_argument(
+        "--detect-range",
+        type=float,
+        default=5.0,
+        metavar="M",
+        help="sensor range for the worst map [m] (default 5)",
+    )
+    sc.add_argument(
+        "--min-branch",
+        type=float,
+        default=0.5,
+        metavar="M",
+        help="prune Voronoi spurs shorter than this [m] (default 0.5)",
+    )
+    sc.add_argument(
+        "--unknown-traversable",
+        action="store_true",
+        help="unknown cells of the generated map count as traversable",
+    )
+    sc.add_argument(
+        "--start",
+        type=float,
+        nargs=2,
+        metavar=("X", "Y"),
+        help="start position [m]: the reachable space is its component",
+    )
     sc.add_argument("--json", action="store_true", help="print one JSON object")
     sc.add_argument("--plot", type=Path, metavar="OUT.png", help="write a figure")
     sc.set_defaults(func=_cmd_score)

@@ -206,7 +206,8 @@ class OccupancyGrid:
             spec = spec.with_shape(*arr.shape)
         if arr.shape != spec.shape:
             raise InvalidInputError(
-                f"occupancy data has shape {arr.shape} but its GridSpec is {spec.rows} x {spec.cols}"
+                f"occupancy data has shape {arr.shape} "
+                f"but its GridSpec is {spec.rows} x {spec.cols}"
             )
         arr.flags.writeable = False
         self._data = arr
@@ -290,4 +291,3 @@ class OccupancyGrid:
             f"OccupancyGrid({s.rows} x {s.cols} cells of {s.resolution_m:g} m, "
             f"origin=({s.origin_x_m:g}, {s.origin_y_m:g}, {s.origin_yaw_rad:g}))"
         )
-

@@ -15,13 +15,21 @@ import numpy as np
 
 from mapbench import _core
 from mapbench.errors import InvalidInputError
-
 from mapbench.grid import GridSpec, OccupancyGrid
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["VoronoiGraph", "distance_transform", "fill_polygons", "traversable_free", "voronoi_graph"]
+__all__ = [
+    "VoronoiGraph",
+    "distance_transform",
+    "fill_polygons",
+    "grid_distances",
+    "label",
+    "seen_from",
+    "traversable_free",
+    "voronoi_graph",
+]
 
 #: Node kinds of a :class:`VoronoiGraph`, by the code the kernel returns.
 NODE_KINDS = ("dead_end", "junction", "loop", "isolated")
@@ -130,16 +138,119 @@ def fill_polygons(spec: GridSpec, rings: Sequence[ArrayLike]) -> NDArray[np.bool
     return _core.fill_even_odd(spec._tuple(), arrays).astype(bool)
 
 
+def label(mask: ArrayLike, *, connectivity: int = 8) -> tuple[NDArray[np.int64], int]:
+    """Connected components of the True cells.
+
+    Parameters
+    ----------
+    mask : (M, N) array_like of bool
+    connectivity : {8, 4}
+        Neighbourhood: 8 (edges and corners) or 4 (edges only).
+
+    Returns
+    -------
+    labels : (M, N) ndarray of int64
+        0 on background, 1..n on the components, numbered in raster order of each
+        component's first cell (as ``scipy.ndimage.label`` numbers them).
+    n : int
+        Number of components.
+
+    Examples
+    --------
+    >>> labels, n = label([[1, 0, 0], [0, 1, 0]])
+    >>> n, labels.tolist()
+    (1, [[1, 0, 0], [0, 1, 0]])
+    >>> label([[1, 0, 0], [0, 1, 0]], connectivity=4)[1]
+    2
+    """
+    if connectivity not in (4, 8):
+        raise InvalidInputError(f"connectivity must be 4 or 8, got {connectivity!r}")
+    m = _as_mask(mask, "mask")
+    labels, n = _core.label(m, connectivity == 8)
+    return labels.astype(np.int64), int(n)
+
+
+def grid_distances(
+    traversable: ArrayLike, sources: Sequence[int] | ArrayLike, *, resolution_m: float = 1.0
+) -> NDArray[np.float64]:
+    """Shortest path lengths from a set of source cells through traversable cells.
+
+    Paths are 8-connected: a step to an edge neighbour costs ``resolution_m``, a diagonal step
+    ``sqrt(2) * resolution_m`` and is allowed only when both edge neighbours it passes between
+    are traversable (no cutting of corners). Dijkstra's algorithm.
+
+    Parameters
+    ----------
+    traversable : (M, N) array_like of bool
+    sources : sequence of int
+        Flat indices ``row * N + col`` of the sources, each traversable.
+    resolution_m : float
+
+    Returns
+    -------
+    (M, N) ndarray of float64
+        0 at the sources, ``inf`` where no path exists (and on non-traversable cells).
+
+    References
+    ----------
+    .. [1] E. W. Dijkstra, "A note on two problems in connexion with graphs", Numerische
+       Mathematik 1 (1959) 269-271.
+    """
+    res = _check_length(resolution_m, "resolution_m", positive=True)
+    m = _as_mask(traversable, "traversable")
+    src = np.ascontiguousarray(np.asarray(sources, dtype=np.int64).ravel())
+    try:
+        return _core.grid_distances(m, src, res)
+    except ValueError as e:
+        raise InvalidInputError(str(e)) from None
+
+
+def seen_from(
+    region: ArrayLike, occluders: ArrayLike, *, range_m: float, resolution_m: float = 1.0
+) -> NDArray[np.bool_]:
+    """Cells a sensor standing anywhere in ``region`` could see within ``range_m``.
+
+    A cell is seen when the straight segment from the centre of some region cell within range
+    to its centre crosses no occluder cell before it (the first occluder on a line is seen,
+    what lies behind it is not). Evaluated by ray casting from the region's boundary cells;
+    see ``mapbench-core``'s ``visibility`` module for the sampling and its guarantees.
+
+    Parameters
+    ----------
+    region, occluders : (M, N) array_like of bool
+    range_m : float
+        Sensing range between cell centres [m].
+    resolution_m : float
+        Cell size [m].
+
+    References
+    ----------
+    .. [1] J. Amanatides and A. Woo, "A Fast Voxel Traversal Algorithm for Ray Tracing",
+       Eurographics 1987.
+    """
+    res = _check_length(resolution_m, "resolution_m", positive=True)
+    rng = _check_length(range_m, "range_m")
+    r = _as_mask(region, "region")
+    o = _as_mask(occluders, "occluders")
+    if r.shape != o.shape:
+        raise InvalidInputError(f"region {r.shape} and occluders {o.shape} differ in shape")
+    return _core.seen_from(r, o, rng / res).astype(bool)
+
+
 def _check_length(value: float, name: str, *, positive: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
         raise InvalidInputError(f"{name} must be a number, got {value!r}")
     value = float(value)
     if not math.isfinite(value) or value < 0 or (positive and value == 0):
-        raise InvalidInputError(f"{name} must be finite and {'>' if positive else '>='} 0, got {value}")
+        raise InvalidInputError(
+            f"{name} must be finite and {'>' if positive else '>='} 0, got {value}"
+        )
     return value
 
 
-def traversable_free(grid: OccupancyGrid, *, unknown_traversable: bool = False) -> NDArray[np.bool_]:
+def traversable_free(
+    grid: OccupancyGrid, *, unknown_traversable: bool = False
+) -> NDArray[np.bool_]:
     """The cells a robot may stand on before any clearance test: free cells (``p < 0.5``), and
     unknown ones (``p == 0.5``) too when ``unknown_traversable``."""
     free = grid.free
@@ -222,7 +333,9 @@ class VoronoiGraph:
             if ra != rb:
                 parent[max(ra, rb)] = min(ra, rb)
         roots: dict[int, int] = {}
-        return np.array([roots.setdefault(find(v), len(roots)) for v in range(self.n_nodes)], np.int64)
+        return np.array(
+            [roots.setdefault(find(v), len(roots)) for v in range(self.n_nodes)], np.int64
+        )
 
     @property
     def n_components(self) -> int:
@@ -323,7 +436,11 @@ def voronoi_graph(
         spec = grid.spec
         free = traversable_free(grid, unknown_traversable=unknown_traversable)
     else:
-        res = 1.0 if resolution_m is None else _check_length(resolution_m, "resolution_m", positive=True)
+        res = (
+            1.0
+            if resolution_m is None
+            else _check_length(resolution_m, "resolution_m", positive=True)
+        )
         free = _as_mask(grid, "traversable mask").astype(bool)
         spec = GridSpec(res, rows=free.shape[0], cols=free.shape[1])
     res = spec.resolution_m

@@ -4,7 +4,7 @@
 //! calls these; here arrays are borrowed without copying, the GIL is released around every
 //! kernel, and kernel errors become Python exceptions in one place, [`to_py_err`].
 
-use mapbench_core::{edt, raster, voronoi, Error, GridSpec};
+use mapbench_core::{edt, label as cc, paths, raster, visibility, voronoi, Error, GridSpec};
 use numpy::ndarray::Array2;
 use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyMemoryError, PyValueError};
@@ -147,6 +147,68 @@ fn distance_transform<'py>(
     Ok((to_2d(py, e.squared, rows, cols), idx))
 }
 
+/// Connected components of the non-zero cells: (labels 1..=n in raster order of each
+/// component's first cell, 0 for background; n).
+#[pyfunction]
+fn label<'py>(
+    py: Python<'py>,
+    mask: PyReadonlyArray2<'py, u8>,
+    eight_connected: bool,
+) -> PyResult<(Bound<'py, PyArray2<u32>>, u32)> {
+    let (rows, cols) = (mask.shape()[0], mask.shape()[1]);
+    let m = slice(&mask, "mask")?;
+    let (labels, n) = py.detach(|| cc::label(m, rows, cols, eight_connected));
+    Ok((to_2d(py, labels, rows, cols), n))
+}
+
+/// Shortest 8-connected path lengths [m] from the source cells (flat indices) through the
+/// traversable cells; infinity where unreachable.
+#[pyfunction]
+fn grid_distances<'py>(
+    py: Python<'py>,
+    traversable: PyReadonlyArray2<'py, u8>,
+    sources: PyReadonlyArray1<'py, i64>,
+    resolution_m: f64,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let (rows, cols) = (traversable.shape()[0], traversable.shape()[1]);
+    let t = slice(&traversable, "traversable")?;
+    let mut src = Vec::new();
+    for &s in slice(&sources, "sources")? {
+        src.push(
+            usize::try_from(s)
+                .map_err(|_| PyValueError::new_err(format!("negative source index {s}")))?,
+        );
+    }
+    let d = py
+        .detach(|| paths::grid_distances(t, rows, cols, &src, resolution_m))
+        .map_err(to_py_err)?;
+    Ok(to_2d(py, d, rows, cols))
+}
+
+/// Cells seen from any region cell within `range_cells` (first occluder on a line included).
+#[pyfunction]
+fn seen_from<'py>(
+    py: Python<'py>,
+    region: PyReadonlyArray2<'py, u8>,
+    occluders: PyReadonlyArray2<'py, u8>,
+    range_cells: f64,
+) -> PyResult<Bound<'py, PyArray2<u8>>> {
+    let (rows, cols) = (region.shape()[0], region.shape()[1]);
+    if occluders.shape() != region.shape() {
+        return Err(PyValueError::new_err(
+            "region and occluders differ in shape",
+        ));
+    }
+    if !(range_cells.is_finite() && range_cells >= 0.0) {
+        return Err(PyValueError::new_err(format!(
+            "range must be finite and >= 0, got {range_cells}"
+        )));
+    }
+    let (r, o) = (slice(&region, "region")?, slice(&occluders, "occluders")?);
+    let seen = py.detach(|| visibility::seen_from(r, o, rows, cols, range_cells));
+    Ok(to_2d(py, seen, rows, cols))
+}
+
 /// The arrays of a Voronoi graph, see `voronoi_graph`.
 type GraphArrays<'py> = (
     Bound<'py, PyArray2<u8>>,
@@ -215,5 +277,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(fill_even_odd, m)?)?;
     m.add_function(wrap_pyfunction!(distance_transform, m)?)?;
     m.add_function(wrap_pyfunction!(voronoi_graph, m)?)?;
+    m.add_function(wrap_pyfunction!(label, m)?)?;
+    m.add_function(wrap_pyfunction!(grid_distances, m)?)?;
+    m.add_function(wrap_pyfunction!(seen_from, m)?)?;
     Ok(())
 }

@@ -1,0 +1,52 @@
+"""Metrics: how good is a generated map, against the ideal one?
+
+Three families (DESIGN section 8): Baron's cross correlation, Martin & Moravec's map score
+(raw, normalised, occupied-only), and path analysis over Voronoi graphs; plus the environment
+difficulty of the ideal map alone. :func:`score` computes them all.
+"""
+
+from mapbench.metrics.align import Alignment, align_to, transform_onto
+from mapbench.metrics.cellwise import (
+    DETECT_RANGE_M,
+    MapScore,
+    cross_correlation,
+    map_score,
+    occupied_map_score,
+    worst_map,
+)
+from mapbench.metrics.common import (
+    ROBOT_RADIUS_M,
+    MetricWarning,
+    Reachable,
+    on_ideal_grid,
+    reachable_space,
+)
+from mapbench.metrics.difficulty import Difficulty, environment_difficulty, free_space_geometry
+from mapbench.metrics.paths import DEFAULT_MIN_BRANCH_M, PathAnalysis, path_analysis, traversable
+from mapbench.metrics.score import ScoreResult, score
+
+__all__ = [
+    "DEFAULT_MIN_BRANCH_M",
+    "DETECT_RANGE_M",
+    "ROBOT_RADIUS_M",
+    "Alignment",
+    "Difficulty",
+    "MapScore",
+    "MetricWarning",
+    "PathAnalysis",
+    "Reachable",
+    "ScoreResult",
+    "align_to",
+    "cross_correlation",
+    "environment_difficulty",
+    "free_space_geometry",
+    "map_score",
+    "occupied_map_score",
+    "on_ideal_grid",
+    "path_analysis",
+    "reachable_space",
+    "score",
+    "transform_onto",
+    "traversable",
+    "worst_map",
+]

@@ -1,0 +1,273 @@
+"""Cell-by-cell metrics: Baron's cross correlation and Martin & Moravec's map score."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from mapbench.errors import MapbenchError
+from mapbench.grid import OccupancyGrid
+from mapbench.kernels import seen_from
+from mapbench.metrics.common import (
+    ROBOT_RADIUS_M,
+    Reachable,
+    check_length,
+    on_ideal_grid,
+    reachable_space,
+    warn_undefined,
+)
+
+if TYPE_CHECKING:
+    from numpy.typing import NDArray
+
+__all__ = [
+    "MapScore",
+    "cross_correlation",
+    "map_score",
+    "occupied_map_score",
+    "worst_map",
+]
+
+#: Default detection range [m]: the Pioneer's sonar maximum range.
+DETECT_RANGE_M = 5.0
+
+
+def cross_correlation(
+    ideal: OccupancyGrid, generated: OccupancyGrid, *, known_only: bool = False
+) -> float:
+    """Baron's cross correlation of a generated map with the ideal one.
+
+    ``C = (<I G> - <I><G>) / (s(I) s(G))`` over the cells of the ideal grid, where ``<.>`` is the
+    mean and ``s`` the (population) standard deviation: the Pearson correlation of the two
+    maps' cell values, 1 for a perfect map.
+
+    Parameters
+    ----------
+    ideal, generated : OccupancyGrid
+        The generated map is put on the ideal grid first (:func:`on_ideal_grid`).
+    known_only : bool, optional
+        Only the cells that are known (not 0.5) in the ideal map.
+
+    Returns
+    -------
+    float
+        In [-1, 1]; NaN, with a :class:`MetricWarning`, when either map is constant over the
+        cells compared.
+
+    References
+    ----------
+    .. [1] R. J. Baron, "Mechanisms of human facial recognition", International Journal of
+       Man-Machine Studies 15(2) (1981) 137-178 (cross correlation as a match score).
+    .. [2] J. Collins et al., "Developing a Benchmarking Framework for Map Building Paradigms",
+       University of Limerick (its use for occupancy maps).
+
+    Examples
+    --------
+    >>> from mapbench import GridSpec, OccupancyGrid
+    >>> ideal = OccupancyGrid([[0.0, 1.0], [0.0, 1.0]], GridSpec(0.1))
+    >>> cross_correlation(ideal, ideal)
+    1.0
+    """
+    gen = on_ideal_grid(ideal, generated)
+    i = ideal.data.astype(np.float64)
+    g = gen.data.astype(np.float64)
+    if known_only:
+        known = ideal.data != 0.5
+        i, g = i[known], g[known]
+    if i.size == 0:
+        return warn_undefined("cross correlation is undefined: no cell to compare")
+    si, sg = i.std(), g.std()
+    if si == 0.0 or sg == 0.0:
+        which = "ideal" if si == 0.0 else "generated"
+        return warn_undefined(f"cross correlation is undefined: the {which} map is constant")
+    c = float(((i * g).mean() - i.mean() * g.mean()) / (si * sg))
+    return min(1.0, max(-1.0, c))
+
+
+def worst_map(
+    ideal: OccupancyGrid,
+    *,
+    robot_radius_m: float = ROBOT_RADIUS_M,
+    detect_range_m: float = DETECT_RANGE_M,
+    start: tuple[float, ...] | None = None,
+    reachable: Reachable | None = None,
+) -> OccupancyGrid:
+    """The worst map W of Martin & Moravec's map score, for this ideal map.
+
+    A copy of the ideal in which the cells a robot could reach and sense are made as wrong as
+    they can be: the cells of the reachable space R and of the free component holding it become
+    1; an occupied or unknown cell becomes 0 when it lies within ``detect_range_m`` of a cell of
+    R with an unobstructed straight line of sight (blocked only by ideal occupied cells before
+    it; see :func:`mapbench.kernels.seen_from`); all other cells keep the ideal value.
+    """
+    reach = reachable or reachable_space(ideal, robot_radius_m=robot_radius_m, start=start)
+    rng = check_length(detect_range_m, "detect_range_m")
+    seen = seen_from(reach.mask, ideal.occupied, range_m=rng, resolution_m=ideal.resolution_m)
+    w = ideal.data.copy()
+    w[seen & ~ideal.free] = 0.0
+    w[reach.free_component] = 1.0
+    return OccupancyGrid(w, ideal.spec)
+
+
+def _sum_sq(
+    a: NDArray[np.float32], b: NDArray[np.float32], where: NDArray[np.bool_] | None
+) -> float:
+    d = a.astype(np.float64) - b.astype(np.float64)
+    if where is not None:
+        d = d[where]
+    return float(np.dot(d.ravel(), d.ravel()))
+
+
+@dataclass(frozen=True)
+class MapScore:
+    """A map score and its normalisation.
+
+    Attributes
+    ----------
+    raw : float
+        ``S(I, G)``, the sum of squared differences.
+    worst : float
+        ``S(I, W)``, the score of the worst map.
+    normalised : float
+        ``1 - raw / worst``: 1 perfect, 0 as bad as the worst map, negative where worse than
+        it in cells the robot cannot see; NaN (with a warning) when ``worst`` is 0.
+    worst_map : OccupancyGrid or None
+        W itself, when asked for.
+    """
+
+    raw: float
+    worst: float
+    normalised: float
+    worst_map: OccupancyGrid | None = field(default=None, repr=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        """``raw``, ``worst`` and ``normalised`` as floats."""
+        return {"raw": self.raw, "worst": self.worst, "normalised": self.normalised}
+
+
+def _normalise(raw: float, worst: float, what: str) -> float:
+    if worst == 0.0:
+        return warn_undefined(f"the normalised {what} is undefined: the worst map equals the ideal")
+    return 1.0 - raw / worst
+
+
+def _score(
+    ideal: OccupancyGrid,
+    generated: OccupancyGrid,
+    *,
+    occupied_only: bool,
+    robot_radius_m: float,
+    detect_range_m: float,
+    start: tuple[float, ...] | None,
+    return_worst: bool,
+    reachable: Reachable | None,
+    worst: OccupancyGrid | None,
+) -> MapScore:
+    gen = on_ideal_grid(ideal, generated)
+    w = worst or worst_map(
+        ideal,
+        robot_radius_m=robot_radius_m,
+        detect_range_m=detect_range_m,
+        start=start,
+        reachable=reachable,
+    )
+    i = ideal.data
+    if occupied_only:
+        raw = _sum_sq(i, gen.data, (i > 0.5) | (gen.data > 0.5))
+        worst_s = _sum_sq(i, w.data, (i > 0.5) | (w.data > 0.5))
+        what = "occupied map score"
+    else:
+        raw = _sum_sq(i, gen.data, None)
+        worst_s = _sum_sq(i, w.data, None)
+        what = "map score"
+    if not math.isfinite(raw):
+        raise MapbenchError(f"the {what} is not finite")
+    return MapScore(raw, worst_s, _normalise(raw, worst_s, what), w if return_worst else None)
+
+
+def map_score(
+    ideal: OccupancyGrid,
+    generated: OccupancyGrid,
+    *,
+    robot_radius_m: float = ROBOT_RADIUS_M,
+    detect_range_m: float = DETECT_RANGE_M,
+    start: tuple[float, ...] | None = None,
+    return_worst: bool = False,
+    reachable: Reachable | None = None,
+    worst: OccupancyGrid | None = None,
+) -> MapScore:
+    """Martin & Moravec's map score and its normalised form.
+
+    ``S(M, N) = sum over cells of (m - n)^2``; ``NMS = 1 - S(I, G) / S(I, W)`` with W the
+    :func:`worst_map`.
+
+    Parameters
+    ----------
+    ideal, generated : OccupancyGrid
+        The generated map is put on the ideal grid first (:func:`on_ideal_grid`).
+    robot_radius_m, detect_range_m, start
+        Define R and W (see :func:`worst_map`).
+    return_worst : bool
+        Keep W in the result.
+    reachable, worst : optional
+        Precomputed R or W for this ideal map (as :func:`mapbench.metrics.score` passes them).
+
+    References
+    ----------
+    .. [1] M. C. Martin and H. P. Moravec, "Robot Evidence Grids", CMU-RI-TR-96-06, Carnegie
+       Mellon University (1996), section on the map score.
+
+    Examples
+    --------
+    >>> from mapbench import GridSpec, OccupancyGrid
+    >>> ideal = OccupancyGrid([[1, 1, 1, 1], [1, 0, 0, 1], [1, 1, 1, 1]], GridSpec(0.1))
+    >>> map_score(ideal, ideal, robot_radius_m=0.0).normalised
+    1.0
+    """
+    return _score(
+        ideal,
+        generated,
+        occupied_only=False,
+        robot_radius_m=robot_radius_m,
+        detect_range_m=detect_range_m,
+        start=start,
+        return_worst=return_worst,
+        reachable=reachable,
+        worst=worst,
+    )
+
+
+def occupied_map_score(
+    ideal: OccupancyGrid,
+    generated: OccupancyGrid,
+    *,
+    robot_radius_m: float = ROBOT_RADIUS_M,
+    detect_range_m: float = DETECT_RANGE_M,
+    start: tuple[float, ...] | None = None,
+    return_worst: bool = False,
+    reachable: Reachable | None = None,
+    worst: OccupancyGrid | None = None,
+) -> MapScore:
+    """The map score over occupied cells only, and its normalised form.
+
+    ``S_occ(M, N) = sum over cells with m > 0.5 or n > 0.5 of (m - n)^2``;
+    normalised ``1 - S_occ(I, G) / S_occ(I, W)``. Arguments as :func:`map_score`.
+
+    References
+    ----------
+    .. [1] M. C. Martin and H. P. Moravec, "Robot Evidence Grids", CMU-RI-TR-96-06 (1996).
+    """
+    return _score(
+        ideal,
+        generated,
+        occupied_only=True,
+        robot_radius_m=robot_radius_m,
+        detect_range_m=detect_range_m,
+        start=start,
+        return_worst=return_worst,
+        reachable=reachable,
+        worst=worst,
+    )

@@ -1,0 +1,149 @@
+"""Environment difficulty: how hard a world is to map, from its ideal map alone (the extension
+announced by Collins et al.)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import shapely
+from shapely.geometry.base import BaseGeometry
+
+from mapbench.grid import OccupancyGrid
+from mapbench.kernels import VoronoiGraph, voronoi_graph
+from mapbench.metrics.common import ROBOT_RADIUS_M, Reachable, check_length, reachable_space
+from mapbench.metrics.paths import DEFAULT_MIN_BRANCH_M
+from mapbench.worlds.geometry import Corner, World, corners_of
+
+__all__ = ["Difficulty", "environment_difficulty", "free_space_geometry"]
+
+#: Edges of the corner-angle histogram [degrees].
+ANGLE_BINS_DEG = tuple(range(0, 361, 30))
+
+
+def free_space_geometry(grid: OccupancyGrid, *, simplify: bool = True) -> BaseGeometry:
+    """The free cells of a map as polygons in world coordinates, their outlines simplified
+    with Douglas-Peucker at a tolerance of one cell (so the staircase of an oblique wall becomes
+    one straight side).
+
+    References
+    ----------
+    .. [1] D. H. Douglas and T. K. Peucker, "Algorithms for the reduction of the number of
+       points required to represent a digitized line or its caricature", Cartographica 10(2)
+       (1973) 112-122.
+    """
+    spec = grid.spec
+    free = grid.free
+    # One box per run of free cells in a row, in grid-local metres.
+    padded = np.zeros((free.shape[0], free.shape[1] + 2), np.int8)
+    padded[:, 1:-1] = free
+    diff = np.diff(padded, axis=1)
+    rows, starts = np.nonzero(diff == 1)
+    _, ends = np.nonzero(diff == -1)
+    res = spec.resolution_m
+    boxes = shapely.box(starts * res, rows * res, ends * res, (rows + 1) * res)
+    geom = shapely.union_all(boxes)
+    if simplify:
+        geom = shapely.simplify(geom, res, preserve_topology=True)
+    c, s = math.cos(spec.origin_yaw_rad), math.sin(spec.origin_yaw_rad)
+    return shapely.affine_transform(geom, [c, -s, s, c, spec.origin_x_m, spec.origin_y_m])
+
+
+@dataclass(frozen=True)
+class Difficulty:
+    """Difficulty figures of an environment (see :func:`environment_difficulty`)."""
+
+    cycles: int
+    total_path_m: float
+    dead_ends: int
+    junctions: int
+    narrowest_passage_m: float
+    free_area_m2: float
+    reachable_area_m2: float
+    corners: dict[str, int]
+    corner_angle_histogram: tuple[int, ...]
+    corner_source: str
+    graph: VoronoiGraph = field(repr=False)
+    corner_list: tuple[Corner, ...] = field(repr=False, default=())
+
+    def to_dict(self) -> dict[str, Any]:
+        """The figures as plain JSON values."""
+        return {
+            "cycles": self.cycles,
+            "total_path_m": self.total_path_m,
+            "dead_ends": self.dead_ends,
+            "junctions": self.junctions,
+            "narrowest_passage_m": self.narrowest_passage_m,
+            "free_area_m2": self.free_area_m2,
+            "reachable_area_m2": self.reachable_area_m2,
+            "corners": dict(self.corners),
+            "corner_angle_bins_deg": list(ANGLE_BINS_DEG),
+            "corner_angle_histogram": list(self.corner_angle_histogram),
+            "corner_source": self.corner_source,
+        }
+
+
+def environment_difficulty(
+    ideal: OccupancyGrid,
+    *,
+    world: World | None = None,
+    robot_radius_m: float = ROBOT_RADIUS_M,
+    min_branch_m: float = DEFAULT_MIN_BRANCH_M,
+    start: tuple[float, ...] | None = None,
+    reachable: Reachable | None = None,
+    ideal_graph: VoronoiGraph | None = None,
+) -> Difficulty:
+    """How hard an environment is to map and navigate, from its ideal map.
+
+    From the ideal map's Voronoi graph restricted to the reachable space R: the number of
+    independent cycles (edges - nodes + components), the total path distance (sum of edge
+    lengths), dead ends and junctions, and the narrowest passage (twice the smallest
+    clearance along the graph, measured between cell centres). Also the free area, the area of
+    R, and the corners of the walls with their angle seen from free space (from the vector
+    world when given, otherwise from the map's free-space outline simplified with
+    Douglas-Peucker): counts of acute (< 90 degrees), right, obtuse (90 to 180) and reflex
+    (> 180) corners and a histogram in 30-degree bins. Acute corners and long cycles are what
+    make sonar mapping hard: acute corners reflect specularly, cycles need loop closing.
+
+    References
+    ----------
+    .. [1] J. Collins et al., "Developing a Benchmarking Framework for Map Building Paradigms",
+       University of Limerick (environment difficulty as future work).
+    """
+    radius = check_length(robot_radius_m, "robot_radius_m")
+    branch = check_length(min_branch_m, "min_branch_m")
+    reach = reachable or reachable_space(ideal, robot_radius_m=radius, start=start)
+    g = ideal_graph or voronoi_graph(ideal, robot_radius_m=radius, min_branch_m=branch)
+    on_r = reach.mask[g.node_cells[:, 0], g.node_cells[:, 1]] if g.n_nodes else np.zeros(0, bool)
+    edge_on_r = on_r[g.edges[:, 0]] & on_r[g.edges[:, 1]] if g.n_edges else np.zeros(0, bool)
+    comps = g.node_components()[on_r]
+    n_nodes, n_edges = int(on_r.sum()), int(edge_on_r.sum())
+    n_comps = len(set(comps.tolist()))
+    kinds = [k for k, keep in zip(g.node_kinds, on_r, strict=True) if keep]
+    clear = g.edge_min_clearance_m[edge_on_r]
+    if world is not None:
+        corner_list, source = world.corners(), "world geometry"
+    else:
+        corner_list, source = corners_of(free_space_geometry(ideal)), "map outline"
+    counts = {"acute": 0, "right": 0, "obtuse": 0, "reflex": 0}
+    for c in corner_list:
+        counts[c.kind] += 1
+    angles = np.degrees([c.angle_rad for c in corner_list])
+    hist, _ = np.histogram(angles, bins=ANGLE_BINS_DEG)
+    res2 = ideal.resolution_m**2
+    return Difficulty(
+        cycles=n_edges - n_nodes + n_comps,
+        total_path_m=float(g.edge_lengths_m[edge_on_r].sum()),
+        dead_ends=kinds.count("dead_end"),
+        junctions=kinds.count("junction"),
+        narrowest_passage_m=float(2 * clear.min()) if clear.size else math.nan,
+        free_area_m2=ideal.free_area_m2,
+        reachable_area_m2=float(reach.mask.sum()) * res2,
+        corners=counts,
+        corner_angle_histogram=tuple(int(h) for h in hist),
+        corner_source=source,
+        graph=g,
+        corner_list=tuple(corner_list),
+    )

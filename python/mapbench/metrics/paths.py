@@ -1,0 +1,249 @@
+"""Path analysis over Voronoi graphs: can a robot plan every path it should on the generated
+map (false negatives), and does the generated map invent paths through walls (false
+positives)?"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from mapbench.grid import OccupancyGrid
+from mapbench.kernels import (
+    VoronoiGraph,
+    distance_transform,
+    grid_distances,
+    label,
+    traversable_free,
+    voronoi_graph,
+)
+from mapbench.metrics.common import (
+    ROBOT_RADIUS_M,
+    Reachable,
+    check_length,
+    on_ideal_grid,
+    reachable_space,
+)
+
+__all__ = ["DEFAULT_MIN_BRANCH_M", "PathAnalysis", "path_analysis", "traversable"]
+
+#: Default length below which a Voronoi spur is pruned [m].
+DEFAULT_MIN_BRANCH_M = 0.5
+
+
+def traversable(
+    grid: OccupancyGrid,
+    *,
+    robot_radius_m: float = ROBOT_RADIUS_M,
+    unknown_traversable: bool = False,
+) -> np.ndarray:
+    """Cells a robot of ``robot_radius_m`` can stand on: free (and unknown, with
+    ``unknown_traversable``) cells whose distance to the nearest other cell is at least the
+    radius."""
+    radius = check_length(robot_radius_m, "robot_radius_m")
+    free = traversable_free(grid, unknown_traversable=unknown_traversable)
+    clearance = distance_transform(~free, resolution_m=grid.resolution_m)
+    return free & (clearance >= radius)
+
+
+@dataclass(frozen=True)
+class PathAnalysis:
+    """The result of :func:`path_analysis`.
+
+    Attributes
+    ----------
+    endpoints : (K, 2) ndarray of int64
+        ``[row, col]`` of the ideal graph's nodes on the reachable space.
+    pairs : int
+        Unordered pairs of endpoints connected in the ideal graph.
+    failed_pairs : list of (int, int)
+        Index pairs into ``endpoints`` with no traversable path in the generated map.
+    path_length_ratios : (P,) ndarray of float64
+        For every completed pair, the shortest path length in the generated map over that in
+        the ideal map (8-connected grid paths through traversable cells).
+    edges : int
+        Edges of the generated map's Voronoi graph.
+    colliding_edges : list of int
+        Indices of the generated graph's edges that cross an ideal occupied cell or a cell with
+        ideal clearance below the robot radius.
+    colliding_length_m, total_length_m : float
+        Length of the colliding edges and of all the generated graph's edges.
+    ideal_graph, generated_graph : VoronoiGraph
+        Both graphs, for drawing.
+    """
+
+    endpoints: np.ndarray
+    pairs: int
+    failed_pairs: list[tuple[int, int]]
+    path_length_ratios: np.ndarray
+    edges: int
+    colliding_edges: list[int]
+    colliding_length_m: float
+    total_length_m: float
+    ideal_graph: VoronoiGraph = field(repr=False)
+    generated_graph: VoronoiGraph = field(repr=False)
+
+    @property
+    def false_negative_rate(self) -> float:
+        """Failed pairs / pairs (0 when there is no pair)."""
+        return len(self.failed_pairs) / self.pairs if self.pairs else 0.0
+
+    @property
+    def false_positive_rate(self) -> float:
+        """Colliding edges / edges of the generated graph (0 when it has no edge)."""
+        return len(self.colliding_edges) / self.edges if self.edges else 0.0
+
+    @property
+    def false_positive_length_rate(self) -> float:
+        """Length of the colliding edges / length of all generated edges (0 when none)."""
+        return self.colliding_length_m / self.total_length_m if self.total_length_m else 0.0
+
+    @property
+    def mean_path_length_ratio(self) -> float:
+        """Mean of :attr:`path_length_ratios` (NaN when no pair was completed)."""
+        r = self.path_length_ratios
+        return float(r.mean()) if r.size else math.nan
+
+    def to_dict(self) -> dict[str, Any]:
+        """The counts, rates and lists as plain JSON values."""
+        ratios = self.path_length_ratios
+        return {
+            "endpoints": len(self.endpoints),
+            "pairs": self.pairs,
+            "failed_pairs": len(self.failed_pairs),
+            "false_negative_rate": self.false_negative_rate,
+            "path_length_ratio_mean": None if not ratios.size else float(ratios.mean()),
+            "path_length_ratio_max": None if not ratios.size else float(ratios.max()),
+            "edges": self.edges,
+            "colliding_edges": len(self.colliding_edges),
+            "false_positive_rate": self.false_positive_rate,
+            "false_positive_length_rate": self.false_positive_length_rate,
+            "failed_pair_cells": [
+                [self.endpoints[a].tolist(), self.endpoints[b].tolist()]
+                for a, b in self.failed_pairs
+            ],
+            "colliding_edge_indices": list(self.colliding_edges),
+        }
+
+
+def path_analysis(
+    ideal: OccupancyGrid,
+    generated: OccupancyGrid,
+    *,
+    robot_radius_m: float = ROBOT_RADIUS_M,
+    min_branch_m: float = DEFAULT_MIN_BRANCH_M,
+    unknown_traversable: bool = False,
+    endpoint_tolerance_m: float | None = None,
+    start: tuple[float, ...] | None = None,
+    reachable: Reachable | None = None,
+    ideal_graph: VoronoiGraph | None = None,
+) -> PathAnalysis:
+    """Path analysis of a generated map against the ideal (Collins et al., DESIGN section 8.3).
+
+    1. Endpoints: the nodes (junctions and dead ends) of the ideal map's Voronoi graph that lie
+       on the reachable space R. Every unordered pair of endpoints connected in the ideal graph
+       is a path the map should allow.
+    2. False negatives: a pair fails when the generated map has no path between its two
+       endpoints through traversable cells (free, or unknown with ``unknown_traversable``, with
+       clearance >= ``robot_radius_m``). A labelling of the traversable components answers every
+       pair exactly. An endpoint that is not traversable in the generated map stands for the
+       nearest traversable generated cell within ``endpoint_tolerance_m`` (default: the robot
+       radius); without one, every pair of that endpoint fails. The tolerance is mapbench's
+       addition: dead ends lie at the very edge of the reachable space, in corners, where a
+       one-cell difference in a wall would otherwise fail every pair of the endpoint although
+       a robot can still get there. For completed pairs, the ratio of the shortest path length
+       in the generated map to that in the ideal map (8-connected grid paths).
+    3. False positives: an edge of the generated map's Voronoi graph collides when any of its
+       cells is occupied in the ideal map or has an ideal clearance below ``robot_radius_m``.
+
+    Parameters
+    ----------
+    ideal, generated : OccupancyGrid
+        The generated map is put on the ideal grid first.
+    robot_radius_m, min_branch_m, unknown_traversable
+        Graph settings (see :func:`mapbench.kernels.voronoi_graph`); ``unknown_traversable``
+        applies to the generated map only: unknown ideal cells are never traversable.
+    endpoint_tolerance_m : float, optional
+        How far an endpoint may be moved onto the generated map's traversable space (default:
+        ``robot_radius_m``).
+    start, reachable, ideal_graph
+        Which component is R, or R and the ideal graph precomputed.
+
+    References
+    ----------
+    .. [1] J. Collins, S. Eaton, M. Mansfield, D. Haskett and E. O'Sullivan, "Developing a
+       Benchmarking Framework for Map Building Paradigms", University of Limerick.
+    .. [2] H. Choset and J. Burdick, "Sensor-Based Exploration: The Hierarchical Generalized
+       Voronoi Graph", IJRR 19(2) (2000) 96-125.
+    """
+    radius = check_length(robot_radius_m, "robot_radius_m")
+    branch = check_length(min_branch_m, "min_branch_m")
+    tol = (
+        radius
+        if endpoint_tolerance_m is None
+        else check_length(endpoint_tolerance_m, "endpoint_tolerance_m")
+    )
+    gen = on_ideal_grid(ideal, generated)
+    reach = reachable or reachable_space(ideal, robot_radius_m=radius, start=start)
+    ig = ideal_graph or voronoi_graph(ideal, robot_radius_m=radius, min_branch_m=branch)
+    res = ideal.resolution_m
+
+    on_r = reach.mask[ig.node_cells[:, 0], ig.node_cells[:, 1]] if ig.n_nodes else np.zeros(0, bool)
+    keep = np.flatnonzero(on_r)
+    endpoints = ig.node_cells[keep]
+    comps = ig.node_components()[keep]
+
+    gen_trav = traversable(gen, robot_radius_m=radius, unknown_traversable=unknown_traversable)
+    labels, _ = label(gen_trav)
+    ideal_trav = reach.mask
+    pairs: list[tuple[int, int]] = [
+        (a, b) for a in range(len(keep)) for b in range(a + 1, len(keep)) if comps[a] == comps[b]
+    ]
+    # Each endpoint in the generated map: itself, or the nearest traversable cell within tol.
+    if gen_trav.any() and len(keep):
+        dist, (nr, nc) = distance_transform(gen_trav, resolution_m=res, return_indices=True)
+        er, ec = endpoints[:, 0], endpoints[:, 1]
+        near = dist[er, ec] <= tol + 1e-9
+        snapped = np.stack([nr[er, ec], nc[er, ec]], axis=1)
+        end_labels = np.where(near, labels[snapped[:, 0].clip(0), snapped[:, 1].clip(0)], 0)
+    else:
+        snapped = endpoints
+        end_labels = np.zeros(len(keep), np.int64)
+    failed = [(a, b) for a, b in pairs if end_labels[a] == 0 or end_labels[a] != end_labels[b]]
+    failed_set = set(failed)
+
+    # Path length ratios: one Dijkstra per endpoint in each map, for the completed pairs.
+    cols = ideal.spec.cols
+    flat = endpoints[:, 0] * cols + endpoints[:, 1]
+    flat_gen = snapped[:, 0] * cols + snapped[:, 1]
+    ratios: list[float] = []
+    completed = [p for p in pairs if p not in failed_set]
+    sources = sorted({a for a, _ in completed})
+    for a in sources:
+        d_ideal = grid_distances(ideal_trav, [int(flat[a])], resolution_m=res).ravel()
+        d_gen = grid_distances(gen_trav, [int(flat_gen[a])], resolution_m=res).ravel()
+        for a2, b in completed:
+            if a2 == a and math.isfinite(d_ideal[flat[b]]) and d_ideal[flat[b]] > 0:
+                ratios.append(float(d_gen[flat_gen[b]] / d_ideal[flat[b]]))
+
+    gg = voronoi_graph(
+        gen, robot_radius_m=radius, min_branch_m=branch, unknown_traversable=unknown_traversable
+    )
+    bad = ideal.occupied | (reach.clearance_m < radius)
+    colliding = [i for i, cells in enumerate(gg.edge_cells) if bad[cells[:, 0], cells[:, 1]].any()]
+    total = float(gg.edge_lengths_m.sum())
+    coll_len = float(gg.edge_lengths_m[colliding].sum()) if colliding else 0.0
+    return PathAnalysis(
+        endpoints=endpoints,
+        pairs=len(pairs),
+        failed_pairs=failed,
+        path_length_ratios=np.asarray(ratios, np.float64),
+        edges=gg.n_edges,
+        colliding_edges=colliding,
+        colliding_length_m=coll_len,
+        total_length_m=total,
+        ideal_graph=ig,
+        generated_graph=gg,
+    )

@@ -1,0 +1,1 @@
+"""Reports: figures (matplotlib, Agg) and, later, the HTML page."""
