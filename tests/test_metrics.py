@@ -70,7 +70,7 @@ def test_blocked_corridor_fails_exactly_three_pairs() -> None:
     assert pa.false_negative_rate == 0.5
     # Every failed pair involves the foot of the stem, the endpoint with the lowest row.
     foot = int(np.argmin(pa.endpoints[:, 0]))
-    assert all(foot in pair for pair in pa.failed_pairs)
+    assert all(foot in pair for pair in pa.failed_pairs.tolist())
     # Nothing was invented: the blocked map's graph stays inside the ideal free space.
     assert pa.colliding_edges == []
 
@@ -114,7 +114,7 @@ def test_missing_wall_gives_exactly_one_colliding_edge() -> None:
     assert pa.false_positive_rate == pytest.approx(1 / pa.edges)
     # The two corridors are separate in the ideal: no pair of endpoints spans them, so the
     # missing wall adds no false negative.
-    assert pa.failed_pairs == []
+    assert len(pa.failed_pairs) == 0
 
 
 # A room with a wall three cells thick. R (robot radius 0) is the 3 x 5 interior. The worst
@@ -211,7 +211,7 @@ def test_identical_maps_are_perfect(name: str) -> None:
     assert r.map_score.raw == 0.0 and r.map_score.normalised == 1.0
     assert r.occupied_map_score.normalised == 1.0
     pa = r.path_analysis
-    assert pa.pairs > 0 and pa.failed_pairs == [] and pa.colliding_edges == []
+    assert pa.pairs > 0 and len(pa.failed_pairs) == 0 and pa.colliding_edges == []
     assert pa.false_negative_rate == 0.0 and pa.false_positive_rate == 0.0
     assert np.allclose(pa.path_length_ratios, 1.0)
 
@@ -237,7 +237,7 @@ def test_other_grid_is_resampled_by_nearest_cell() -> None:
     fine = worlds.ideal_map("corridor", resolution_m=0.05)
     r = score(ideal, fine)
     assert r.cross_correlation > 0.9
-    assert r.path_analysis.failed_pairs == []
+    assert len(r.path_analysis.failed_pairs) == 0
 
 
 def test_shifted_map_aligned_scores_as_the_original() -> None:
@@ -254,7 +254,7 @@ def test_shifted_map_aligned_scores_as_the_original() -> None:
         pytest.approx(0.3, abs=0.05),
         pytest.approx(0.2, abs=0.05),
     )
-    assert r.map_score.normalised == 1.0 and r.path_analysis.failed_pairs == []
+    assert r.map_score.normalised == 1.0 and len(r.path_analysis.failed_pairs) == 0
 
 
 def test_alignment_refuses_a_poor_match() -> None:

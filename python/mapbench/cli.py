@@ -21,6 +21,30 @@ def _rasterise(world, resolution_m: float | None):  # type: ignore[no-untyped-de
     return world.rasterise() if resolution_m is None else world.rasterise(resolution_m)
 
 
+def _difficulty_rows(world, grid) -> list[tuple[str, str]]:  # type: ignore[no-untyped-def]
+    from mapbench.metrics import environment_difficulty
+    from mapbench.worlds import World
+
+    d = environment_difficulty(grid, world=world if isinstance(world, World) else None)
+    c = d.corners
+    return [
+        ("reachable area", f"{d.reachable_area_m2:.2f} m² (robot radius 0.26 m)"),
+        (
+            "voronoi graph",
+            f"{d.graph.n_nodes} nodes, {d.graph.n_edges} edges, "
+            f"{d.junctions} junctions, {d.dead_ends} dead ends (on the reachable space)",
+        ),
+        ("cycles", str(d.cycles)),
+        ("total path distance", f"{d.total_path_m:.2f} m"),
+        ("narrowest passage", f"{d.narrowest_passage_m:.2f} m"),
+        (
+            "corners",
+            f"{c['acute']} acute, {c['right']} right, {c['obtuse']} obtuse, "
+            f"{c['reflex']} reflex (from the {d.corner_source})",
+        ),
+    ]
+
+
 def _cmd_worlds(args: argparse.Namespace) -> int:
     from mapbench import worlds
 
@@ -53,6 +77,7 @@ def _cmd_worlds(args: argparse.Namespace) -> int:
             ("unknown cells", f"{int(grid.unknown_cells.sum())}"),
             ("start pose", "x {:.2f} m, y {:.2f} m, theta {:.3f} rad".format(*info["start"])),
         ]
+        rows += _difficulty_rows(world, grid)
         width = max(len(k) for k, _ in rows)
         for key, value in rows:
             print(f"{key:<{width}}  {value}")

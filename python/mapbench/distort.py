@@ -28,7 +28,7 @@ def _disc(shape: tuple[int, int], r: float, c: float, radius: float) -> np.ndarr
 def _segment_cells(
     shape: tuple[int, int], r0: float, c0: float, r1: float, c1: float
 ) -> np.ndarray:
-    n = int(math.ceil(max(abs(r1 - r0), abs(c1 - c0)) * 2)) + 1
+    n = math.ceil(max(abs(r1 - r0), abs(c1 - c0)) * 2) + 1
     t = np.linspace(0.0, 1.0, n)
     rr = np.clip(np.round(r0 + t * (r1 - r0)).astype(int), 0, shape[0] - 1)
     cc = np.clip(np.round(c0 + t * (c1 - c0)).astype(int), 0, shape[1] - 1)
@@ -36,7 +36,7 @@ def _segment_cells(
 
 
 def _count(severity: float, total: int) -> int:
-    return int(math.ceil(severity * total - 1e-9)) if total else 0
+    return math.ceil(severity * total - 1e-9) if total else 0
 
 
 def _graph_passages(ideal: OccupancyGrid, cycles_only: bool) -> list[tuple[int, int, float]]:
@@ -138,7 +138,7 @@ def _blur(ideal: OccupancyGrid, severity: float, rng: np.random.Generator) -> np
     sigma = 3.0 * severity  # cells
     if sigma == 0:
         return ideal.data.copy()
-    radius = int(math.ceil(3 * sigma))
+    radius = math.ceil(3 * sigma)
     x = np.arange(-radius, radius + 1)
     k = np.exp(-(x**2) / (2 * sigma**2))
     k /= k.sum()
@@ -207,7 +207,8 @@ def distort(ideal: OccupancyGrid, kind: str, severity: float, *, seed: int = 0) 
         ``blocked_door`` (the bottlenecks of the Voronoi graph's edges between junctions are
         walled up, narrowest first; severity 1 blocks every such edge), ``broken_loop`` (the
         same for edges on cycles of the graph, one loop broken after another; blocking several
-        can still split the graph; a loop edge of a single node is not counted), ``ghost_wall`` (up to 20 one-metre walls across free space), ``missing_wall``
+        can still split the graph; a loop edge of a single node is not counted), ``ghost_wall``
+        (up to 20 one-metre walls across free space), ``missing_wall``
         (up to 20 one-metre gaps opened in walls that face free space), ``salt_and_pepper``
         (up to a fifth of the cells flipped), ``blur`` (Gaussian, sigma up to 3 cells),
         ``shift`` (up to 5 cells along +x), ``rotation`` (up to 10 degrees about the centre)

@@ -7,7 +7,11 @@
 pub mod edt;
 pub mod error;
 pub mod grid;
+pub mod label;
+pub mod paths;
 pub mod raster;
+pub mod visibility;
+pub mod voronoi;
 
 pub use error::{Error, Result};
 pub use grid::GridSpec;

@@ -78,8 +78,11 @@ class Reachable:
     Attributes
     ----------
     mask : (rows, cols) ndarray of bool
-        R: the 8-connected component of ideal free cells with clearance >= the robot radius
-        that holds the start cell (by default the largest such component).
+        R: the 4-connected component of ideal free cells with clearance >= the robot radius
+        that holds the start cell (by default the largest such component). DESIGN says
+        8-connected; a diagonal step between two cells that touch only at a corner would take
+        the robot closer than its radius to a wall, so R, like every path here, uses the moves
+        of :func:`mapbench.kernels.grid_distances`, which make 4-connected components.
     clearance_m : (rows, cols) ndarray of float64
         Distance of each cell to the nearest non-free ideal cell [m].
     free_component : (rows, cols) ndarray of bool
@@ -127,7 +130,9 @@ def reachable_space(
         raise MapbenchError("the ideal map has no free cell: nothing is reachable")
     clearance = distance_transform(~free, resolution_m=spec.resolution_m)
     candidates = free & (clearance >= radius)
-    labels, n = label(candidates)
+    # 4-connected: the moves of grid_distances, which never squeeze diagonally between two
+    # cells a robot cannot stand on.
+    labels, n = label(candidates, connectivity=4)
     if n == 0:
         raise MapbenchError(
             f"no free cell of the ideal map has a clearance of {radius:g} m (the robot radius); "

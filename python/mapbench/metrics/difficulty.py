@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 import shapely
+import shapely.affinity
 from shapely.geometry.base import BaseGeometry
 
 from mapbench.grid import OccupancyGrid
@@ -48,7 +49,7 @@ def free_space_geometry(grid: OccupancyGrid, *, simplify: bool = True) -> BaseGe
     if simplify:
         geom = shapely.simplify(geom, res, preserve_topology=True)
     c, s = math.cos(spec.origin_yaw_rad), math.sin(spec.origin_yaw_rad)
-    return shapely.affine_transform(geom, [c, -s, s, c, spec.origin_x_m, spec.origin_y_m])
+    return shapely.affinity.affine_transform(geom, [c, -s, s, c, spec.origin_x_m, spec.origin_y_m])
 
 
 @dataclass(frozen=True)
@@ -100,8 +101,9 @@ def environment_difficulty(
     From the ideal map's Voronoi graph restricted to the reachable space R: the number of
     independent cycles (edges - nodes + components), the total path distance (sum of edge
     lengths), dead ends and junctions, and the narrowest passage (twice the smallest
-    clearance along the graph, measured between cell centres). Also the free area, the area of
-    R, and the corners of the walls with their angle seen from free space (from the vector
+    clearance, measured between cell centres, along the edges between two junctions: NaN when
+    there is none, as in a star whose branches all end in dead ends). Also the free area, the
+    area of R, and the corners of the walls with their angle seen from free space (from the vector
     world when given, otherwise from the map's free-space outline simplified with
     Douglas-Peucker): counts of acute (< 90 degrees), right, obtuse (90 to 180) and reflex
     (> 180) corners and a histogram in 30-degree bins. Acute corners and long cycles are what
@@ -122,7 +124,13 @@ def environment_difficulty(
     n_nodes, n_edges = int(on_r.sum()), int(edge_on_r.sum())
     n_comps = len(set(comps.tolist()))
     kinds = [k for k, keep in zip(g.node_kinds, on_r, strict=True) if keep]
-    clear = g.edge_min_clearance_m[edge_on_r]
+    # Passages between places: edges whose ends are both junctions or loop nodes (branches to
+    # dead ends always taper to the robot radius and say nothing of the passages).
+    through = np.array(
+        [g.node_kinds[a] != "dead_end" and g.node_kinds[b] != "dead_end" for a, b in g.edges],
+        bool,
+    ).reshape(-1)
+    clear = g.edge_min_clearance_m[edge_on_r & through] if g.n_edges else np.zeros(0)
     if world is not None:
         corner_list, source = world.corners(), "world geometry"
     else:

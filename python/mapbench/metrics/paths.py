@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from mapbench.errors import InvalidInputError
 from mapbench.grid import OccupancyGrid
 from mapbench.kernels import (
     VoronoiGraph,
@@ -58,11 +59,11 @@ class PathAnalysis:
         ``[row, col]`` of the ideal graph's nodes on the reachable space.
     pairs : int
         Unordered pairs of endpoints connected in the ideal graph.
-    failed_pairs : list of (int, int)
+    failed_pairs : (F, 2) ndarray of int64
         Index pairs into ``endpoints`` with no traversable path in the generated map.
     path_length_ratios : (P,) ndarray of float64
-        For every completed pair, the shortest path length in the generated map over that in
-        the ideal map (8-connected grid paths through traversable cells).
+        For completed pairs (those of up to ``max_path_sources`` sources), the shortest path
+        length in the generated map over that in the ideal map.
     edges : int
         Edges of the generated map's Voronoi graph.
     colliding_edges : list of int
@@ -76,7 +77,7 @@ class PathAnalysis:
 
     endpoints: np.ndarray
     pairs: int
-    failed_pairs: list[tuple[int, int]]
+    failed_pairs: np.ndarray
     path_length_ratios: np.ndarray
     edges: int
     colliding_edges: list[int]
@@ -136,6 +137,7 @@ def path_analysis(
     min_branch_m: float = DEFAULT_MIN_BRANCH_M,
     unknown_traversable: bool = False,
     endpoint_tolerance_m: float | None = None,
+    max_path_sources: int = 16,
     start: tuple[float, ...] | None = None,
     reachable: Reachable | None = None,
     ideal_graph: VoronoiGraph | None = None,
@@ -146,15 +148,18 @@ def path_analysis(
        on the reachable space R. Every unordered pair of endpoints connected in the ideal graph
        is a path the map should allow.
     2. False negatives: a pair fails when the generated map has no path between its two
-       endpoints through traversable cells (free, or unknown with ``unknown_traversable``, with
-       clearance >= ``robot_radius_m``). A labelling of the traversable components answers every
-       pair exactly. An endpoint that is not traversable in the generated map stands for the
-       nearest traversable generated cell within ``endpoint_tolerance_m`` (default: the robot
-       radius); without one, every pair of that endpoint fails. The tolerance is mapbench's
-       addition: dead ends lie at the very edge of the reachable space, in corners, where a
-       one-cell difference in a wall would otherwise fail every pair of the endpoint although
-       a robot can still get there. For completed pairs, the ratio of the shortest path length
-       in the generated map to that in the ideal map (8-connected grid paths).
+       endpoints through traversable cells: free (or unknown, with ``unknown_traversable``)
+       cells with clearance >= ``robot_radius_m``, moving by edge and diagonal steps, a
+       diagonal step only between two traversable edge neighbours (as
+       :func:`mapbench.kernels.grid_distances`, so the components are 4-connected). A labelling
+       of the traversable components answers every pair exactly. An endpoint that is not
+       traversable in the generated map stands for the nearest traversable generated cell
+       within ``endpoint_tolerance_m`` (default: the robot radius); without one, every pair of
+       that endpoint fails. The tolerance is mapbench's addition: dead ends lie at the very
+       edge of the reachable space, in corners, where a one-cell difference in a wall would
+       otherwise fail every pair of the endpoint although a robot can still get there. For
+       completed pairs, the ratio of the shortest path length in the generated map to that in
+       the ideal map (grid paths as above), from up to ``max_path_sources`` sources.
     3. False positives: an edge of the generated map's Voronoi graph collides when any of its
        cells is occupied in the ideal map or has an ideal clearance below ``robot_radius_m``.
 
@@ -168,6 +173,10 @@ def path_analysis(
     endpoint_tolerance_m : float, optional
         How far an endpoint may be moved onto the generated map's traversable space (default:
         ``robot_radius_m``).
+    max_path_sources : int, optional
+        Path length ratios are measured from at most this many source endpoints, spread evenly
+        over the endpoints, to every endpoint they complete a pair with (default 16): each
+        source costs one shortest-path search per map.
     start, reachable, ideal_graph
         Which component is R, or R and the ideal graph precomputed.
 
@@ -180,6 +189,10 @@ def path_analysis(
     """
     radius = check_length(robot_radius_m, "robot_radius_m")
     branch = check_length(min_branch_m, "min_branch_m")
+    if isinstance(max_path_sources, bool) or not isinstance(max_path_sources, int):
+        raise InvalidInputError(f"max_path_sources must be an integer, got {max_path_sources!r}")
+    if max_path_sources < 0:
+        raise InvalidInputError(f"max_path_sources must be >= 0, got {max_path_sources}")
     tol = (
         radius
         if endpoint_tolerance_m is None
@@ -194,39 +207,44 @@ def path_analysis(
     keep = np.flatnonzero(on_r)
     endpoints = ig.node_cells[keep]
     comps = ig.node_components()[keep]
+    pair_a, pair_b = np.triu_indices(len(keep), 1)
+    same = comps[pair_a] == comps[pair_b]
+    pair_a, pair_b = pair_a[same], pair_b[same]
 
     gen_trav = traversable(gen, robot_radius_m=radius, unknown_traversable=unknown_traversable)
-    labels, _ = label(gen_trav)
-    ideal_trav = reach.mask
-    pairs: list[tuple[int, int]] = [
-        (a, b) for a in range(len(keep)) for b in range(a + 1, len(keep)) if comps[a] == comps[b]
-    ]
+    labels, _ = label(gen_trav, connectivity=4)  # the components grid_distances moves in
     # Each endpoint in the generated map: itself, or the nearest traversable cell within tol.
     if gen_trav.any() and len(keep):
         dist, (nr, nc) = distance_transform(gen_trav, resolution_m=res, return_indices=True)
         er, ec = endpoints[:, 0], endpoints[:, 1]
         near = dist[er, ec] <= tol + 1e-9
         snapped = np.stack([nr[er, ec], nc[er, ec]], axis=1)
-        end_labels = np.where(near, labels[snapped[:, 0].clip(0), snapped[:, 1].clip(0)], 0)
+        end_labels = np.where(near, labels[snapped[:, 0], snapped[:, 1]], 0)
     else:
         snapped = endpoints
         end_labels = np.zeros(len(keep), np.int64)
-    failed = [(a, b) for a, b in pairs if end_labels[a] == 0 or end_labels[a] != end_labels[b]]
-    failed_set = set(failed)
+    la, lb = end_labels[pair_a], end_labels[pair_b]
+    fails = (la == 0) | (la != lb)
+    failed = np.stack([pair_a[fails], pair_b[fails]], axis=1).astype(np.int64)
 
-    # Path length ratios: one Dijkstra per endpoint in each map, for the completed pairs.
+    # Path length ratios: one search per source in each map, for the completed pairs of up to
+    # max_path_sources sources spread evenly over the endpoints.
     cols = ideal.spec.cols
     flat = endpoints[:, 0] * cols + endpoints[:, 1]
     flat_gen = snapped[:, 0] * cols + snapped[:, 1]
-    ratios: list[float] = []
-    completed = [p for p in pairs if p not in failed_set]
-    sources = sorted({a for a, _ in completed})
+    done_a, done_b = pair_a[~fails], pair_b[~fails]
+    sources = np.unique(done_a)
+    if len(sources) > max_path_sources:
+        pick = np.linspace(0, len(sources) - 1, max_path_sources).round().astype(int)
+        sources = sources[np.unique(pick)] if max_path_sources else sources[:0]
+    ratios = []
     for a in sources:
-        d_ideal = grid_distances(ideal_trav, [int(flat[a])], resolution_m=res).ravel()
+        targets = done_b[done_a == a]
+        d_ideal = grid_distances(reach.mask, [int(flat[a])], resolution_m=res).ravel()
         d_gen = grid_distances(gen_trav, [int(flat_gen[a])], resolution_m=res).ravel()
-        for a2, b in completed:
-            if a2 == a and math.isfinite(d_ideal[flat[b]]) and d_ideal[flat[b]] > 0:
-                ratios.append(float(d_gen[flat_gen[b]] / d_ideal[flat[b]]))
+        di, dg = d_ideal[flat[targets]], d_gen[flat_gen[targets]]
+        ok = np.isfinite(di) & (di > 0)
+        ratios.append(dg[ok] / di[ok])
 
     gg = voronoi_graph(
         gen, robot_radius_m=radius, min_branch_m=branch, unknown_traversable=unknown_traversable
@@ -237,9 +255,9 @@ def path_analysis(
     coll_len = float(gg.edge_lengths_m[colliding].sum()) if colliding else 0.0
     return PathAnalysis(
         endpoints=endpoints,
-        pairs=len(pairs),
+        pairs=len(pair_a),
         failed_pairs=failed,
-        path_length_ratios=np.asarray(ratios, np.float64),
+        path_length_ratios=np.concatenate(ratios) if ratios else np.zeros(0),
         edges=gg.n_edges,
         colliding_edges=colliding,
         colliding_length_m=coll_len,

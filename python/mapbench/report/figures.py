@@ -86,9 +86,9 @@ def plot_path_analysis(ax: Axes, ideal: OccupancyGrid, result: ScoreResult) -> N
     plot_map(ax, gen, title="generated: failed pairs (red), colliding edges (orange)")
     plot_graph(ax, pa.ideal_graph, color="tab:blue")
     plot_graph(ax, pa.generated_graph, color="tab:green", highlight=pa.colliding_edges)
-    if pa.failed_pairs:
+    if len(pa.failed_pairs):
         x, y = ideal.spec.cell_to_world(pa.endpoints[:, 0], pa.endpoints[:, 1])
-        segs = [[(x[a], y[a]), (x[b], y[b])] for a, b in pa.failed_pairs]
+        segs = [[(x[a], y[a]), (x[b], y[b])] for a, b in pa.failed_pairs.tolist()]
         ax.add_collection(LineCollection(segs, colors="red", linewidths=0.8, alpha=0.6))
 
 
