@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -10,7 +12,7 @@ from hypothesis.extra.numpy import arrays
 from scipy import ndimage
 
 from mapbench import GridSpec, InvalidInputError, distance_transform
-from mapbench.kernels import fill_polygons
+from mapbench.kernels import fill_polygons, grid_distances, label, seen_from, voronoi_graph
 
 
 def test_edt_hand_worked() -> None:
@@ -97,3 +99,120 @@ def test_fill_rejects_bad_rings() -> None:
         fill_polygons(spec, [[(0.0, 0.0, 1.0)]])
     with pytest.raises(InvalidInputError, match="non-finite"):
         fill_polygons(spec, [[(0.0, 0.0), (np.nan, 1.0), (1.0, 1.0)]])
+
+
+@settings(max_examples=100, deadline=None)
+@given(arrays(np.bool_, st.tuples(st.integers(1, 30), st.integers(1, 30))))
+def test_label_equals_scipy(mask: np.ndarray) -> None:
+    for connectivity, structure in ((8, np.ones((3, 3))), (4, None)):
+        got, n = label(mask, connectivity=connectivity)
+        want, m = ndimage.label(mask, structure=structure)
+        assert n == m
+        np.testing.assert_array_equal(got, want)
+
+
+def test_grid_distances_by_hand() -> None:
+    # A 3 x 4 grid with a wall at [0, 1] and [1, 1]; from [0, 0] the way to [0, 2] goes up to
+    # row 2, across and down: [0,0] -> [1,0] edge, -> [2,1] diagonal? Its edge neighbours are
+    # [2,0] (free) and [1,1] (wall), so that diagonal is refused: up to [2,0] (edge), then
+    # [2,1] edge, then [1,2] diagonal (neighbours [1,1] wall: refused) -> [2,2] edge, [1,2]
+    # edge, [0,2] edge: 6 edge steps = 6 * 0.5 m.
+    t = np.ones((3, 4), bool)
+    t[0, 1] = t[1, 1] = False
+    d = grid_distances(t, [0], resolution_m=0.5)
+    assert d[0, 2] == pytest.approx(3.0)
+    assert d[2, 1] == pytest.approx(1.5)
+    assert np.isinf(d[0, 1]) and np.isinf(d[1, 1])
+    with pytest.raises(InvalidInputError, match="not traversable"):
+        grid_distances(t, [1])
+
+
+def _reference_distances(t: np.ndarray, source: int) -> np.ndarray:
+    """Dijkstra written out in Python with the same step rule, for comparison."""
+    import heapq
+
+    rows, cols = t.shape
+    dist = np.full(t.shape, np.inf)
+    r0, c0 = divmod(source, cols)
+    dist[r0, c0] = 0.0
+    heap = [(0.0, r0, c0)]
+    while heap:
+        d, r, c = heapq.heappop(heap)
+        if d > dist[r, c]:
+            continue
+        for dr in (-1, 0, 1):
+            for dc in (-1, 0, 1):
+                rr, cc = r + dr, c + dc
+                if (dr, dc) == (0, 0) or not (0 <= rr < rows and 0 <= cc < cols) or not t[rr, cc]:
+                    continue
+                if dr and dc and not (t[r + dr, c] and t[r, c + dc]):
+                    continue
+                nd = d + (math.sqrt(2) if dr and dc else 1.0)
+                if nd < dist[rr, cc]:
+                    dist[rr, cc] = nd
+                    heapq.heappush(heap, (nd, rr, cc))
+    return dist
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_grid_distances_match_a_python_dijkstra(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    t = rng.random((12, 15)) < 0.75
+    free = np.flatnonzero(t)
+    if not free.size:
+        return
+    s = int(free[rng.integers(free.size)])
+    np.testing.assert_allclose(grid_distances(t, [s]), _reference_distances(t, s), rtol=1e-12)
+
+
+def test_seen_from_a_room_with_a_pillar() -> None:
+    # A 7 x 7 room (cells 1..7) inside a ring wall, the region one cell [1, 1] in a corner, a
+    # pillar at [3, 3]. The wall cells straight along row 1 and column 1 are seen; the cell
+    # diagonally behind the pillar, [5, 5], is in its shadow and so is the wall corner [8, 8].
+    occ = np.zeros((9, 9), bool)
+    occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = True
+    occ[3, 3] = True
+    region = np.zeros_like(occ)
+    region[1, 1] = True
+    seen = seen_from(region, occ, range_m=20.0)
+    assert seen[1, 8] and seen[8, 1] and seen[3, 3] and seen[1, 1]
+    assert not seen[5, 5] and not seen[8, 8] and not seen[4, 4]
+    # Within range only: 3 cells.
+    near = seen_from(region, occ, range_m=3.0)
+    assert near[1, 4] and not near[1, 5]
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_voronoi_skeleton_keeps_the_topology(seed: int) -> None:
+    # Random rooms with pillars: the skeleton lies in the free space, has one 8-connected piece
+    # per 8-connected piece of free space, and one hole per hole of it.
+    rng = np.random.default_rng(seed)
+    free = np.zeros((30, 40), bool)
+    free[2:-2, 2:-2] = True
+    for _ in range(rng.integers(0, 6)):
+        r, c = rng.integers(4, 26), rng.integers(4, 36)
+        free[r : r + rng.integers(1, 4), c : c + rng.integers(1, 4)] = False
+    g = voronoi_graph(free, robot_radius_m=0.0, min_branch_m=0.0)
+    skel = g.skeleton
+    assert not (skel & ~free).any()
+    eight = np.ones((3, 3))
+    assert ndimage.label(skel, eight)[1] == ndimage.label(free, eight)[1]
+    # Holes: 4-connected components of the complement, less the outside.
+    assert ndimage.label(~skel)[1] == ndimage.label(~free)[1]
+    assert g.n_cycles == ndimage.label(~free)[1] - 1
+
+
+def test_voronoi_graph_of_a_corridor_by_hand() -> None:
+    # A corridor 5 cells wide and 20 long: one edge between two dead ends once the corner
+    # spurs (under 6 cells) are pruned; its cells keep a clearance of at least 1 cell.
+    free = np.zeros((7, 22), bool)
+    free[1:6, 1:21] = True
+    g = voronoi_graph(free, robot_radius_m=0.0, min_branch_m=6.0, resolution_m=0.1)
+    assert g.node_kinds == ("dead_end", "dead_end") and g.n_edges == 1
+    assert 1.9 <= g.edge_lengths_m[0] <= 2.2
+    assert g.edge_min_clearance_m[0] >= 0.1
+    assert (g.skeleton[3, 4:18]).all()  # the middle row
+    with pytest.raises(InvalidInputError, match="robot_radius_m"):
+        voronoi_graph(free, robot_radius_m=-1.0)

@@ -236,6 +236,10 @@ pub struct Edge {
     pub length_cells: f64,
     /// Smallest clearance along the edge [cells].
     pub min_clearance_cells: f64,
+    /// For an edge from a node to itself, the length of the closed chain of skeleton cells it
+    /// runs along [cells] (without the steps inside the node's cluster to its cell); for other
+    /// edges equal to `length_cells`.
+    pub loop_length_cells: f64,
 }
 
 /// A Voronoi graph: nodes and edges.
@@ -335,17 +339,32 @@ impl Walker<'_> {
                 }
             }
         }
+        // The closed chain from `from` to the last cell walked (a cell of the end cluster) and
+        // back in one step, when the edge returns to its own node.
+        let loop_length_cells = if end_node == start_node {
+            let chain = &cells[1..];
+            polyline_length(chain, self.cols)
+                + step_length(*chain.last().unwrap(), chain[0], self.cols)
+        } else {
+            0.0
+        };
         cells.push(nodes[end_node].cell);
         cells.dedup();
         let min_sq = cells
             .iter()
             .map(|&i| self.clearance_sq[i])
             .fold(f64::INFINITY, f64::min);
+        let length_cells = polyline_length(&cells, self.cols);
         Edge {
             a: start_node,
             b: end_node,
-            length_cells: polyline_length(&cells, self.cols),
+            length_cells,
             min_clearance_cells: min_sq.sqrt(),
+            loop_length_cells: if end_node == start_node {
+                loop_length_cells
+            } else {
+                length_cells
+            },
             cells,
         }
     }
@@ -451,6 +470,10 @@ fn node_degrees(g: &Graph) -> Vec<usize> {
     deg
 }
 
+/// The shortest 8-connected cycle of cells that encloses a cell: the four diagonal steps around
+/// it. Shorter cycles of the skeleton enclose no hole.
+const MIN_HOLE_CYCLE_CELLS: f64 = 4.0 * std::f64::consts::SQRT_2 - 1e-9;
+
 /// Removes short spurs, merges nodes of degree two, drops unused nodes and sets node kinds.
 fn prune(g: &mut Graph, cols: usize, min_branch_cells: f64) {
     let deg = node_degrees(g);
@@ -459,13 +482,14 @@ fn prune(g: &mut Graph, cols: usize, min_branch_cells: f64) {
     let mut remove_node = vec![false; g.nodes.len()];
     let mut spurs: Vec<Vec<(f64, usize, usize)>> = vec![Vec::new(); g.nodes.len()];
     for (i, e) in g.edges.iter().enumerate() {
-        if e.length_cells >= min_branch_cells {
+        if e.a == e.b && e.loop_length_cells < min_branch_cells.max(MIN_HOLE_CYCLE_CELLS) {
+            // A cycle shorter than a branch, or too short to enclose even one cell, goes
+            // around nothing a robot could pass on both sides: an artefact of a thick cluster
+            // of skeleton cells.
+            remove_edge[i] = true;
             continue;
         }
-        if e.a == e.b {
-            // A cycle shorter than a branch cannot go around an obstacle that a robot could
-            // pass on both sides: an artefact of a thick cluster of skeleton cells.
-            remove_edge[i] = true;
+        if e.length_cells >= min_branch_cells {
             continue;
         }
         let (end, hub) = if deg[e.a] == 1 && deg[e.b] >= 3 {
@@ -476,6 +500,29 @@ fn prune(g: &mut Graph, cols: usize, min_branch_cells: f64) {
             continue;
         };
         spurs[hub].push((e.length_cells, i, end));
+    }
+    // Two edges between the same two nodes whose cycle is too short to enclose a cell: a
+    // bubble in a thick cluster; the longer one goes.
+    let mut by_pair: std::collections::HashMap<(usize, usize), usize> = Default::default();
+    for (i, e) in g.edges.iter().enumerate() {
+        if e.a == e.b || remove_edge[i] {
+            continue;
+        }
+        let key = (e.a.min(e.b), e.a.max(e.b));
+        if let Some(&j) = by_pair.get(&key) {
+            let other = &g.edges[j];
+            if e.length_cells + other.length_cells < MIN_HOLE_CYCLE_CELLS {
+                let longer = if e.length_cells > other.length_cells {
+                    i
+                } else {
+                    j
+                };
+                remove_edge[longer] = true;
+                by_pair.insert(key, i + j - longer);
+                continue;
+            }
+        }
+        by_pair.insert(key, i);
     }
     for (hub, list) in spurs.iter_mut().enumerate() {
         list.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
@@ -527,10 +574,12 @@ fn prune(g: &mut Graph, cols: usize, min_branch_cells: f64) {
         }
         let mut cells = e1.cells;
         cells.extend_from_slice(&e2.cells[1..]);
+        let length_cells = polyline_length(&cells, cols);
         let merged = Edge {
             a: e1.a,
             b: e2.b,
-            length_cells: polyline_length(&cells, cols),
+            length_cells,
+            loop_length_cells: length_cells,
             min_clearance_cells: e1.min_clearance_cells.min(e2.min_clearance_cells),
             cells,
         };
