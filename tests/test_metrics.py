@@ -10,8 +10,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from conftest import real_map_yamls
 from drawing import cells, grid
-from mapbench import GridSpec, InvalidInputError, MapbenchError, OccupancyGrid, worlds
+from mapbench import GridSpec, InvalidInputError, MapbenchError, OccupancyGrid, read_map, worlds
 from mapbench.metrics import (
     MetricWarning,
     cross_correlation,
@@ -307,3 +308,14 @@ def test_noise_never_scores_above_perfect(seed: int, p: float) -> None:
     assert r.map_score.normalised <= 1.0 and r.occupied_map_score.normalised <= 1.0
     assert -1.0 <= r.cross_correlation <= 1.0
     assert 0.0 <= r.path_analysis.false_negative_rate <= 1.0
+
+
+@pytest.mark.shared_data
+@pytest.mark.parametrize("path", real_map_yamls(), ids=lambda p: p.stem)
+def test_real_maps_score_perfectly_against_themselves(path) -> None:  # type: ignore[no-untyped-def]
+    ideal = read_map(path)
+    r = score(ideal, ideal)
+    assert r.cross_correlation == pytest.approx(1.0)
+    assert r.map_score.normalised == 1.0 and r.occupied_map_score.normalised == 1.0
+    pa = r.path_analysis
+    assert pa.pairs > 0 and len(pa.failed_pairs) == 0 and pa.colliding_edges == []
