@@ -107,8 +107,9 @@ class PathAnalysis:
         r = self.path_length_ratios
         return float(r.mean()) if r.size else math.nan
 
-    def to_dict(self) -> dict[str, Any]:
-        """The counts, rates and lists as plain JSON values."""
+    def to_dict(self, *, max_listed: int = 1000) -> dict[str, Any]:
+        """The counts, rates and lists as plain JSON values; the lists of failed pairs and
+        colliding edges hold at most ``max_listed`` entries (``*_truncated`` says when cut)."""
         ratios = self.path_length_ratios
         return {
             "endpoints": len(self.endpoints),
@@ -123,9 +124,11 @@ class PathAnalysis:
             "false_positive_length_rate": self.false_positive_length_rate,
             "failed_pair_cells": [
                 [self.endpoints[a].tolist(), self.endpoints[b].tolist()]
-                for a, b in self.failed_pairs
+                for a, b in self.failed_pairs[:max_listed].tolist()
             ],
-            "colliding_edge_indices": list(self.colliding_edges),
+            "failed_pair_cells_truncated": len(self.failed_pairs) > max_listed,
+            "colliding_edge_indices": list(self.colliding_edges[:max_listed]),
+            "colliding_edge_indices_truncated": len(self.colliding_edges) > max_listed,
         }
 
 
