@@ -131,3 +131,9 @@ def test_bad_occupancy_is_refused(data: object, match: str) -> None:
 def test_shape_must_match_spec() -> None:
     with pytest.raises(InvalidInputError, match=r"shape \(2, 2\) but its GridSpec is 3 x 2"):
         OccupancyGrid(np.zeros((2, 2)), GridSpec(0.1, rows=3, cols=2))
+
+
+@given(specs, finite, finite)
+def test_world_to_local_agrees_with_world_to_cell(spec: GridSpec, x: float, y: float) -> None:
+    u, v = spec.world_to_local(x, y)
+    assert spec.world_to_cell(x, y) == (math.floor(v), math.floor(u))

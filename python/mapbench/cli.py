@@ -169,6 +169,83 @@ def _cmd_score(args: argparse.Namespace) -> int:
     return 0
 
 
+def _progress(description: str):  # type: ignore[no-untyped-def]
+    """A rich progress bar on stderr (silent when stderr is not a terminal)."""
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    return Progress(
+        TextColumn(description),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total}"),
+        TimeRemainingColumn(),
+        console=Console(stderr=True),
+        transient=True,
+    )
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from mapbench.logs import PIONEER_3DX
+    from mapbench.logs.carmen import write_carmen
+    from mapbench.sim import OdometryNoise, simulate
+
+    if args.robot != "pioneer3dx":
+        raise MapbenchError(f"unknown robot {args.robot!r}; known: pioneer3dx")
+    noise = OdometryNoise.parse(args.odometry_noise) if args.odometry_noise else None
+    with _progress("simulating") as bar:
+        task = bar.add_task("simulate", total=None)
+
+        def report(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total)
+
+        log = simulate(
+            args.world,
+            rig=PIONEER_3DX,
+            seed=args.seed,
+            duration_s=args.duration,
+            resolution_m=args.resolution,
+            odometry_noise=noise,
+            progress=report,
+        )
+    write_carmen(log, args.output)
+    s = log.summary()
+    print(
+        f"wrote {args.output}: {s['steps']} steps, {s['duration_s']:.1f} s, "
+        f"{s['transducers']} {s['sensor_kind']}s, no echo {s['no_echo_share']:.1%}, "
+        f"multipath {s['kind_shares']['multipath']:.1%}"
+    )
+    return 0
+
+
+def _cmd_log(args: argparse.Namespace) -> int:
+    import json
+
+    from mapbench.logs.carmen import read_carmen
+
+    log = read_carmen(args.log)
+    s = log.summary()
+    if args.json:
+        print(json.dumps(s, indent=2, sort_keys=True))
+        return 0
+    shares = ", ".join(f"{k} {v:.1%}" for k, v in s["kind_shares"].items() if v)
+    rows = [
+        ("log", str(args.log)),
+        ("steps", str(s["steps"])),
+        ("duration", f"{s['duration_s']:.1f} s"),
+        ("sensors", f"{s['transducers']} x {s['sensor_kind']} ({s['rig']})"),
+        ("true poses", "yes" if s["has_true_poses"] else "no"),
+        ("no echo", f"{s['no_echo_share']:.1%} of readings"),
+        ("reading kinds", shares or "unknown"),
+    ]
+    for key in ("skipped_lines", "out_of_order"):
+        if key in s:
+            rows.append((key.replace("_", " "), str(s[key])))
+    width = max(len(k) for k, _ in rows)
+    for key, value in rows:
+        print(f"{key:<{width}}  {value}")
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="mapbench",
@@ -235,6 +312,35 @@ def _parser() -> argparse.ArgumentParser:
     sc.add_argument("--json", action="store_true", help="print one JSON object")
     sc.add_argument("--plot", type=Path, metavar="OUT.png", help="write a figure")
     sc.set_defaults(func=_cmd_score)
+
+    sim = sub.add_parser("simulate", help="simulate a sonar robot run in a world")
+    sim.add_argument("world", metavar="WORLD", help="world name or map file")
+    sim.add_argument("--robot", default="pioneer3dx", help="robot (default pioneer3dx)")
+    sim.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    sim.add_argument(
+        "--duration",
+        type=float,
+        metavar="S",
+        help="run length [s] (default: one tour of the Voronoi graph)",
+    )
+    sim.add_argument(
+        "--tour", action="store_true", help="drive the Voronoi tour (the default; kept for scripts)"
+    )
+    sim.add_argument("--resolution", type=float, metavar="M", help="simulation grid [m]")
+    sim.add_argument(
+        "--odometry-noise",
+        metavar="A1,A2,A3,A4",
+        help="odometry motion model noise (default 0.002,0.001,0.002,0.0005)",
+    )
+    sim.add_argument("-o", "--output", type=Path, required=True, help="CARMEN log (.log[.gz])")
+    sim.set_defaults(func=_cmd_simulate)
+
+    lg = sub.add_parser("log", help="inspect sensor logs")
+    lsub = lg.add_subparsers(dest="log_command", required=True, metavar="ACTION")
+    info = lsub.add_parser("info", help="steps, duration, sensors, share of reading kinds")
+    info.add_argument("log", type=Path, metavar="LOG")
+    info.add_argument("--json", action="store_true", help="print one JSON object")
+    info.set_defaults(func=_cmd_log)
     return p
 
 

@@ -125,6 +125,20 @@ class GridSpec:
             return (int(rc[0, 0]), int(rc[0, 1]))
         return rc[:, 0].reshape(x.shape), rc[:, 1].reshape(x.shape)
 
+    def world_to_local(self, x_m: ArrayLike, y_m: ArrayLike) -> Any:
+        """Continuous grid-local coordinates ``(u, v)`` in cells of each world point: ``u``
+        along the columns, ``v`` along the rows, so the point lies in cell
+        ``[floor(v), floor(u)]``. Scalars give floats, arrays arrays of their shape."""
+        x, y = np.broadcast_arrays(np.asarray(x_m, np.float64), np.asarray(y_m, np.float64))
+        if not (np.isfinite(x).all() and np.isfinite(y).all()):
+            raise InvalidInputError("world_to_local: coordinates must be finite")
+        uv = _core.world_to_local(
+            self._tuple(), np.ascontiguousarray(x.ravel()), np.ascontiguousarray(y.ravel())
+        )
+        if x.ndim == 0:
+            return (float(uv[0, 0]), float(uv[0, 1]))
+        return uv[:, 0].reshape(x.shape), uv[:, 1].reshape(x.shape)
+
     def cell_to_world(self, row: ArrayLike, col: ArrayLike) -> Any:
         """The world ``(x_m, y_m)`` of each cell's centre.
 

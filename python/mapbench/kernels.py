@@ -26,7 +26,9 @@ __all__ = [
     "fill_polygons",
     "grid_distances",
     "label",
+    "line_of_sight",
     "seen_from",
+    "shortest_path",
     "traversable_free",
     "voronoi_graph",
 ]
@@ -203,6 +205,41 @@ def grid_distances(
         return _core.grid_distances(m, src, res)
     except ValueError as e:
         raise InvalidInputError(str(e)) from None
+
+
+def _flat(cell: Sequence[int], shape: tuple[int, ...], name: str) -> int:
+    r, c = (int(v) for v in cell)
+    if not (0 <= r < shape[0] and 0 <= c < shape[1]):
+        raise InvalidInputError(f"{name} {(r, c)} lies outside the {shape[0]} x {shape[1]} grid")
+    return r * shape[1] + c
+
+
+def shortest_path(
+    traversable: ArrayLike, source: Sequence[int], target: Sequence[int]
+) -> NDArray[np.int64]:
+    """A shortest path of cells from ``source`` to ``target`` (``(row, col)`` each) through the
+    traversable cells, with the steps of :func:`grid_distances`.
+
+    Returns
+    -------
+    (K, 2) ndarray of int64
+        ``[row, col]`` of each cell, source first; empty when the target cannot be reached.
+    """
+    m = _as_mask(traversable, "traversable")
+    a, b = _flat(source, m.shape, "source"), _flat(target, m.shape, "target")
+    try:
+        flat = _core.shortest_path(m, a, b)
+    except ValueError as e:
+        raise InvalidInputError(str(e)) from None
+    return np.stack([flat // m.shape[1], flat % m.shape[1]], axis=1)
+
+
+def line_of_sight(occluders: ArrayLike, a: Sequence[int], b: Sequence[int]) -> bool:
+    """Whether the straight segment between the centres of cells ``a`` and ``b`` crosses no
+    occluder cell other than ``b`` (a segment through a corner touches the cells on both sides
+    of it; see ``mapbench-core``'s ``visibility::line_of_sight``)."""
+    m = _as_mask(occluders, "occluders")
+    return bool(_core.line_of_sight(m, _flat(a, m.shape, "a"), _flat(b, m.shape, "b")))
 
 
 def seen_from(

@@ -71,6 +71,33 @@ fn world_to_cell<'py>(
     Ok(to_2d(py, out, n, 2))
 }
 
+/// World points -> continuous grid-local coordinates (u along columns, v along rows) in cells,
+/// as an (N, 2) array.
+#[pyfunction]
+fn world_to_local<'py>(
+    py: Python<'py>,
+    spec: SpecTuple,
+    x_m: PyReadonlyArray1<'py, f64>,
+    y_m: PyReadonlyArray1<'py, f64>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let g = spec_from(spec)?;
+    let (xs, ys) = (slice(&x_m, "x_m")?, slice(&y_m, "y_m")?);
+    if xs.len() != ys.len() {
+        return Err(PyValueError::new_err("x_m and y_m must have the same length"));
+    }
+    let n = xs.len();
+    let out = py.detach(|| {
+        let mut out = Vec::with_capacity(2 * n);
+        for (&x, &y) in xs.iter().zip(ys) {
+            let (u, v) = g.world_to_local(x, y);
+            out.push(u);
+            out.push(v);
+        }
+        out
+    });
+    Ok(to_2d(py, out, n, 2))
+}
+
 /// (row, col) -> world points of the cell centres, as an (N, 2) array of (x_m, y_m).
 #[pyfunction]
 fn cell_to_world<'py>(
@@ -185,6 +212,38 @@ fn grid_distances<'py>(
     Ok(to_2d(py, d, rows, cols))
 }
 
+/// The cells of a shortest path (flat indices, source first) from `source` to `target` through
+/// the traversable cells; empty when there is none.
+#[pyfunction]
+fn shortest_path<'py>(
+    py: Python<'py>,
+    traversable: PyReadonlyArray2<'py, u8>,
+    source: usize,
+    target: usize,
+) -> PyResult<Bound<'py, PyArray1<i64>>> {
+    let (rows, cols) = (traversable.shape()[0], traversable.shape()[1]);
+    let t = slice(&traversable, "traversable")?;
+    let path = py
+        .detach(|| {
+            let d = paths::grid_distances(t, rows, cols, &[source], 1.0)?;
+            paths::path_to(t, &d, rows, cols, target, 1.0)
+        })
+        .map_err(to_py_err)?;
+    Ok(PyArray1::from_vec(py, path.into_iter().map(|i| i as i64).collect()))
+}
+
+/// Whether the segment between the centres of cells `a` and `b` crosses no occluder other than
+/// `b` (flat indices).
+#[pyfunction]
+fn line_of_sight(occluders: PyReadonlyArray2<'_, u8>, a: usize, b: usize) -> PyResult<bool> {
+    let (rows, cols) = (occluders.shape()[0], occluders.shape()[1]);
+    if a >= rows * cols || b >= rows * cols {
+        return Err(PyValueError::new_err(format!("cells {a}, {b} are outside the grid")));
+    }
+    let o = slice(&occluders, "occluders")?;
+    Ok(visibility::line_of_sight(o, rows, cols, a, b))
+}
+
 /// Cells seen from any region cell within `range_cells` (first occluder on a line included).
 #[pyfunction]
 fn seen_from<'py>(
@@ -274,11 +333,14 @@ fn voronoi_graph<'py>(
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(world_to_cell, m)?)?;
     m.add_function(wrap_pyfunction!(cell_to_world, m)?)?;
+    m.add_function(wrap_pyfunction!(world_to_local, m)?)?;
     m.add_function(wrap_pyfunction!(fill_even_odd, m)?)?;
     m.add_function(wrap_pyfunction!(distance_transform, m)?)?;
     m.add_function(wrap_pyfunction!(voronoi_graph, m)?)?;
     m.add_function(wrap_pyfunction!(label, m)?)?;
     m.add_function(wrap_pyfunction!(grid_distances, m)?)?;
     m.add_function(wrap_pyfunction!(seen_from, m)?)?;
+    m.add_function(wrap_pyfunction!(shortest_path, m)?)?;
+    m.add_function(wrap_pyfunction!(line_of_sight, m)?)?;
     Ok(())
 }

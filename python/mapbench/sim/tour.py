@@ -1,0 +1,112 @@
+"""Trajectories: the default tour over the ideal map's Voronoi graph, and waypoint paths."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mapbench.errors import MapbenchError
+from mapbench.grid import OccupancyGrid
+from mapbench.kernels import VoronoiGraph, line_of_sight, shortest_path, voronoi_graph
+
+__all__ = ["path_between", "simplify_path", "voronoi_tour"]
+
+
+def simplify_path(cells: np.ndarray, traversable: np.ndarray) -> np.ndarray:
+    """Shortens a cell path by string pulling: from each kept cell, jump to the farthest later
+    cell that it sees in a straight line through traversable cells only."""
+    if len(cells) <= 2:
+        return cells
+    blocked = ~traversable
+    keep = [0]
+    i = 0
+    while i < len(cells) - 1:
+        j = len(cells) - 1
+        while j > i + 1 and not line_of_sight(blocked, cells[i], cells[j]):
+            j -= 1
+        keep.append(j)
+        i = j
+    return cells[keep]
+
+
+def path_between(traversable: np.ndarray, a: tuple[int, int], b: tuple[int, int]) -> np.ndarray:
+    """A shortest cell path from ``a`` to ``b`` through traversable cells, string-pulled."""
+    cells = shortest_path(traversable, a, b)
+    if not len(cells):
+        raise MapbenchError(f"no collision-free path from cell {a} to cell {b}")
+    return simplify_path(cells, traversable)
+
+
+def voronoi_tour(
+    ideal: OccupancyGrid,
+    traversable: np.ndarray,
+    start_cell: tuple[int, int],
+    *,
+    seed: int,
+    graph: VoronoiGraph | None = None,
+    robot_radius_m: float = 0.26,
+) -> np.ndarray:
+    """A tour that drives along every edge of the ideal map's Voronoi graph in the component of
+    the start: a depth-first walk from the node nearest the start, children in a seeded random
+    order, driving out along each edge and back when a branch is done (every corridor and every
+    spur into a corner is traversed, each twice). Edges are followed along their cells, which
+    keep the robot's clearance.
+
+    Returns
+    -------
+    (K, 2) ndarray of int64
+        The cells to drive through, starting at ``start_cell``.
+    """
+    g = graph or voronoi_graph(ideal, robot_radius_m=robot_radius_m)
+    rng = np.random.default_rng(seed)
+    if g.n_nodes == 0:
+        return np.array([start_cell], np.int64)
+    # The node nearest the start that the robot can reach.
+    dist = np.hypot(g.node_cells[:, 0] - start_cell[0], g.node_cells[:, 1] - start_cell[1])
+    reachable = traversable[g.node_cells[:, 0], g.node_cells[:, 1]]
+    if not reachable.any():
+        raise MapbenchError("no node of the Voronoi graph is traversable")
+    order = np.argsort(np.where(reachable, dist, np.inf), kind="stable")
+    root = None
+    for v in order[: min(len(order), 16)]:
+        if shortest_path(traversable, start_cell, tuple(g.node_cells[v])).size:
+            root = int(v)
+            break
+    if root is None:
+        raise MapbenchError("the start cannot reach the Voronoi graph")
+    adj: dict[int, list[tuple[int, int]]] = {}
+    for i, (a, b) in enumerate(g.edges):
+        adj.setdefault(int(a), []).append((i, int(b)))
+        adj.setdefault(int(b), []).append((i, int(a)))
+    pieces = [path_between(traversable, start_cell, tuple(g.node_cells[root]))]
+    used_edges: set[int] = set()
+    visited = {root}
+
+    def edge_cells(i: int, frm: int) -> np.ndarray:
+        cells = g.edge_cells[i]
+        return cells if int(g.edges[i][0]) == frm else cells[::-1]
+
+    # Depth-first, with an explicit stack (real maps have graphs deeper than Python's
+    # recursion limit): each frame is a node, its neighbours in seeded order, the next index
+    # and the edge cells to drive back along when the node is done.
+    stack = [(root, [adj.get(root, [])[k] for k in rng.permutation(len(adj.get(root, [])))], 0,
+              None)]  # fmt: skip
+    while stack:
+        v, nbrs, k, back = stack.pop()
+        while k < len(nbrs) and nbrs[k][0] in used_edges:
+            k += 1
+        if k == len(nbrs):
+            if back is not None:
+                pieces.append(back)
+            continue
+        i, w = nbrs[k]
+        stack.append((v, nbrs, k + 1, back))
+        used_edges.add(i)
+        out = edge_cells(i, v)
+        pieces.append(out)
+        if w in visited:
+            pieces.append(out[::-1])
+            continue
+        visited.add(w)
+        wn = adj.get(w, [])
+        stack.append((w, [wn[j] for j in rng.permutation(len(wn))], 0, out[::-1]))
+    return np.concatenate(pieces)
