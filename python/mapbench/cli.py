@@ -317,13 +317,14 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("world", metavar="WORLD", help="world name or map file")
     sim.add_argument("--robot", default="pioneer3dx", help="robot (default pioneer3dx)")
     sim.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    sim.add_argument(
+    how = sim.add_mutually_exclusive_group()
+    how.add_argument(
         "--duration",
         type=float,
         metavar="S",
         help="run length [s] (default: one tour of the Voronoi graph)",
     )
-    sim.add_argument(
+    how.add_argument(
         "--tour", action="store_true", help="drive the Voronoi tour (the default; kept for scripts)"
     )
     sim.add_argument("--resolution", type=float, metavar="M", help="simulation grid [m]")
