@@ -104,3 +104,19 @@ def test_real_maps_worsen_monotonically(path, kind: str) -> None:  # type: ignor
     if effect:
         values = [row[effect] for row in curve]
         assert values[0] == 0.0 and values[2] >= values[1] >= 0.0, values
+
+
+def test_metric_response_figure(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from mapbench.report.figures import metric_response_figure
+    from mapbench.report.validation import METRICS, metric_response
+
+    ideal = worlds.ideal_map("loop", resolution_m=0.2)
+    curves = metric_response(ideal, kinds=("blocked_door", "blur"), severities=(0.0, 1.0))
+    assert set(curves) == {"blocked_door", "blur"}
+    for rows in curves.values():
+        assert [r["severity"] for r in rows] == [0.0, 1.0]
+        assert rows[0]["map_score_normalised"] == 1.0 and rows[0]["false_negative_rate"] == 0.0
+        assert set(rows[0]) == {"severity", *METRICS}
+    out = tmp_path / "response.png"
+    metric_response_figure(curves).savefig(out)
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -23,7 +23,14 @@ if TYPE_CHECKING:
     from mapbench.kernels import VoronoiGraph
     from mapbench.metrics import ScoreResult
 
-__all__ = ["plot_graph", "plot_map", "plot_path_analysis", "save_score_figure", "score_figure"]
+__all__ = [
+    "metric_response_figure",
+    "plot_graph",
+    "plot_map",
+    "plot_path_analysis",
+    "save_score_figure",
+    "score_figure",
+]
 
 #: Occupancy drawn as map_server does: free white, occupied black, unknown grey.
 _GREYS = ListedColormap(np.linspace(1.0, 0.0, 256)[:, None].repeat(3, axis=1))
@@ -116,3 +123,27 @@ def save_score_figure(
 ) -> None:
     """Writes :func:`score_figure` to a PNG (or any format matplotlib knows by the suffix)."""
     score_figure(ideal, result).savefig(path, dpi=120)
+
+
+def metric_response_figure(
+    curves: dict[str, list[dict[str, float | None]]], *, title: str = ""
+) -> Figure:
+    """One panel per metric, one line per distortion: the metric against the severity (from
+    :func:`mapbench.report.validation.metric_response`)."""
+    from mapbench.report.validation import METRICS
+
+    fig = Figure(figsize=(15, 3.6), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, len(METRICS))
+    for ax, (key, label) in zip(axes, METRICS.items(), strict=True):
+        for kind, rows in curves.items():
+            xs = [r["severity"] for r in rows]
+            ys = [np.nan if r[key] is None else r[key] for r in rows]
+            ax.plot(xs, ys, marker="o", ms=3, label=kind)
+        ax.set_title(label, fontsize=10)
+        ax.set_xlabel("severity")
+        ax.grid(alpha=0.3)
+    axes[-1].legend(fontsize=7, loc="best")
+    if title:
+        fig.suptitle(title)
+    return fig
