@@ -48,8 +48,9 @@ def voronoi_tour(
     """A tour that drives along every edge of the ideal map's Voronoi graph in the component of
     the start: a depth-first walk from the node nearest the start, children in a seeded random
     order, driving out along each edge and back when a branch is done (every corridor and every
-    spur into a corner is traversed, each twice). Edges are followed along their cells, which
-    keep the robot's clearance.
+    spur into a corner is traversed, each twice). Edges are followed along their cells, string
+    pulled (:func:`simplify_path`) so the robot drives straight wherever it keeps its clearance
+    instead of turning at every step of the cell chain.
 
     Returns
     -------
@@ -81,8 +82,10 @@ def voronoi_tour(
     used_edges: set[int] = set()
     visited = {root}
 
+    simplified = [simplify_path(c, traversable) for c in g.edge_cells]
+
     def edge_cells(i: int, frm: int) -> np.ndarray:
-        cells = g.edge_cells[i]
+        cells = simplified[i]
         return cells if int(g.edges[i][0]) == frm else cells[::-1]
 
     # Depth-first, with an explicit stack (real maps have graphs deeper than Python's
