@@ -36,7 +36,12 @@ def _difficulty_rows(world, grid) -> list[tuple[str, str]]:  # type: ignore[no-u
         ),
         ("cycles", str(d.cycles)),
         ("total path distance", f"{d.total_path_m:.2f} m"),
-        ("narrowest passage", f"{d.narrowest_passage_m:.2f} m"),
+        (
+            "narrowest passage",
+            "none (no passage between two junctions)"
+            if d.narrowest_passage_m != d.narrowest_passage_m
+            else f"{d.narrowest_passage_m:.2f} m",
+        ),
         (
             "corners",
             f"{c['acute']} acute, {c['right']} right, {c['obtuse']} obtuse, "
@@ -107,6 +112,14 @@ def _cmd_score(args: argparse.Namespace) -> int:
     from mapbench.mapfiles import read_map
     from mapbench.metrics import score
 
+    if args.plot is not None:
+        from matplotlib.backend_bases import FigureCanvasBase
+
+        suffix = args.plot.suffix.lower().lstrip(".")
+        if suffix not in FigureCanvasBase.get_supported_filetypes():
+            raise MapbenchError(
+                f"--plot {args.plot}: unknown figure format {suffix!r}; use .png, .pdf or .svg"
+            )
     ideal = _load_ideal(args.ideal)
     generated = read_map(args.generated)
     result = score(

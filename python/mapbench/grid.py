@@ -176,6 +176,14 @@ def _as_probabilities(data: ArrayLike, what: str) -> NDArray[np.float32]:
         np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)
     ):
         raise InvalidInputError(f"{what} must hold numbers in [0, 1], got dtype {arr.dtype}")
+    if np.issubdtype(arr.dtype, np.floating) and arr.dtype.itemsize > 4 and arr.size:
+        # Check the range before narrowing to float32, which would turn 1e300 into inf.
+        finite = np.isfinite(arr)
+        if finite.all() and (arr.min() < 0.0 or arr.max() > 1.0):
+            bad = tuple(int(i) for i in np.argwhere((arr < 0.0) | (arr > 1.0))[0])
+            raise InvalidInputError(
+                f"{what} holds {arr[bad]:g} at [row, col] {bad}; probabilities lie in [0, 1]"
+            )
     out = np.array(arr, dtype=np.float32, order="C", copy=True)
     if not np.isfinite(out).all():
         bad = tuple(int(i) for i in np.argwhere(~np.isfinite(out))[0])
@@ -206,7 +214,7 @@ class OccupancyGrid:
     Examples
     --------
     >>> g = OccupancyGrid([[0.0, 1.0], [0.5, 0.0]], GridSpec(0.1))
-    >>> g.shape, int(g.free.sum()), g.free_area_m2
+    >>> g.shape, int(g.free.sum()), round(g.free_area_m2, 6)
     ((2, 2), 2, 0.02)
     """
 

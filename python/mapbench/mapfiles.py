@@ -342,6 +342,8 @@ def _read_image(path: Path, max_cells: int) -> _Pixels:
         with warnings.catch_warnings():
             # max_cells, checked below from the header, is the limit that matters here; Pillow's
             # bomb warning would only repeat it, as noise (or as an error where warnings are).
+            # Any other warning of Pillow's (corrupt EXIF, truncated data) means a damaged file.
+            warnings.simplefilter("error")
             warnings.simplefilter("ignore", Image.DecompressionBombWarning)
             with Image.open(path) as im:
                 _check_size(path, "image", im.height, im.width, max_cells)
@@ -351,7 +353,7 @@ def _read_image(path: Path, max_cells: int) -> _Pixels:
         raise FileFormatError(
             path, f"{e} (Pillow's own limit, set by PIL.Image.MAX_IMAGE_PIXELS)"
         ) from e
-    except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as e:
+    except (UnidentifiedImageError, OSError, SyntaxError, ValueError, Warning) as e:
         raise FileFormatError(path, f"cannot decode the image: {e}") from e
 
 
@@ -522,6 +524,8 @@ def _read_yaml_map(path: Path, max_cells: int) -> OccupancyGrid:
         raise FileFormatError(path, f"cannot read: {e.strerror or e}") from e
     try:
         doc = yaml.safe_load(text)
+    except RecursionError as e:
+        raise FileFormatError(path, "not valid YAML: nested too deeply") from e
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         problem = getattr(e, "problem", None) or str(e)
@@ -580,7 +584,13 @@ def _read_yaml_map(path: Path, max_cells: int) -> OccupancyGrid:
     image_path = Path(image)
     if not image_path.is_absolute():
         image_path = path.parent / image_path
-    if not image_path.is_file():
+    try:
+        found = image_path.is_file()
+    except OSError as e:
+        raise FileFormatError(
+            path, f"image file name unusable: {e.strerror or e}", field="image"
+        ) from e
+    if not found:
         raise FileFormatError(path, f"image file {image_path} not found", field="image")
     pixels = _read_image(image_path, max_cells)
     p = _decode(pixels, mode, negate, occupied, free)
@@ -769,18 +779,37 @@ def _yaml_string(text: str) -> str:
 # --- .npz ------------------------------------------------------------------------------------
 
 
-_NPZ_ERRORS = (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error)
+# zipfile raises NotImplementedError for unsupported compression or versions and RuntimeError
+# for encrypted members.
+_NPZ_ERRORS = (
+    OSError,
+    ValueError,
+    EOFError,
+    zipfile.BadZipFile,
+    zlib.error,
+    NotImplementedError,
+    RuntimeError,
+)
 
 
 def _read_npz(path: Path, max_cells: int) -> OccupancyGrid:
     try:
-        npz = np.load(path, allow_pickle=False)
+        handle = open(path, "rb")  # noqa: SIM115 - closed below on every path
     except OSError as e:
         raise FileFormatError(path, f"cannot read: {e.strerror or e}") from e
-    except _NPZ_ERRORS as e:
-        raise FileFormatError(path, "not a .npz archive (a zip file of .npy arrays)") from e
-    if not isinstance(npz, np.lib.npyio.NpzFile):
-        raise FileFormatError(path, "not a .npz archive (it holds a single .npy array)")
+    # np.load is given the open file, not the path, so that the file is closed even when numpy
+    # fails half-way through a corrupt archive.
+    with handle:
+        try:
+            npz = np.load(handle, allow_pickle=False)
+        except _NPZ_ERRORS as e:
+            raise FileFormatError(path, "not a .npz archive (a zip file of .npy arrays)") from e
+        if not isinstance(npz, np.lib.npyio.NpzFile):
+            raise FileFormatError(path, "not a .npz archive (it holds a single .npy array)")
+        return _read_npz_archive(npz, path, max_cells)
+
+
+def _read_npz_archive(npz: Any, path: Path, max_cells: int) -> OccupancyGrid:
     with npz:
         missing = [key for key in _NPZ_KEYS if key not in npz.files]
         if missing:
@@ -789,6 +818,7 @@ def _read_npz(path: Path, max_cells: int) -> OccupancyGrid:
                 f"missing; a mapbench .npz map holds the keys {', '.join(_NPZ_KEYS)}",
                 field=missing[0],
             )
+        _check_small(npz, path, "format")
         fmt = _npz_array(npz, path, "format")
         if fmt.shape != () or fmt.dtype.kind != "U" or str(fmt[()]) != NPZ_FORMAT:
             raise FileFormatError(
@@ -807,6 +837,7 @@ def _read_npz(path: Path, max_cells: int) -> OccupancyGrid:
         _check_size(path, "occupancy", shape[0], shape[1], max_cells)
         occupancy = _npz_array(npz, path, "occupancy")
 
+        _check_small(npz, path, "resolution_m")
         resolution = _npz_array(npz, path, "resolution_m")
         if resolution.shape != () or resolution.dtype.kind not in "fiu":
             raise FileFormatError(
@@ -817,6 +848,7 @@ def _read_npz(path: Path, max_cells: int) -> OccupancyGrid:
             raise FileFormatError(
                 path, f"must be finite and > 0 [m], got {resolution_m}", field="resolution_m"
             )
+        _check_small(npz, path, "origin")
         origin = _npz_array(npz, path, "origin")
         if origin.shape != (3,) or origin.dtype.kind not in "fiu":
             raise FileFormatError(
@@ -837,6 +869,14 @@ def _npz_array(npz: Any, path: Path, key: str) -> NDArray[Any]:
         return np.asarray(npz[key])
     except _NPZ_ERRORS as e:
         raise FileFormatError(path, f"cannot load: {e}", field=key) from e
+
+
+def _check_small(npz: Any, path: Path, key: str) -> None:
+    """Refuses, from its header and before loading it, a metadata entry far larger than any
+    valid one (a few numbers or a short string); the exact checks follow once it is loaded."""
+    shape, dtype = _npz_header(npz, path, key)
+    if math.prod(shape) * dtype.itemsize > 4096:
+        raise FileFormatError(path, f"too large: shape {shape}, dtype {dtype}", field=key)
 
 
 def _npz_header(npz: Any, path: Path, key: str) -> tuple[tuple[int, ...], np.dtype[Any]]:
