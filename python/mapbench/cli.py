@@ -235,7 +235,7 @@ def _cmd_log(args: argparse.Namespace) -> int:
 
     from mapbench.logs.carmen import read_carmen
 
-    log = read_carmen(args.log)
+    log = read_carmen(args.log, sort=args.sort, strict=args.strict)
     s = log.summary()
     if args.json:
         print(json.dumps(s, indent=2, sort_keys=True))
@@ -354,6 +354,16 @@ def _parser() -> argparse.ArgumentParser:
     info = lsub.add_parser("info", help="steps, duration, sensors, share of reading kinds")
     info.add_argument("log", type=Path, metavar="LOG")
     info.add_argument("--json", action="store_true", help="print one JSON object")
+    info.add_argument(
+        "--sort",
+        action="store_true",
+        help="sort readings whose timestamps run backwards instead of refusing",
+    )
+    info.add_argument(
+        "--strict",
+        action="store_true",
+        help="refuse malformed lines instead of skipping and counting them",
+    )
     info.set_defaults(func=_cmd_log)
     return p
 
