@@ -68,6 +68,7 @@ def test_blocked_corridor_fails_exactly_three_pairs() -> None:
     assert (pa.pairs, len(pa.failed_pairs), pa.false_negative_rate) == (6, 0, 0.0)
     pa = path_analysis(ideal, blocked, **T_SETTINGS)
     assert (len(pa.endpoints), pa.pairs, len(pa.failed_pairs)) == (4, 6, 3)
+    assert pa.failed_pair_count == 3
     assert pa.false_negative_rate == 0.5
     # Every failed pair involves the foot of the stem, the endpoint with the lowest row.
     foot = int(np.argmin(pa.endpoints[:, 0]))
@@ -319,3 +320,30 @@ def test_real_maps_score_perfectly_against_themselves(path) -> None:  # type: ig
     assert r.map_score.normalised == 1.0 and r.occupied_map_score.normalised == 1.0
     pa = r.path_analysis
     assert pa.pairs > 0 and len(pa.failed_pairs) == 0 and pa.colliding_edges == []
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 3), st.integers(0, 4)), max_size=40))
+def test_pair_counting_equals_enumeration(ends: list[tuple[int, int]]) -> None:
+    # Endpoints as (ideal component, generated label; 0 = not reached): a pair exists within a
+    # component and is completed when both labels are equal and not 0.
+    from mapbench.metrics.paths import _Groups
+
+    comps = np.array([c for c, _ in ends], np.int64)
+    labels = np.array([lab for _, lab in ends], np.int64)
+    brute = [
+        (a, b, labels[a] != 0 and labels[a] == labels[b])
+        for a in range(len(ends))
+        for b in range(a + 1, len(ends))
+        if comps[a] == comps[b]
+    ]
+    groups = _Groups(comps, labels)
+    assert groups.pair_counts() == (len(brute), sum(ok for *_, ok in brute))
+    failed = [(a, b) for a, b, ok in brute if not ok]
+    assert [tuple(p) for p in groups.failed_pairs(10_000).tolist()] == failed
+    assert [tuple(p) for p in groups.failed_pairs(3).tolist()] == failed[:3]
+    for a in range(len(ends)):
+        want = sorted(
+            {b for x, b, ok in brute if ok and x == a} | {x for x, b, ok in brute if ok and b == a}
+        )
+        assert groups.partners(a).tolist() == want

@@ -320,7 +320,12 @@ class VoronoiGraph:
     edge_min_clearance_m : (E,) ndarray of float64
         Smallest clearance along each edge [m].
     edge_cells : tuple of (K, 2) ndarray of int64
-        Each edge's cells ``[row, col]``, from its first node to its second.
+        Each edge's cells ``[row, col]``, from its first node to its second (views into
+        :attr:`edge_cells_flat`).
+    edge_cells_flat : (C, 2) ndarray of int64
+        Every edge's cells, one edge after another.
+    edge_offsets : (E + 1,) ndarray of int64
+        Edge ``i``'s cells are ``edge_cells_flat[edge_offsets[i]:edge_offsets[i + 1]]``.
     """
 
     spec: GridSpec
@@ -331,7 +336,20 @@ class VoronoiGraph:
     edges: NDArray[np.int64]
     edge_lengths_m: NDArray[np.float64]
     edge_min_clearance_m: NDArray[np.float64]
-    edge_cells: tuple[NDArray[np.int64], ...] = field(repr=False)
+    edge_cells_flat: NDArray[np.int64] = field(repr=False)
+    edge_offsets: NDArray[np.int64] = field(repr=False)
+
+    @property
+    def edge_cells(self) -> tuple[NDArray[np.int64], ...]:
+        """Each edge's cells ``[row, col]``, from its first node to its second."""
+        return tuple(np.split(self.edge_cells_flat, self.edge_offsets[1:-1]))
+
+    def edges_touching(self, mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
+        """For each edge, whether any of its cells is True in ``mask``."""
+        if not self.n_edges:
+            return np.zeros(0, bool)
+        hit = mask[self.edge_cells_flat[:, 0], self.edge_cells_flat[:, 1]].astype(np.int64)
+        return np.add.reduceat(hit, self.edge_offsets[:-1]) > 0
 
     @property
     def n_nodes(self) -> int:
@@ -351,7 +369,7 @@ class VoronoiGraph:
 
     def edge_xy(self, i: int) -> NDArray[np.float64]:
         """World ``(x_m, y_m)`` polyline of edge ``i``, ``(K, 2)``."""
-        cells = self.edge_cells[i]
+        cells = self.edge_cells_flat[self.edge_offsets[i] : self.edge_offsets[i + 1]]
         x, y = self.spec.cell_to_world(cells[:, 0], cells[:, 1])
         return np.stack([x, y], axis=1).reshape(-1, 2)
 
@@ -399,10 +417,14 @@ class VoronoiGraph:
                     "b": int(b),
                     "length_m": float(length),
                     "min_clearance_m": float(clear),
-                    "cells": self.edge_cells[i].tolist(),
+                    "cells": cells.tolist(),
                 }
-                for i, ((a, b), length, clear) in enumerate(
-                    zip(self.edges, self.edge_lengths_m, self.edge_min_clearance_m, strict=True)
+                for cells, (a, b), length, clear in zip(
+                    self.edge_cells,
+                    self.edges,
+                    self.edge_lengths_m,
+                    self.edge_min_clearance_m,
+                    strict=True,
                 )
             ],
         }
@@ -485,7 +507,6 @@ def voronoi_graph(
         np.ascontiguousarray(free, dtype=np.uint8), radius / res, branch / res
     )
     cols = spec.cols
-    flat = [cells[offsets[i] : offsets[i + 1]] for i in range(len(pairs))]
     return VoronoiGraph(
         spec=spec,
         skeleton=skel.astype(bool),
@@ -495,5 +516,6 @@ def voronoi_graph(
         edges=pairs,
         edge_lengths_m=lengths * res,
         edge_min_clearance_m=min_clear * res,
-        edge_cells=tuple(np.stack([f // cols, f % cols], axis=1) for f in flat),
+        edge_cells_flat=np.stack([cells // cols, cells % cols], axis=1).reshape(-1, 2),
+        edge_offsets=offsets,
     )

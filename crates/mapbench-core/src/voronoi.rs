@@ -28,8 +28,6 @@
 //! then prunes spurs shorter than a given length.
 
 use crate::edt::squared_edt;
-use std::cmp::Reverse;
-use std::collections::BinaryHeap;
 
 /// Offsets of the 8 neighbours, clockwise from north: N, NE, E, SE, S, SW, W, NW as (drow, dcol).
 const N8: [(i64, i64); 8] = [
@@ -162,38 +160,67 @@ pub fn skeleton(free: &[u8], rows: usize, cols: usize, min_clearance_cells: f64)
         }
     }
 
-    // Distance-ordered homotopic thinning; ties broken by index so the result is deterministic.
+    // Distance-ordered homotopic thinning with a bucket queue over the squared clearance (whole
+    // numbers of cells², so the order is exact); cells within a bucket go in the order they were
+    // queued, which keeps the result deterministic. A cell re-queued below the current level
+    // (a neighbour of a removed cell that was not simple before) is taken at the current level,
+    // as in Pudney's algorithm. Very open maps (clearance over 1024 cells) share buckets
+    // between neighbouring clearances, so the bucket table stays small.
     let simple = simple_table();
+    let max_sq = (0..n)
+        .filter(|&i| fg[i] != 0 && sq[i].is_finite())
+        .map(|i| sq[i] as u64)
+        .max()
+        .unwrap_or(0);
+    const MAX_BUCKETS: u64 = 1 << 20;
+    let levels = (max_sq + 2).min(MAX_BUCKETS) as usize;
+    let key = |i: usize| -> usize {
+        let k = if sq[i].is_finite() {
+            sq[i] as u64
+        } else {
+            max_sq + 1
+        };
+        if max_sq + 2 <= MAX_BUCKETS {
+            k as usize
+        } else {
+            (k as u128 * (MAX_BUCKETS - 1) as u128 / (max_sq + 1) as u128) as usize
+        }
+    };
     let mut queued = vec![false; n];
-    let mut heap: BinaryHeap<Reverse<(u64, usize)>> = BinaryHeap::new();
-    let key = |i: usize| sq[i] as u64;
+    let mut buckets: Vec<Vec<u32>> = vec![Vec::new(); levels];
     for r in 0..rows {
         for c in 0..cols {
             let p = r * cols + c;
             if fg[p] != 0 && !anchor[p] && neighbour_config(&fg, rows, cols, r, c) != 255 {
                 queued[p] = true;
-                heap.push(Reverse((key(p), p)));
+                buckets[key(p)].push(p as u32);
             }
         }
     }
-    while let Some(Reverse((_, p))) = heap.pop() {
-        queued[p] = false;
-        let (r, c) = (p / cols, p % cols);
-        if fg[p] == 0 || !simple[neighbour_config(&fg, rows, cols, r, c)] {
-            continue;
-        }
-        fg[p] = 0;
-        for &(dr, dc) in &N8 {
-            let (rr, cc) = (r as i64 + dr, c as i64 + dc);
-            if rr < 0 || cc < 0 || rr as usize >= rows || cc as usize >= cols {
+    for level in 0..levels {
+        let mut i = 0;
+        while i < buckets[level].len() {
+            let p = buckets[level][i] as usize;
+            i += 1;
+            queued[p] = false;
+            let (r, c) = (p / cols, p % cols);
+            if fg[p] == 0 || !simple[neighbour_config(&fg, rows, cols, r, c)] {
                 continue;
             }
-            let q = rr as usize * cols + cc as usize;
-            if fg[q] != 0 && !anchor[q] && !queued[q] {
-                queued[q] = true;
-                heap.push(Reverse((key(q), q)));
+            fg[p] = 0;
+            for &(dr, dc) in &N8 {
+                let (rr, cc) = (r as i64 + dr, c as i64 + dc);
+                if rr < 0 || cc < 0 || rr as usize >= rows || cc as usize >= cols {
+                    continue;
+                }
+                let q = rr as usize * cols + cc as usize;
+                if fg[q] != 0 && !anchor[q] && !queued[q] {
+                    queued[q] = true;
+                    buckets[key(q).max(level)].push(q as u32);
+                }
             }
         }
+        buckets[level] = Vec::new();
     }
     Skeleton {
         mask: fg,
@@ -536,34 +563,30 @@ fn prune(g: &mut Graph, cols: usize, min_branch_cells: f64) {
             d -= 1;
         }
     }
-    let mut edges: Vec<Edge> = g
+    let kept: Vec<Edge> = g
         .edges
         .drain(..)
         .zip(remove_edge)
         .filter(|(_, r)| !r)
         .map(|(e, _)| e)
         .collect();
-    // Merge nodes of degree two (not loop nodes on their own cycle), repeatedly.
-    loop {
-        let mut deg = vec![0usize; g.nodes.len()];
-        for e in &edges {
-            deg[e.a] += 1;
-            deg[e.b] += 1;
+    // Merge nodes of degree two (not loop nodes on their own cycle). Merging a node leaves the
+    // degree of every other node as it was, so one pass in node order does them all; the
+    // incidence lists make each merge cost the degree of the two far ends, not the graph.
+    let mut slots: Vec<Option<Edge>> = kept.into_iter().map(Some).collect();
+    let mut incident: Vec<Vec<usize>> = vec![Vec::new(); g.nodes.len()];
+    for (i, e) in slots.iter().enumerate() {
+        let e = e.as_ref().expect("all slots are filled here");
+        incident[e.a].push(i);
+        incident[e.b].push(i);
+    }
+    for v in 0..g.nodes.len() {
+        if remove_node[v] || incident[v].len() != 2 || incident[v][0] == incident[v][1] {
+            continue;
         }
-        let Some(v) = (0..g.nodes.len()).find(|&v| {
-            !remove_node[v] && deg[v] == 2 && !edges.iter().any(|e| e.a == v && e.b == v)
-        }) else {
-            break;
-        };
-        let ids: Vec<usize> = edges
-            .iter()
-            .enumerate()
-            .filter(|(_, e)| e.a == v || e.b == v)
-            .map(|(i, _)| i)
-            .collect();
-        let (i, j) = (ids[0], ids[1]);
-        let mut e1 = edges[i].clone();
-        let mut e2 = edges[j].clone();
+        let (i, j) = (incident[v][0], incident[v][1]);
+        let mut e1 = slots[i].take().expect("incident edges are alive");
+        let mut e2 = slots[j].take().expect("incident edges are alive");
         if e1.b != v {
             e1.cells.reverse();
             std::mem::swap(&mut e1.a, &mut e1.b);
@@ -575,24 +598,26 @@ fn prune(g: &mut Graph, cols: usize, min_branch_cells: f64) {
         let mut cells = e1.cells;
         cells.extend_from_slice(&e2.cells[1..]);
         let length_cells = polyline_length(&cells, cols);
-        let merged = Edge {
-            a: e1.a,
-            b: e2.b,
+        let k = slots.len();
+        let (a, b) = (e1.a, e2.b);
+        slots.push(Some(Edge {
+            a,
+            b,
             length_cells,
             loop_length_cells: length_cells,
             min_clearance_cells: e1.min_clearance_cells.min(e2.min_clearance_cells),
             cells,
-        };
-        edges.remove(j.max(i));
-        edges.remove(j.min(i));
-        edges.push(merged);
-        remove_node[v] = true;
-        // A merge that closes a cycle on one node leaves a loop node.
-        let last = edges.last().unwrap();
-        if last.a == last.b {
-            g.nodes[last.a].kind = NodeKind::Loop;
+        }));
+        // The far ends now hold the merged edge where they held i and j.
+        for end in [a, b] {
+            if let Some(slot) = incident[end].iter_mut().find(|x| **x == i || **x == j) {
+                *slot = k;
+            }
         }
+        incident[v].clear();
+        remove_node[v] = true;
     }
+    let mut edges: Vec<Edge> = slots.into_iter().flatten().collect();
     // Renumber the kept nodes and set their kinds from their degree.
     let mut new_id = vec![usize::MAX; g.nodes.len()];
     let mut nodes = Vec::new();

@@ -59,8 +59,10 @@ class PathAnalysis:
         ``[row, col]`` of the ideal graph's nodes on the reachable space.
     pairs : int
         Unordered pairs of endpoints connected in the ideal graph.
+    failed_pair_count : int
+        Pairs with no traversable path in the generated map.
     failed_pairs : (F, 2) ndarray of int64
-        Index pairs into ``endpoints`` with no traversable path in the generated map.
+        Index pairs into ``endpoints`` of failed pairs (the first ``max_failed_listed``).
     path_length_ratios : (P,) ndarray of float64
         For completed pairs (those of up to ``max_path_sources`` sources), the shortest path
         length in the generated map over that in the ideal map.
@@ -77,6 +79,7 @@ class PathAnalysis:
 
     endpoints: np.ndarray
     pairs: int
+    failed_pair_count: int
     failed_pairs: np.ndarray
     path_length_ratios: np.ndarray
     edges: int
@@ -89,7 +92,7 @@ class PathAnalysis:
     @property
     def false_negative_rate(self) -> float:
         """Failed pairs / pairs (0 when there is no pair)."""
-        return len(self.failed_pairs) / self.pairs if self.pairs else 0.0
+        return self.failed_pair_count / self.pairs if self.pairs else 0.0
 
     @property
     def false_positive_rate(self) -> float:
@@ -114,7 +117,7 @@ class PathAnalysis:
         return {
             "endpoints": len(self.endpoints),
             "pairs": self.pairs,
-            "failed_pairs": len(self.failed_pairs),
+            "failed_pairs": self.failed_pair_count,
             "false_negative_rate": self.false_negative_rate,
             "path_length_ratio_mean": None if not ratios.size else float(ratios.mean()),
             "path_length_ratio_max": None if not ratios.size else float(ratios.max()),
@@ -126,10 +129,88 @@ class PathAnalysis:
                 [self.endpoints[a].tolist(), self.endpoints[b].tolist()]
                 for a, b in self.failed_pairs[:max_listed].tolist()
             ],
-            "failed_pair_cells_truncated": len(self.failed_pairs) > max_listed,
+            "failed_pair_cells_truncated": self.failed_pair_count
+            > min(max_listed, len(self.failed_pairs)),
             "colliding_edge_indices": list(self.colliding_edges[:max_listed]),
             "colliding_edge_indices_truncated": len(self.colliding_edges) > max_listed,
         }
+
+
+def _snap(cells: np.ndarray, traversable: np.ndarray, tol_cells: float) -> np.ndarray:
+    """Each cell itself when traversable, else the nearest traversable cell within
+    ``tol_cells`` (ties: the first in raster order), else ``(-1, -1)``."""
+    out = cells.copy()
+    if not len(cells):
+        return out.reshape(0, 2)
+    rows, cols = traversable.shape
+    k = math.floor(tol_cells)
+    for i in np.flatnonzero(~traversable[cells[:, 0], cells[:, 1]]):
+        r, c = (int(v) for v in cells[i])
+        r0, r1, c0, c1 = max(r - k, 0), min(r + k + 1, rows), max(c - k, 0), min(c + k + 1, cols)
+        rr, cc = np.nonzero(traversable[r0:r1, c0:c1])
+        d2 = (rr + r0 - r) ** 2 + (cc + c0 - c) ** 2
+        ok = d2 <= tol_cells**2 + 1e-9
+        if ok.any():
+            j = np.flatnonzero(ok)[np.argmin(d2[ok])]
+            out[i] = (rr[j] + r0, cc[j] + c0)
+        else:
+            out[i] = (-1, -1)
+    return out
+
+
+class _Groups:
+    """Endpoints grouped by (ideal graph component, generated label), for counting and listing
+    pairs without enumerating all of them."""
+
+    def __init__(self, comps: np.ndarray, labels: np.ndarray) -> None:
+        self.comps = np.asarray(comps, np.int64)
+        self.labels = np.asarray(labels, np.int64)
+
+    def pair_counts(self) -> tuple[int, int]:
+        """(pairs, completed pairs)."""
+        if not len(self.comps):
+            return 0, 0
+        _, per_comp = np.unique(self.comps, return_counts=True)
+        reached = self.labels != 0
+        key = np.stack([self.comps[reached], self.labels[reached]], axis=1)
+        per_group = np.unique(key, axis=0, return_counts=True)[1] if len(key) else np.zeros(0)
+        pairs = int((per_comp * (per_comp - 1) // 2).sum())
+        completed = int((per_group * (per_group - 1) // 2).sum())
+        return pairs, completed
+
+    def partners(self, a: int) -> np.ndarray:
+        """The endpoints that complete a pair with ``a``."""
+        same = (self.comps == self.comps[a]) & (self.labels == self.labels[a])
+        same[a] = False
+        return np.flatnonzero(same) if self.labels[a] != 0 else np.zeros(0, np.int64)
+
+    def with_completed_pairs(self) -> np.ndarray:
+        """Endpoints with at least one completed pair, in order."""
+        reached = self.labels != 0
+        key = self.comps * (int(self.labels.max(initial=0)) + 1) + self.labels
+        _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
+        return np.flatnonzero(reached & (counts[inverse] > 1))
+
+    def failed_pairs(self, limit: int) -> np.ndarray:
+        """Up to ``limit`` failed pairs ``(a, b)``, ``a < b``, in order of ``a``; the search
+        stops once it has found as many as :meth:`pair_counts` says there are."""
+        pairs, completed = self.pair_counts()
+        limit = min(limit, pairs - completed)
+        out: list[np.ndarray] = []
+        found = 0
+        members = {c: np.flatnonzero(self.comps == c) for c in np.unique(self.comps)}
+        for a in range(len(self.comps)):
+            if found >= limit:
+                break
+            m = members[int(self.comps[a])]
+            b = m[m > a]
+            if self.labels[a] != 0:
+                b = b[self.labels[b] != self.labels[a]]
+            if len(b):
+                b = b[: limit - found]
+                out.append(np.stack([np.full(len(b), a), b], axis=1))
+                found += len(b)
+        return np.concatenate(out).astype(np.int64) if out else np.zeros((0, 2), np.int64)
 
 
 def path_analysis(
@@ -141,6 +222,7 @@ def path_analysis(
     unknown_traversable: bool = False,
     endpoint_tolerance_m: float | None = None,
     max_path_sources: int = 16,
+    max_failed_listed: int = 100_000,
     start: tuple[float, ...] | None = None,
     reachable: Reachable | None = None,
     ideal_graph: VoronoiGraph | None = None,
@@ -180,6 +262,8 @@ def path_analysis(
         Path length ratios are measured from at most this many source endpoints, spread evenly
         over the endpoints, to every endpoint they complete a pair with (default 16): each
         source costs one shortest-path search per map.
+    max_failed_listed : int, optional
+        At most this many failed pairs are listed (all are counted).
     start, reachable, ideal_graph
         Which component is R, or R and the ideal graph precomputed.
 
@@ -210,39 +294,33 @@ def path_analysis(
     keep = np.flatnonzero(on_r)
     endpoints = ig.node_cells[keep]
     comps = ig.node_components()[keep]
-    pair_a, pair_b = np.triu_indices(len(keep), 1)
-    same = comps[pair_a] == comps[pair_b]
-    pair_a, pair_b = pair_a[same], pair_b[same]
-
     gen_trav = traversable(gen, robot_radius_m=radius, unknown_traversable=unknown_traversable)
     labels, _ = label(gen_trav, connectivity=4)  # the components grid_distances moves in
     # Each endpoint in the generated map: itself, or the nearest traversable cell within tol.
-    if gen_trav.any() and len(keep):
-        dist, (nr, nc) = distance_transform(gen_trav, resolution_m=res, return_indices=True)
-        er, ec = endpoints[:, 0], endpoints[:, 1]
-        near = dist[er, ec] <= tol + 1e-9
-        snapped = np.stack([nr[er, ec], nc[er, ec]], axis=1)
-        end_labels = np.where(near, labels[snapped[:, 0], snapped[:, 1]], 0)
-    else:
-        snapped = endpoints
-        end_labels = np.zeros(len(keep), np.int64)
-    la, lb = end_labels[pair_a], end_labels[pair_b]
-    fails = (la == 0) | (la != lb)
-    failed = np.stack([pair_a[fails], pair_b[fails]], axis=1).astype(np.int64)
+    snapped = _snap(endpoints, gen_trav, tol / res)
+    end_labels = np.where(
+        snapped[:, 0] >= 0, labels[snapped[:, 0].clip(0), snapped[:, 1].clip(0)], 0
+    )
+    snapped = np.where(snapped >= 0, snapped, endpoints)
+    # Pairs are counted, not listed: an endpoint pairs with every other endpoint of its ideal
+    # graph component, and a pair is completed when both ends share a generated label (not 0).
+    groups = _Groups(comps, end_labels)
+    n_pairs, n_completed = groups.pair_counts()
+    failed = groups.failed_pairs(max_failed_listed)
 
-    # Path length ratios: one search per source in each map, for the completed pairs of up to
-    # max_path_sources sources spread evenly over the endpoints.
+    # Path length ratios: one search per source in each map, from up to max_path_sources
+    # sources spread evenly over the endpoints with a completed pair, to each endpoint they
+    # complete a pair with.
     cols = ideal.spec.cols
     flat = endpoints[:, 0] * cols + endpoints[:, 1]
     flat_gen = snapped[:, 0] * cols + snapped[:, 1]
-    done_a, done_b = pair_a[~fails], pair_b[~fails]
-    sources = np.unique(done_a)
+    sources = groups.with_completed_pairs()
     if len(sources) > max_path_sources:
         pick = np.linspace(0, len(sources) - 1, max_path_sources).round().astype(int)
         sources = sources[np.unique(pick)] if max_path_sources else sources[:0]
     ratios = []
     for a in sources:
-        targets = done_b[done_a == a]
+        targets = groups.partners(int(a))
         d_ideal = grid_distances(reach.mask, [int(flat[a])], resolution_m=res).ravel()
         d_gen = grid_distances(gen_trav, [int(flat_gen[a])], resolution_m=res).ravel()
         di, dg = d_ideal[flat[targets]], d_gen[flat_gen[targets]]
@@ -253,12 +331,13 @@ def path_analysis(
         gen, robot_radius_m=radius, min_branch_m=branch, unknown_traversable=unknown_traversable
     )
     bad = ideal.occupied | (reach.clearance_m < radius)
-    colliding = [i for i, cells in enumerate(gg.edge_cells) if bad[cells[:, 0], cells[:, 1]].any()]
+    colliding = np.flatnonzero(gg.edges_touching(bad)).tolist()
     total = float(gg.edge_lengths_m.sum())
     coll_len = float(gg.edge_lengths_m[colliding].sum()) if colliding else 0.0
     return PathAnalysis(
         endpoints=endpoints,
-        pairs=len(pair_a),
+        pairs=n_pairs,
+        failed_pair_count=n_pairs - n_completed,
         failed_pairs=failed,
         path_length_ratios=np.concatenate(ratios) if ratios else np.zeros(0),
         edges=gg.n_edges,
