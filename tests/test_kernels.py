@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy import ndimage
 
-from mapbench import GridSpec, InvalidInputError, distance_transform
+from mapbench import GridSpec, InvalidInputError, OccupancyGrid, cast_rays, distance_transform
 from mapbench.kernels import fill_polygons, grid_distances, label, seen_from, voronoi_graph
 
 
@@ -216,3 +216,39 @@ def test_voronoi_graph_of_a_corridor_by_hand() -> None:
     assert (g.skeleton[3, 4:18]).all()  # the middle row
     with pytest.raises(InvalidInputError, match="robot_radius_m"):
         voronoi_graph(free, robot_radius_m=-1.0)
+
+
+def _first_occupied_by_sampling(occ: np.ndarray, u: float, v: float, a: float, rng: float):  # type: ignore[no-untyped-def]
+    """Walks the ray in steps of 1e-3 cells: the first occupied cell it samples."""
+    t = np.arange(0.0, rng, 1e-3)
+    uu, vv = u + t * math.cos(a), v + t * math.sin(a)
+    c, r = np.floor(uu).astype(int), np.floor(vv).astype(int)
+    inside = (r >= 0) & (r < occ.shape[0]) & (c >= 0) & (c < occ.shape[1])
+    first_out = np.argmin(inside) if not inside.all() else len(t)
+    r, c = r[:first_out], c[:first_out]
+    hit = occ[r, c]
+    return (int(r[np.argmax(hit)]), int(c[np.argmax(hit)])) if hit.any() else (-1, -1)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_cast_rays_match_a_sampled_reference(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    occ = rng.random((25, 30)) < 0.08
+    grid_ = OccupancyGrid(occ.astype(np.float32), GridSpec(1.0, rows=25, cols=30))
+    origins = rng.uniform((0.0, 0.0), (30.0, 25.0), (50, 2))
+    angles = rng.uniform(-math.pi, math.pi, 50)
+    fast = cast_rays(grid_, origins, angles, max_range_m=15.0)
+    exact = cast_rays(grid_, origins, angles, max_range_m=15.0, accelerated=False)
+    np.testing.assert_array_equal(fast.cells, exact.cells)
+    np.testing.assert_array_equal(fast.ranges_m, exact.ranges_m)
+    for (u, v), a, cell, dist in zip(origins, angles, exact.cells, exact.ranges_m, strict=True):
+        want = _first_occupied_by_sampling(occ, u, v, a, 15.0)
+        if want == (-1, -1):
+            assert tuple(cell) == (-1, -1) or dist >= 14.99
+        else:
+            assert tuple(cell) == want
+            # The sampled first hit lies at most one sample step beyond the exact entry point.
+            hu, hv = u + dist * math.cos(a), v + dist * math.sin(a)
+            assert math.floor(hv + 1e-9 * math.sin(a)) in (want[0], want[0] - 1, want[0] + 1)
+            assert math.floor(hu + 1e-9 * math.cos(a)) in (want[1], want[1] - 1, want[1] + 1)

@@ -6,7 +6,7 @@ map against the ideal one. See ``README.md`` and ``DESIGN.md`` for the whole pic
 
 from mapbench.errors import FileFormatError, InvalidInputError, MapbenchError
 from mapbench.grid import UNKNOWN, GridSpec, OccupancyGrid
-from mapbench.kernels import distance_transform
+from mapbench.kernels import cast_rays, distance_transform
 from mapbench.mapfiles import read_map, write_map
 
 __version__ = "0.1.0"
@@ -19,6 +19,7 @@ __all__ = [
     "MapbenchError",
     "OccupancyGrid",
     "__version__",
+    "cast_rays",
     "distance_transform",
     "read_map",
     "write_map",

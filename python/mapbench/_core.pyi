@@ -43,3 +43,9 @@ def shortest_path(
     traversable: NDArray[np.uint8], source: int, target: int
 ) -> NDArray[np.int64]: ...
 def line_of_sight(occluders: NDArray[np.uint8], a: int, b: int) -> bool: ...
+def cast_rays(
+    occ: NDArray[np.uint8],
+    dist: NDArray[np.float64] | None,
+    poses: NDArray[np.float64],
+    max_range: float,
+) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64]]: ...

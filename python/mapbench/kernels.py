@@ -21,7 +21,9 @@ if TYPE_CHECKING:
     from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
+    "RayHits",
     "VoronoiGraph",
+    "cast_rays",
     "distance_transform",
     "fill_polygons",
     "grid_distances",
@@ -519,3 +521,89 @@ def voronoi_graph(
         edge_cells_flat=np.stack([cells // cols, cells % cols], axis=1).reshape(-1, 2),
         edge_offsets=offsets,
     )
+
+
+@dataclass(frozen=True)
+class RayHits:
+    """What :func:`cast_rays` found.
+
+    Attributes
+    ----------
+    ranges_m : (N,) ndarray of float64
+        Distance from each origin to where its ray enters the first occupied cell;
+        ``max_range_m`` when it met none within range or left the grid.
+    cells : (N, 2) ndarray of int64
+        ``[row, col]`` of the cell hit, ``-1`` where none.
+    normals : (N, 2) ndarray of float64
+        Unit normal (world frame) of the cell face each ray entered, pointing back at the
+        origin.
+    """
+
+    ranges_m: NDArray[np.float64]
+    cells: NDArray[np.int64]
+    normals: NDArray[np.float64]
+
+
+def cast_rays(
+    grid: OccupancyGrid,
+    origins: ArrayLike,
+    angles: ArrayLike,
+    *,
+    max_range_m: float,
+    accelerated: bool = True,
+) -> RayHits:
+    """Casts many rays on a map's occupied cells (``p > 0.5``) at once, on all cores.
+
+    Parameters
+    ----------
+    grid : OccupancyGrid
+    origins : (N, 2) array_like of float
+        World ``(x_m, y_m)`` of each ray's origin.
+    angles : (N,) array_like of float
+        World heading of each ray [rad].
+    max_range_m : float
+    accelerated : bool, optional
+        March on the distance field of the occupied cells before the exact traversal (the same
+        results, faster on open maps; the field costs one EDT).
+
+    Notes
+    -----
+    Exact grid traversal (Amanatides & Woo): the first occupied cell on the ray is found
+    exactly, and the range is to the point where the ray enters it.
+
+    References
+    ----------
+    .. [1] J. Amanatides and A. Woo, "A Fast Voxel Traversal Algorithm for Ray Tracing",
+       Eurographics 1987.
+
+    Examples
+    --------
+    >>> from mapbench import GridSpec, OccupancyGrid
+    >>> g = OccupancyGrid([[0, 0, 0, 1]], GridSpec(0.5, rows=1, cols=4))
+    >>> cast_rays(g, [(0.25, 0.25)], [0.0], max_range_m=5.0).ranges_m.tolist()
+    [1.25]
+    """
+    if not isinstance(grid, OccupancyGrid):
+        raise InvalidInputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
+    o = np.asarray(origins, np.float64).reshape(-1, 2)
+    a = np.asarray(angles, np.float64).ravel()
+    if len(o) != len(a):
+        raise InvalidInputError(f"{len(o)} origins but {len(a)} angles")
+    if not (np.isfinite(o).all() and np.isfinite(a).all()):
+        raise InvalidInputError("origins and angles must be finite")
+    spec = grid.spec
+    rng = _check_length(max_range_m, "max_range_m")
+    u, v = spec.world_to_local(o[:, 0], o[:, 1])
+    poses = np.ascontiguousarray(np.stack([u, v, a - spec.origin_yaw_rad], axis=1))
+    occ = np.ascontiguousarray(grid.occupied, np.uint8)
+    dist = None
+    if accelerated and grid.occupied.any():
+        dist = distance_transform(grid.occupied)
+    d, cell, normal = _core.cast_rays(occ, dist, poses, rng / spec.resolution_m)
+    c, s = math.cos(spec.origin_yaw_rad), math.sin(spec.origin_yaw_rad)
+    world_normal = np.stack(
+        [c * normal[:, 0] - s * normal[:, 1], s * normal[:, 0] + c * normal[:, 1]], axis=1
+    )
+    cols = max(spec.cols, 1)
+    cells = np.where(cell[:, None] >= 0, np.stack([cell // cols, cell % cols], axis=1), -1)
+    return RayHits(np.minimum(d * spec.resolution_m, rng), cells, world_normal)

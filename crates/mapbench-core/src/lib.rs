@@ -10,6 +10,8 @@ pub mod grid;
 pub mod label;
 pub mod paths;
 pub mod raster;
+pub mod raycast;
+pub mod sonar;
 pub mod visibility;
 pub mod voronoi;
 

@@ -4,7 +4,7 @@
 //! calls these; here arrays are borrowed without copying, the GIL is released around every
 //! kernel, and kernel errors become Python exceptions in one place, [`to_py_err`].
 
-use mapbench_core::{edt, label as cc, paths, raster, visibility, voronoi, Error, GridSpec};
+use mapbench_core::{edt, label as cc, paths, raster, raycast, visibility, voronoi, Error, GridSpec};
 use numpy::ndarray::Array2;
 use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyMemoryError, PyValueError};
@@ -83,7 +83,9 @@ fn world_to_local<'py>(
     let g = spec_from(spec)?;
     let (xs, ys) = (slice(&x_m, "x_m")?, slice(&y_m, "y_m")?);
     if xs.len() != ys.len() {
-        return Err(PyValueError::new_err("x_m and y_m must have the same length"));
+        return Err(PyValueError::new_err(
+            "x_m and y_m must have the same length",
+        ));
     }
     let n = xs.len();
     let out = py.detach(|| {
@@ -229,7 +231,10 @@ fn shortest_path<'py>(
             paths::path_to(t, &d, rows, cols, target, 1.0)
         })
         .map_err(to_py_err)?;
-    Ok(PyArray1::from_vec(py, path.into_iter().map(|i| i as i64).collect()))
+    Ok(PyArray1::from_vec(
+        py,
+        path.into_iter().map(|i| i as i64).collect(),
+    ))
 }
 
 /// Whether the segment between the centres of cells `a` and `b` crosses no occluder other than
@@ -238,7 +243,9 @@ fn shortest_path<'py>(
 fn line_of_sight(occluders: PyReadonlyArray2<'_, u8>, a: usize, b: usize) -> PyResult<bool> {
     let (rows, cols) = (occluders.shape()[0], occluders.shape()[1]);
     if a >= rows * cols || b >= rows * cols {
-        return Err(PyValueError::new_err(format!("cells {a}, {b} are outside the grid")));
+        return Err(PyValueError::new_err(format!(
+            "cells {a}, {b} are outside the grid"
+        )));
     }
     let o = slice(&occluders, "occluders")?;
     Ok(visibility::line_of_sight(o, rows, cols, a, b))
@@ -266,6 +273,59 @@ fn seen_from<'py>(
     let (r, o) = (slice(&region, "region")?, slice(&occluders, "occluders")?);
     let seen = py.detach(|| visibility::seen_from(r, o, rows, cols, range_cells));
     Ok(to_2d(py, seen, rows, cols))
+}
+
+fn check_grid_args(
+    occ: &PyReadonlyArray2<'_, u8>,
+    dist: &Option<PyReadonlyArray2<'_, f64>>,
+    poses: &PyReadonlyArray2<'_, f64>,
+    max_range: f64,
+) -> PyResult<()> {
+    if let Some(d) = dist {
+        if d.shape() != occ.shape() {
+            return Err(PyValueError::new_err("the distance field and the grid differ in shape"));
+        }
+    }
+    if poses.shape()[1] != 3 {
+        return Err(PyValueError::new_err("poses must be an (N, 3) array of (u, v, angle)"));
+    }
+    if !(max_range.is_finite() && max_range >= 0.0) {
+        return Err(PyValueError::new_err(format!("max range must be finite and >= 0, got {max_range}")));
+    }
+    Ok(())
+}
+
+/// Casts one ray per pose row (u, v, angle; grid-local cells and radians) on the occupied
+/// cells; returns (distance [cells], hit cell flat index or -1, face normal (N, 2)).
+#[pyfunction]
+#[pyo3(signature = (occ, dist, poses, max_range))]
+#[allow(clippy::type_complexity)]
+fn cast_rays<'py>(
+    py: Python<'py>,
+    occ: PyReadonlyArray2<'py, u8>,
+    dist: Option<PyReadonlyArray2<'py, f64>>,
+    poses: PyReadonlyArray2<'py, f64>,
+    max_range: f64,
+) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<i64>>, Bound<'py, PyArray2<f64>>)> {
+    check_grid_args(&occ, &dist, &poses, max_range)?;
+    let (rows, cols) = (occ.shape()[0], occ.shape()[1]);
+    let o = slice(&occ, "occ")?;
+    let d = match &dist {
+        Some(d) => Some(slice(d, "dist")?),
+        None => None,
+    };
+    let p = slice(&poses, "poses")?;
+    let origins: Vec<(f64, f64)> = p.chunks_exact(3).map(|q| (q[0], q[1])).collect();
+    let angles: Vec<f64> = p.chunks_exact(3).map(|q| q[2]).collect();
+    if origins.iter().any(|&(u, v)| !(u.is_finite() && v.is_finite())) || angles.iter().any(|a| !a.is_finite()) {
+        return Err(PyValueError::new_err("poses must be finite"));
+    }
+    let hits = py.detach(|| raycast::cast_many(o, d, rows, cols, &origins, &angles, max_range));
+    let n = hits.len();
+    let distance: Vec<f64> = hits.iter().map(|h| h.distance).collect();
+    let cell: Vec<i64> = hits.iter().map(|h| h.cell.map_or(-1, |c| c as i64)).collect();
+    let normal: Vec<f64> = hits.iter().flat_map(|h| [h.normal.0, h.normal.1]).collect();
+    Ok((PyArray1::from_vec(py, distance), PyArray1::from_vec(py, cell), to_2d(py, normal, n, 2)))
 }
 
 /// The arrays of a Voronoi graph, see `voronoi_graph`.
@@ -342,5 +402,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(seen_from, m)?)?;
     m.add_function(wrap_pyfunction!(shortest_path, m)?)?;
     m.add_function(wrap_pyfunction!(line_of_sight, m)?)?;
+    m.add_function(wrap_pyfunction!(cast_rays, m)?)?;
     Ok(())
 }

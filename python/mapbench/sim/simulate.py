@@ -263,8 +263,9 @@ def _read_sensors(
                 rig.max_range_m / res, model.normal_radius_cells,
             )  # fmt: skip
         else:
-            r, a = _core.cast_rays(occ, dist, local[lo:hi], rig.max_range_m / res)
-            k = np.where(r >= rig.max_range_m / res, ReadingKind.NONE, ReadingKind.DIRECT)
+            r, cell, _ = _core.cast_rays(occ, dist, local[lo:hi], rig.max_range_m / res)
+            a = r
+            k = np.where(cell < 0, ReadingKind.NONE, ReadingKind.DIRECT)
         rng_cells[lo:hi], kinds[lo:hi], axis[lo:hi] = r, k, a
         if progress is not None:
             progress(hi // n, steps)
