@@ -35,19 +35,21 @@ ONE_SONAR = SensorRig(
 
 
 def test_head_on_wall_reads_its_distance_within_noise() -> None:
-    # A 6 m room, the robot at its centre (3.0, 3.0) facing +x: the wall's inner face is at
-    # x = 5.95 m (the wall is the last column, [5.95, 6.0)), so the axis reads 2.95 m. With
-    # noise N(0, (0.01 + 0.015 r)^2), sigma = 0.054 m at 2.95 m; the mean of many readings lies
-    # within a few sigma/sqrt(n) of the true range and their spread is sigma.
+    # A 6 m room of 0.05 m cells; the robot stands at its start, the centre of the cell of
+    # largest clearance, (2.975, 2.975), facing +x for 20 s. The wall is the last column,
+    # [5.95, 6.0), so the axis meets it at 5.95 - 2.975 = 2.975 m, head on: every reading is a
+    # direct echo. With noise N(0, (0.01 + 0.015 r)^2), sigma = 0.0546 m; the mean of the 201
+    # readings lies within 4 sigma / sqrt(201) of the true range and their spread is sigma.
     world = _room()
-    log = simulate(world, rig=ONE_SONAR, waypoints=np.array([(3.0, 3.0)]), duration_s=20.0, seed=1)
+    log = simulate(world, rig=ONE_SONAR, waypoints=np.empty((0, 2)), duration_s=20.0, seed=1)
+    assert log.steps == 201
     r = log.ranges_m[:, 0].astype(np.float64)
     assert (log.kinds[:, 0] == ReadingKind.DIRECT).all()
     truth = float(log.true_ranges_m[0, 0])
-    assert truth == pytest.approx(2.95, abs=0.051)
+    assert truth == pytest.approx(2.975, abs=1e-6)
     sigma = 0.01 + 0.015 * truth
-    assert r.mean() == pytest.approx(truth, abs=4 * sigma / math.sqrt(len(r)) + 0.05)
-    assert r.std() == pytest.approx(sigma, rel=0.3)
+    assert r.mean() == pytest.approx(truth, abs=4 * sigma / math.sqrt(len(r)))
+    assert r.std() == pytest.approx(sigma, rel=0.15)
 
 
 def test_same_seed_same_log_other_seed_other_log() -> None:

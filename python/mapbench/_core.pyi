@@ -49,3 +49,15 @@ def cast_rays(
     poses: NDArray[np.float64],
     max_range: float,
 ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64]]: ...
+def sonar_scan(
+    occ: NDArray[np.uint8],
+    dist: NDArray[np.float64] | None,
+    poses: NDArray[np.float64],
+    beam_width: float,
+    ray_step: float,
+    critical_angle: float,
+    max_bounces: int,
+    min_range: float,
+    max_range: float,
+    normal_radius: int,
+) -> tuple[NDArray[np.float64], NDArray[np.uint8], NDArray[np.float64]]: ...

@@ -1,25 +1,34 @@
-//! Ray casting on occupancy grids: an exact grid traversal, an accelerated variant on a distance
-//! field that returns exactly the same hits, and a surface-normal estimate for specular rules.
+//! Ray casting on occupancy grids: an exact grid traversal, a variant on a distance field that
+//! returns exactly the same hits, and a surface-normal estimate for specular rules.
 //!
-//! Geometry. Everything is in grid-local cell units: a point `(u, v)` has `u` along the columns and
-//! `v` along the rows, cell `[r, c]` covers `[c, c + 1) x [r, r + 1)` (row 0 at the bottom, see
-//! [`crate::grid::GridSpec::world_to_local`]), and angles are radians in the grid frame (0 along
-//! `+u`, counter-clockwise). A cell is a surface when its byte in the `occ` mask is non-zero.
+//! Geometry. Everything is in grid-local cell units: a point `(u, v)` has `u` along the columns
+//! and `v` along the rows, cell `[r, c]` covers `[c, c + 1) x [r, r + 1)` (row 0 at the bottom,
+//! see [`crate::grid::GridSpec::world_to_local`]), and angles are radians in the grid frame (0
+//! along `+u`, counter-clockwise). A cell is a surface when its byte in the `occ` mask is
+//! non-zero.
 //!
 //! What a ray hits. A ray from `origin` stops at the first occupied cell whose closed square it
-//! meets: its hit distance is the parameter at which it enters that square (the exact crossing of
-//! the ray with the cell's boundary), and the hit normal is the unit normal of the face entered,
-//! pointing back toward the origin. A ray passing exactly through a corner shared by four cells
-//! meets the two cells beside the corner too, so, as in [`crate::visibility`], a diagonal line of
-//! occupied cells never lets a ray through (of two such cells, both at the same distance, the
-//! one in the column the ray leaves is reported, or row for a ray nearer vertical). A ray
-//! running exactly along a grid line (angle 0 or pi, where the sine is exactly 0) meets the
-//! cells on the side the half-open cells give, as a point on the line belongs to. When the origin itself lies in an occupied cell, the
-//! hit is that cell at distance 0 and the normal is the reversed ray direction. A ray that leaves
-//! the grid, or whose next entry lies beyond `max_range`, hits nothing: its [`Hit`] has no cell,
-//! distance `max_range` (the reading of a range sensor with no return) and normal `(0, 0)`. The
-//! space outside the grid is empty; an origin outside it is allowed, and the ray is traced from
-//! where it enters the grid (distances still count from the origin).
+//! meets: its hit distance is the parameter at which it enters that square (the exact crossing
+//! of the ray with the cell's boundary), and the hit normal is the unit normal of the face
+//! entered, pointing back toward the origin. A ray passing exactly through a corner shared by
+//! four cells meets the two cells beside the corner too, so, as in [`crate::visibility`], a
+//! diagonal line of occupied cells never lets a ray through (of two such cells, both at the same
+//! distance, the one in the column the ray leaves is reported, or in the row for a ray nearer
+//! vertical). A ray with a direction component exactly zero (angle 0, say) that runs along a
+//! grid line meets the cells on the side the half-open rule gives the line to. When the origin
+//! lies in an occupied cell, the hit is that cell at distance 0 and the normal is the reversed
+//! ray direction. A ray that leaves the grid, or whose next entry lies beyond `max_range`, hits
+//! nothing: its [`Hit`] has no cell, distance `max_range` (the reading of a range sensor with no
+//! return) and normal `(0, 0)`. The space outside the grid is empty; an origin outside it is
+//! allowed, and the ray is traced from where it enters the grid (distances still count from the
+//! origin).
+//!
+//! Speed (single thread, 100-cell rays from random free points at random angles, see the
+//! ignored timing test): about 7 M rays/s on a 1200 x 1200 floor plan and 3.5 M rays/s on a
+//! 4096 x 4096 one for [`cast_exact`], whose reads of the one-byte mask are independent and
+//! pipelined. [`cast_distance_field`] is exact too but slower on such maps: each of its steps is
+//! a dependent random read of an eight-byte-per-cell field, which costs more than the columns it
+//! skips unless the free space is far wider than rooms of a few metres.
 
 use std::f64::consts::SQRT_2;
 
@@ -72,11 +81,12 @@ impl Hit {
 /// horizontal, a row for one nearer vertical) one after the other, and within each it meets one
 /// to three cells of the minor axis, found from where it enters and leaves the column. These are
 /// the cells, in the order, that the traversal of J. Amanatides and A. Woo, "A Fast Voxel
-/// Traversal Algorithm for Ray Tracing", Eurographics 1987, visits, with the choice between
-/// stepping along either axis made once per column by the ray's minor coordinate at the
-/// column's boundary instead of once per cell by comparing crossing parameters: a branch the
-/// processor can predict, and a column's work independent of the previous column's, so columns
-/// overlap in the pipeline.
+/// Traversal Algorithm for Ray Tracing", Eurographics 1987, visits; the choice between stepping
+/// along either axis is made once per column, from the ray's minor coordinate at the column's
+/// boundary, instead of once per cell by comparing crossing parameters, a branch no processor
+/// predicts (casts were half as fast with it). Runs of free columns are passed by a fast
+/// path ([`Dda::skim`]) whose columns are independent of each other, so they overlap in the
+/// pipeline; the exact [`Dda::column`] resolves the column where it stops.
 ///
 /// Every decision is a function of one boundary only (`b_at(e)` for column boundary `e`), and
 /// every distance is computed by one expression per face (`t_major`, `t_minor`), so traversals of
@@ -139,14 +149,21 @@ impl Dda {
             (origin.1, origin.0, dir.1, dir.0, rows, cols, cols, 1)
         };
         let sign = |d: f64| (d > 0.0) as i64 - (d < 0.0) as i64;
+        // One division instead of three (they are a good part of a short cast's latency).
+        let (inv_da, inv_db, m) = if db.abs() > 1e-100 {
+            let r = 1.0 / (da * db);
+            (db * r, da * r, db * db * r)
+        } else {
+            (1.0 / da, 1.0 / db, db / da)
+        };
         Some(Dda {
             a0,
             b0,
             da,
             db,
-            inv_da: 1.0 / da,
-            inv_db: 1.0 / db,
-            m: db / da,
+            inv_da,
+            inv_db,
+            m,
             si: sign(da),
             sj: sign(db),
             up: (da > 0.0) as i64,
@@ -263,7 +280,9 @@ impl Dda {
         loop {
             if (0..self.nb).contains(&j) {
                 *entered = true;
-                let (t, normal) = if k == 0 {
+                let (t, normal) = if k == 0 && origin {
+                    (0.0, (-self.dir.0, -self.dir.1))
+                } else if k == 0 {
                     (t_in, self.normal_major())
                 } else if k == 1 && corner_in {
                     (t_in, self.normal_corner())
@@ -388,19 +407,12 @@ enum Start {
     },
 }
 
-fn start(occ: &[u8], dda: &Dda, max_range: f64) -> Start {
+fn start(dda: &Dda, max_range: f64) -> Start {
     let miss = Start::Done(Hit::miss(max_range));
     let (ia, jb) = (floor(dda.a0), floor(dda.b0));
     let (na, nb) = (dda.na as f64, dda.nb as f64);
     if ia >= 0.0 && jb >= 0.0 && ia < na && jb < nb {
-        let idx = dda.idx(ia as i64, jb as i64);
-        if occ[idx] != 0 {
-            return Start::Done(Hit {
-                distance: 0.0,
-                cell: Some(idx),
-                normal: (-dda.dir.0, -dda.dir.1),
-            });
-        }
+        // An occupied origin cell is found by the traversal's first look (Dda::column).
         return Start::At {
             i: ia as i64,
             b_in: dda.b0,
@@ -484,16 +496,16 @@ fn unit(angle: f64) -> (f64, f64) {
 /// is a good part of a short cast's time): the argument reduction by pi/2 and the kernels of
 /// musl's `__rem_pio2`, `__sin` and `__cos` (after FreeBSD's msun, from Sun's fdlibm), for
 /// |x| < 2^20 pi/2; the standard library beyond.
+#[allow(clippy::excessive_precision)] // musl's literals, digit for digit
 pub(crate) fn sin_cos(x: f64) -> (f64, f64) {
-    const PIO4: f64 = 7.85398163397448278999e-01;
-    if x.abs() <= PIO4 {
+    if x.abs() <= std::f64::consts::FRAC_PI_4 {
         return (kernel_sin(x, 0.0), kernel_cos(x, 0.0));
     }
-    if !(x.abs() < 1.6e6) {
+    if x.abs() >= 1.6e6 || x.is_nan() {
         return x.sin_cos();
     }
     const TOINT: f64 = 1.5 / f64::EPSILON;
-    const INVPIO2: f64 = 6.36619772367581382433e-01;
+    const INVPIO2: f64 = std::f64::consts::FRAC_2_PI;
     const PIO2_1: f64 = 1.57079632673412561417e+00;
     const PIO2_1T: f64 = 6.07710050650619224932e-11;
     const PIO2_2: f64 = 6.07710050630396597660e-11;
@@ -534,6 +546,7 @@ pub(crate) fn sin_cos(x: f64) -> (f64, f64) {
 
 /// sin(x + y) for |x + y| <= pi/4, `y` the tail of `x` (musl `__sin` with `iy = 1`).
 #[inline]
+#[allow(clippy::excessive_precision)]
 fn kernel_sin(x: f64, y: f64) -> f64 {
     const S1: f64 = -1.66666666666666324348e-01;
     const S2: f64 = 8.33333333332248946124e-03;
@@ -550,6 +563,7 @@ fn kernel_sin(x: f64, y: f64) -> f64 {
 
 /// cos(x + y) for |x + y| <= pi/4 (musl `__cos`).
 #[inline]
+#[allow(clippy::excessive_precision)]
 fn kernel_cos(x: f64, y: f64) -> f64 {
     const C1: f64 = 4.16666666666666019037e-02;
     const C2: f64 = -1.38888888888741095749e-03;
@@ -565,6 +579,43 @@ fn kernel_cos(x: f64, y: f64) -> f64 {
     w + (((1.0 - w) - hz) + (z * r - x * y))
 }
 
+/// The exact traversal from column `i` (entered at `b_in`, or from the origin when `origin`)
+/// of a ray from inside the grid to its end: the fast path over runs of free columns, the exact
+/// column where it stops.
+fn finish(
+    occ: &[u8],
+    dda: &Dda,
+    mut i: i64,
+    mut b_in: f64,
+    mut origin: bool,
+    max_range: f64,
+) -> Hit {
+    let end = dda.fast_end(floor(dda.a0) as i64, max_range);
+    let mut entered = true;
+    loop {
+        let n = (end - i) * dda.si;
+        if n > 0 {
+            let passed = dda.skim_any(occ, i, b_in, origin, n);
+            if passed > 0 {
+                i += dda.si * passed;
+                b_in = dda.b_at(i + 1 - dda.up);
+                origin = false;
+            }
+        }
+        if !origin && dda.t_major(i + 1 - dda.up) > max_range {
+            return Hit::miss(max_range); // the next column is entered beyond range
+        }
+        match dda.column(occ, i, b_in, origin, &mut entered, max_range) {
+            Col::Done(hit) => return hit,
+            Col::Next(b_out) => {
+                i += dda.si;
+                b_in = b_out;
+                origin = false;
+            }
+        }
+    }
+}
+
 /// [`cast_exact`] for a direction vector (any non-zero length; distances are in units of its
 /// length, so pass a unit vector for cells).
 pub(crate) fn cast_dir_exact(
@@ -578,41 +629,17 @@ pub(crate) fn cast_dir_exact(
     let Some(dda) = Dda::new(origin, dir, rows, cols) else {
         return Hit::miss(max_range);
     };
-    let (mut i, mut b_in, mut origin) = match start(occ, &dda, max_range) {
-        Start::Done(hit) => return hit,
+    match start(&dda, max_range) {
+        Start::Done(hit) => hit,
         Start::At {
             i,
             b_in,
             origin,
             inside: false,
-        } => return walk_columns(occ, &dda, i, b_in, origin, max_range),
+        } => walk_columns(occ, &dda, i, b_in, origin, max_range),
         Start::At {
             i, b_in, origin, ..
-        } => (i, b_in, origin),
-    };
-    let end = dda.fast_end(i, max_range);
-    let mut entered = true;
-    loop {
-        let n = (end - i) * dda.si;
-        if n > 0 {
-            let passed = dda.skim_any(occ, i, b_in, origin, n);
-            if passed > 0 {
-                i += dda.si * passed;
-                b_in = dda.b_at(i + 1 - dda.up);
-                origin = false;
-            }
-        }
-        if !origin && !(dda.t_major(i + 1 - dda.up) <= max_range) {
-            return Hit::miss(max_range); // the next column is entered beyond range
-        }
-        match dda.column(occ, i, b_in, origin, &mut entered, max_range) {
-            Col::Done(hit) => return hit,
-            Col::Next(b_out) => {
-                i += dda.si;
-                b_in = b_out;
-                origin = false;
-            }
-        }
+        } => finish(occ, &dda, i, b_in, origin, max_range),
     }
 }
 
@@ -657,12 +684,9 @@ pub fn cast_exact(
 /// obstacle's nearest point each lie within half a diagonal of their cell centres), plus a
 /// millionth of a cell for the rounding of the distances and of the ray's points.
 const MARGIN: f64 = SQRT_2 + 1e-6;
-/// Distance-field steps shorter than this many cells are not taken: the exact traversal is
-/// cheaper there.
-const MIN_STEP: f64 = 2.0;
-/// After a distance-field step that was too short, this many columns of exact traversal before
-/// the distance field is looked at again.
-const WALK_COLUMNS: i64 = 4;
+/// Distance-field steps shorter than this many cells are not taken: from there on the exact
+/// traversal, at a few nanoseconds a column, is cheaper than looking the distance up again.
+const MIN_STEP: f64 = 8.0;
 
 /// [`cast_distance_field`] for a direction vector, with the safe step of a cell given by `step`
 /// (cells the ray may advance from any point of that cell without meeting an occupied square).
@@ -678,7 +702,7 @@ pub(crate) fn cast_dir_field<S: Fn(usize) -> f64>(
     let Some(dda) = Dda::new(origin, dir, rows, cols) else {
         return Hit::miss(max_range);
     };
-    let (mut i, mut b_in, mut origin) = match start(occ, &dda, max_range) {
+    let i0 = match start(&dda, max_range) {
         Start::Done(hit) => return hit,
         Start::At {
             i,
@@ -686,76 +710,35 @@ pub(crate) fn cast_dir_field<S: Fn(usize) -> f64>(
             origin,
             inside: false,
         } => return walk_columns(occ, &dda, i, b_in, origin, max_range),
-        Start::At {
-            i, b_in, origin, ..
-        } => (i, b_in, origin),
+        Start::At { i, .. } => i,
     };
-    let i0 = i;
-    let end = dda.fast_end(i, max_range);
-    let mut entered = true;
-    // The ray's point at parameter t lies in the closed square of cell (ic, jc); every cell the
-    // ray meets before t is free, and the traversal goes on from column i, entered at b_in.
+    // Sphere tracing while the steps are long. The ray's point at parameter t lies in cell
+    // (ic, jc) (in its closed square), and every cell the ray meets before t is free.
     let mut t = 0.0f64;
-    let (mut ic, mut jc) = (i, floor(dda.b0) as i64);
+    let (mut ic, mut jc) = (i0, floor(dda.b0) as i64);
     loop {
         let s = step(dda.idx(ic, jc));
-        if s >= MIN_STEP {
-            // No occupied square lies within s of the ray's point at t: every cell the ray
-            // meets before t + s is free.
-            let tn = t + s;
-            if !(tn <= max_range) {
-                return Hit::miss(max_range);
-            }
-            let (a, b) = (floor(dda.a0 + tn * dda.da), floor(dda.b0 + tn * dda.db));
-            if !(a >= 0.0 && b >= 0.0 && a < dda.na as f64 && b < dda.nb as f64) {
-                return Hit::miss(max_range);
-            }
-            (ic, jc, t) = (a as i64, b as i64, tn);
-            // Go on from the whole column holding that point (re-checking its free cells met
-            // before tn costs nothing wrong).
-            i = ic;
-            origin = i == i0;
-            b_in = if origin {
-                dda.b0
-            } else {
-                dda.b_at(i + 1 - dda.up)
-            };
-            continue;
+        if s.is_nan() || s < MIN_STEP {
+            break;
         }
-        let mut left = WALK_COLUMNS;
-        while left > 0 {
-            let n = ((end - i) * dda.si).min(left);
-            if n > 0 {
-                let passed = dda.skim_any(occ, i, b_in, origin, n);
-                if passed > 0 {
-                    i += dda.si * passed;
-                    b_in = dda.b_at(i + 1 - dda.up);
-                    origin = false;
-                    left -= passed;
-                    if left == 0 {
-                        break;
-                    }
-                }
-            }
-            if !origin && !(dda.t_major(i + 1 - dda.up) <= max_range) {
-                return Hit::miss(max_range);
-            }
-            match dda.column(occ, i, b_in, origin, &mut entered, max_range) {
-                Col::Done(hit) => return hit,
-                Col::Next(b_out) => {
-                    i += dda.si;
-                    b_in = b_out;
-                    origin = false;
-                    left -= 1;
-                }
-            }
-        }
-        // The ray's point where it enters column i, on that column's boundary at b_in.
-        let jb = floor(b_in);
-        if !(0..dda.na).contains(&i) || !(jb >= 0.0 && jb < dda.nb as f64) {
+        // No occupied square lies within s of the ray's point at t: every cell the ray meets
+        // before t + s is free.
+        let tn = t + s;
+        if tn.is_nan() || tn > max_range {
             return Hit::miss(max_range);
         }
-        (ic, jc, t) = (i, jb as i64, dda.t_major(i + 1 - dda.up));
+        let (a, b) = (floor(dda.a0 + tn * dda.da), floor(dda.b0 + tn * dda.db));
+        if !(a >= 0.0 && b >= 0.0 && a < dda.na as f64 && b < dda.nb as f64) {
+            return Hit::miss(max_range);
+        }
+        (ic, jc, t) = (a as i64, b as i64, tn);
+    }
+    // The exact traversal from the whole column holding that point (re-checking its free cells
+    // met before t costs nothing wrong).
+    if ic == i0 {
+        finish(occ, &dda, i0, dda.b0, true, max_range)
+    } else {
+        finish(occ, &dda, ic, dda.b_at(ic + 1 - dda.up), false, max_range)
     }
 }
 
@@ -769,9 +752,9 @@ pub(crate) fn cast_dir_field<S: Fn(usize) -> f64>(
 /// `crate::edt::distance(occ, rows, cols, 1.0)` gives. From a point of the ray in cell `i`, no
 /// occupied square is nearer than `dist_cells[i] - sqrt 2` (the point and the obstacle's nearest
 /// point each lie within half a diagonal of their cell centres), so the ray advances by that
-/// much at once: every cell it meets on the way is free. Where the step would be short, the exact
-/// traversal takes over for a few columns, then the distance field is tried again. Both walks
-/// make every decision and compute every distance by the same expressions, so the hit cell,
+/// much at once: every cell it meets on the way is free. Once the step would be short (under
+/// six cells, where the exact traversal is cheaper), the exact traversal finishes the ray. Both
+/// walks make every decision and compute every distance by the same expressions, so the hit cell,
 /// distance and normal are bit-identical to those of [`cast_exact`] (tested on random grids); a
 /// `dist_cells` that overstates a distance breaks this.
 ///
@@ -897,12 +880,6 @@ pub fn cast_many(
 /// Largest `radius` accepted by [`surface_normal`].
 pub const MAX_NORMAL_RADIUS: i64 = 16;
 
-/// Window labels of [`surface_normal`].
-const OUT: u8 = 0;
-const FREE: u8 = 1;
-const OCC: u8 = 2;
-const NEAR: u8 = 3;
-
 /// Unit normal of the surface at occupied cell `cell`, seen from the side `toward` points to
 /// (any non-zero vector; pass the reversed ray direction), estimated from the cells within
 /// `radius` (Chebyshev distance) of it. Grid walls are staircases, so the face a ray enters is
@@ -920,8 +897,9 @@ const NEAR: u8 = 3;
 /// exact integer arithmetic), the minimax choice: its error is at most half the arc, whatever the
 /// true wall. For straight walls drawn by cell centres, a radius of 3 gives errors of 0 at 0 and
 /// 45 degrees, at most 2.5 degrees at 20 degrees and 3.7 degrees at 30 and 60 degrees, and at
-/// most about 6 degrees at any angle (near-axis walls are the worst: their window holds few
-/// steps); see the tests. Where no line separates them (a concave corner, a wall's end, clutter)
+/// most atan(1/6) = 9.5 degrees at any angle (a window of 7 columns can agree with walls that far
+/// apart: a flat run of 7 cells of a wall 9 degrees off an axis, one step of one at 18 degrees);
+/// a radius of 5 gives at most 5.4 degrees at any angle; see the tests. Where no line separates them (a concave corner, a wall's end, clutter)
 /// the estimate falls back to the direction from the cell to the centroid of the near side,
 /// which is the bisector in a right-angled corner.
 ///
@@ -955,102 +933,107 @@ pub fn surface_normal(
         (1..=MAX_NORMAL_RADIUS).contains(&radius),
         "radius must be in 1..={MAX_NORMAL_RADIUS}, got {radius}"
     );
+    // The window as bit rows: bit `dc + radius` of row `dr + radius` is cell (hr + dr, hc + dc).
     const SIDE: usize = 2 * MAX_NORMAL_RADIUS as usize + 1;
-    let w = 2 * radius + 1;
+    let w = (2 * radius + 1) as usize;
     let (hr, hc) = ((cell / cols) as i64, (cell % cols) as i64);
-    let at = |dr: i64, dc: i64| ((dr + radius) * w + dc + radius) as usize;
-    let mut label = [OUT; SIDE * SIDE];
-    for dr in -radius..=radius {
-        let r = hr + dr;
+    let (mut occupied, mut free) = ([0u64; SIDE], [0u64; SIDE]);
+    for k in 0..w {
+        let r = hr + k as i64 - radius;
         if r < 0 || r >= rows as i64 {
             continue;
         }
-        for dc in -radius..=radius {
-            let c = hc + dc;
+        let line = &occ[r as usize * cols..(r as usize + 1) * cols];
+        for j in 0..w {
+            let c = hc + j as i64 - radius;
             if c >= 0 && c < cols as i64 {
-                label[at(dr, dc)] = if occ[r as usize * cols + c as usize] != 0 {
-                    OCC
+                if line[c as usize] != 0 {
+                    occupied[k] |= 1 << j;
                 } else {
-                    FREE
-                };
+                    free[k] |= 1 << j;
+                }
             }
         }
     }
     let fallback = || {
-        let len = toward.0.hypot(toward.1);
+        let len = (toward.0 * toward.0 + toward.1 * toward.1).sqrt();
         if len > 0.0 && len.is_finite() {
             (toward.0 / len, toward.1 / len)
         } else {
             (0.0, 0.0)
         }
     };
-    // Seed and flood the near side.
-    let mut stack = [(0i64, 0i64); SIDE * SIDE];
-    let mut sp = 0usize;
+    // Seed the near side with the free 4-neighbours on the viewer's side (8-neighbours when
+    // there are none), then flood it, 4-connected, within the window.
+    let (rc, jc) = (radius as usize, radius as u32);
+    let mut near = [0u64; SIDE];
     const N4: [(i64, i64); 4] = [(1, 0), (-1, 0), (0, 1), (0, -1)];
     const DIAG: [(i64, i64); 4] = [(1, 1), (1, -1), (-1, 1), (-1, -1)];
     for seeds in [&N4, &DIAG] {
         for &(dr, dc) in seeds {
-            if dc as f64 * toward.0 + dr as f64 * toward.1 > 0.0 && label[at(dr, dc)] == FREE {
-                label[at(dr, dc)] = NEAR;
-                stack[sp] = (dr, dc);
-                sp += 1;
+            let (k, j) = ((rc as i64 + dr) as usize, (jc as i64 + dc) as u32);
+            if dc as f64 * toward.0 + dr as f64 * toward.1 > 0.0 && free[k] >> j & 1 == 1 {
+                near[k] |= 1 << j;
             }
         }
-        if sp > 0 {
+        if near.iter().any(|&m| m != 0) {
             break;
         }
     }
-    if sp == 0 {
+    if near.iter().all(|&m| m == 0) {
         return fallback();
     }
-    let (mut sum_c, mut sum_r) = (0i64, 0i64);
-    while sp > 0 {
-        sp -= 1;
-        let (dr, dc) = stack[sp];
-        sum_c += dc;
-        sum_r += dr;
-        for (er, ec) in N4 {
-            let (nr, nc) = (dr + er, dc + ec);
-            if nr.abs() <= radius && nc.abs() <= radius && label[at(nr, nc)] == FREE {
-                label[at(nr, nc)] = NEAR;
-                stack[sp] = (nr, nc);
-                sp += 1;
-            }
+    let around = |m: &[u64; SIDE], k: usize| {
+        let mut a = m[k] << 1 | m[k] >> 1;
+        if k > 0 {
+            a |= m[k - 1];
+        }
+        if k + 1 < w {
+            a |= m[k + 1];
+        }
+        a
+    };
+    loop {
+        let mut grew = false;
+        // Sweeps up and down the rows, so that most shapes fill in one or two rounds.
+        for k in (0..w).chain((0..w).rev()) {
+            let grown = (near[k] | around(&near, k)) & free[k];
+            grew |= grown != near[k];
+            near[k] = grown;
+        }
+        if !grew {
+            break;
         }
     }
-    // Front and surface cells, as (dc, dr) offsets.
-    let mut front = [(0i64, 0i64); SIDE * SIDE];
-    let mut surface = [(0i64, 0i64); SIDE * SIDE];
-    let (mut nf, mut ns) = (0usize, 0usize);
-    for dr in -radius..=radius {
-        for dc in -radius..=radius {
-            let me = label[at(dr, dc)];
-            if me != NEAR && me != OCC {
-                continue;
-            }
-            let other = if me == NEAR { OCC } else { NEAR };
-            let touches = N4.iter().any(|&(er, ec)| {
-                let (nr, nc) = (dr + er, dc + ec);
-                nr.abs() <= radius && nc.abs() <= radius && label[at(nr, nc)] == other
-            });
-            if touches && me == NEAR {
-                front[nf] = (dc, dr);
-                nf += 1;
-            } else if touches {
-                surface[ns] = (dc, dr);
-                ns += 1;
-            }
-        }
+    let (mut front, mut surface) = ([0u64; SIDE], [0u64; SIDE]);
+    for k in 0..w {
+        front[k] = near[k] & around(&occupied, k);
+        surface[k] = occupied[k] & around(&near, k);
+    }
+    // Offsets (dc, dr) of the set bits of a window mask.
+    fn bits_of(m: &[u64], radius: i64) -> impl Iterator<Item = (i64, i64)> + '_ {
+        m.iter().enumerate().flat_map(move |(k, &row)| {
+            let mut bits = row;
+            std::iter::from_fn(move || {
+                (bits != 0).then(|| {
+                    let j = bits.trailing_zeros() as i64;
+                    bits &= bits - 1;
+                    (j - radius, k as i64 - radius)
+                })
+            })
+        })
     }
     let cross = |a: (i64, i64), b: (i64, i64)| a.0 * b.1 - a.1 * b.0;
-    if nf > 0 && ns > 0 {
-        // Extreme directions of the differences, exactly; correct whenever all differences lie in
-        // an open half-plane, which the check below confirms.
-        let first = (front[0].0 - surface[0].0, front[0].1 - surface[0].1);
-        let (mut lo, mut hi) = (first, first);
-        for f in &front[..nf] {
-            for s in &surface[..ns] {
+    let first = bits_of(&front[..w], radius)
+        .next()
+        .zip(bits_of(&surface[..w], radius).next());
+    if let Some((f0, s0)) = first {
+        // Extreme directions of the differences front - surface, exactly; correct whenever all
+        // differences lie in an open half-plane, which the check below confirms.
+        let d0 = (f0.0 - s0.0, f0.1 - s0.1);
+        let (mut lo, mut hi) = (d0, d0);
+        for f in bits_of(&front[..w], radius) {
+            for s in bits_of(&surface[..w], radius) {
                 let d = (f.0 - s.0, f.1 - s.1);
                 if cross(hi, d) > 0 {
                     hi = d;
@@ -1059,26 +1042,24 @@ pub fn surface_normal(
                 }
             }
         }
-        let (lo_len, hi_len) = (
-            (lo.0 as f64).hypot(lo.1 as f64),
-            (hi.0 as f64).hypot(hi.1 as f64),
-        );
+        let len = |v: (i64, i64)| ((v.0 * v.0 + v.1 * v.1) as f64).sqrt();
+        let (lo_len, hi_len) = (len(lo), len(hi));
         let n = (
             lo.0 as f64 / lo_len + hi.0 as f64 / hi_len,
             lo.1 as f64 / lo_len + hi.1 as f64 / hi_len,
         );
-        let len = n.0.hypot(n.1);
-        let separates = len > 1e-9
-            && front[..nf].iter().all(|f| {
-                surface[..ns]
-                    .iter()
-                    .all(|s| (f.0 - s.0) as f64 * n.0 + (f.1 - s.1) as f64 * n.1 > 1e-9 * len)
+        let n_len = (n.0 * n.0 + n.1 * n.1).sqrt();
+        let separates = n_len > 1e-9
+            && bits_of(&front[..w], radius).all(|f| {
+                bits_of(&surface[..w], radius)
+                    .all(|s| (f.0 - s.0) as f64 * n.0 + (f.1 - s.1) as f64 * n.1 > 1e-9 * n_len)
             });
         if separates {
-            return (n.0 / len, n.1 / len);
+            return (n.0 / n_len, n.1 / n_len);
         }
     }
-    let len = (sum_c as f64).hypot(sum_r as f64);
+    let (sum_c, sum_r) = bits_of(&near[..w], radius).fold((0, 0), |a, c| (a.0 + c.0, a.1 + c.1));
+    let len = ((sum_c * sum_c + sum_r * sum_r) as f64).sqrt();
     if len > 0.0 {
         (sum_c as f64 / len, sum_r as f64 / len)
     } else {
@@ -1218,7 +1199,13 @@ mod tests {
         // points of the reduction.
         let mut rng = Lcg(3);
         let ulp = |a: f64, b: f64| (a - b).abs() / f64::EPSILON.max(b.abs() * f64::EPSILON);
-        let specials = [0.0, -0.0, 1e-300, std::f64::consts::FRAC_PI_4, 1.5707963267948966];
+        let specials = [
+            0.0,
+            -0.0,
+            1e-300,
+            std::f64::consts::FRAC_PI_4,
+            std::f64::consts::FRAC_PI_2,
+        ];
         let mut worst = 0.0f64;
         for k in 0..200_000 {
             let x = if k < specials.len() {
@@ -1520,6 +1507,47 @@ mod tests {
                 assert!(worst < 1e-6, "symmetric staircase, error {worst}");
             }
         }
+        // Every whole degree. With radius 3 a window of 7 columns can agree with walls up to
+        // atan(1/6) = 9.46 degrees apart (a flat run of 7 cells, at 9 degrees from an axis; one
+        // of two steps, at 18); radius 5 narrows that to about 5 degrees.
+        let (mut worst3, mut worst5) = (0.0f64, 0.0f64);
+        for deg in (0..=90).map(f64::from) {
+            let truth = (-deg.to_radians().sin(), deg.to_radians().cos());
+            for _ in 0..8 {
+                let through = (20.0 + rng.unit(), 20.0 + rng.unit());
+                let occ = oblique_wall(rows, cols, deg, through);
+                for r in 17..24 {
+                    for c in 17..24 {
+                        let i = r * cols + c;
+                        let open =
+                            [(1i64, 0i64), (-1, 0), (0, 1), (0, -1)]
+                                .iter()
+                                .any(|&(a, b)| {
+                                    let j = ((r as i64 + a) * cols as i64 + c as i64 + b) as usize;
+                                    occ[j] == 0 && b as f64 * truth.0 + a as f64 * truth.1 > 0.0
+                                });
+                        if occ[i] == 0 || !open {
+                            continue;
+                        }
+                        let error = |radius| {
+                            let n = surface_normal(&occ, rows, cols, i, truth, radius);
+                            let cos = (n.0 * truth.0 + n.1 * truth.1).clamp(-1.0, 1.0);
+                            cos.acos().to_degrees()
+                        };
+                        worst3 = worst3.max(error(3));
+                        worst5 = worst5.max(error(5));
+                    }
+                }
+            }
+        }
+        println!(
+            "walls at 0..=90 degrees: worst error {worst3:.2} (radius 3), {worst5:.2} (radius 5)"
+        );
+        assert!(
+            worst3 <= (1.0f64 / 6.0).atan().to_degrees() + 1e-9,
+            "{worst3}"
+        );
+        assert!(worst5 <= 5.5, "{worst5}");
     }
 
     #[test]

@@ -4,7 +4,9 @@
 //! calls these; here arrays are borrowed without copying, the GIL is released around every
 //! kernel, and kernel errors become Python exceptions in one place, [`to_py_err`].
 
-use mapbench_core::{edt, label as cc, paths, raster, raycast, visibility, voronoi, Error, GridSpec};
+use mapbench_core::{
+    edt, label as cc, paths, raster, raycast, sonar, visibility, voronoi, Error, GridSpec,
+};
 use numpy::ndarray::Array2;
 use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyMemoryError, PyValueError};
@@ -283,14 +285,20 @@ fn check_grid_args(
 ) -> PyResult<()> {
     if let Some(d) = dist {
         if d.shape() != occ.shape() {
-            return Err(PyValueError::new_err("the distance field and the grid differ in shape"));
+            return Err(PyValueError::new_err(
+                "the distance field and the grid differ in shape",
+            ));
         }
     }
     if poses.shape()[1] != 3 {
-        return Err(PyValueError::new_err("poses must be an (N, 3) array of (u, v, angle)"));
+        return Err(PyValueError::new_err(
+            "poses must be an (N, 3) array of (u, v, angle)",
+        ));
     }
     if !(max_range.is_finite() && max_range >= 0.0) {
-        return Err(PyValueError::new_err(format!("max range must be finite and >= 0, got {max_range}")));
+        return Err(PyValueError::new_err(format!(
+            "max range must be finite and >= 0, got {max_range}"
+        )));
     }
     Ok(())
 }
@@ -306,7 +314,11 @@ fn cast_rays<'py>(
     dist: Option<PyReadonlyArray2<'py, f64>>,
     poses: PyReadonlyArray2<'py, f64>,
     max_range: f64,
-) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<i64>>, Bound<'py, PyArray2<f64>>)> {
+) -> PyResult<(
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<i64>>,
+    Bound<'py, PyArray2<f64>>,
+)> {
     check_grid_args(&occ, &dist, &poses, max_range)?;
     let (rows, cols) = (occ.shape()[0], occ.shape()[1]);
     let o = slice(&occ, "occ")?;
@@ -317,15 +329,74 @@ fn cast_rays<'py>(
     let p = slice(&poses, "poses")?;
     let origins: Vec<(f64, f64)> = p.chunks_exact(3).map(|q| (q[0], q[1])).collect();
     let angles: Vec<f64> = p.chunks_exact(3).map(|q| q[2]).collect();
-    if origins.iter().any(|&(u, v)| !(u.is_finite() && v.is_finite())) || angles.iter().any(|a| !a.is_finite()) {
+    if origins
+        .iter()
+        .any(|&(u, v)| !(u.is_finite() && v.is_finite()))
+        || angles.iter().any(|a| !a.is_finite())
+    {
         return Err(PyValueError::new_err("poses must be finite"));
     }
     let hits = py.detach(|| raycast::cast_many(o, d, rows, cols, &origins, &angles, max_range));
     let n = hits.len();
     let distance: Vec<f64> = hits.iter().map(|h| h.distance).collect();
-    let cell: Vec<i64> = hits.iter().map(|h| h.cell.map_or(-1, |c| c as i64)).collect();
+    let cell: Vec<i64> = hits
+        .iter()
+        .map(|h| h.cell.map_or(-1, |c| c as i64))
+        .collect();
     let normal: Vec<f64> = hits.iter().flat_map(|h| [h.normal.0, h.normal.1]).collect();
-    Ok((PyArray1::from_vec(py, distance), PyArray1::from_vec(py, cell), to_2d(py, normal, n, 2)))
+    Ok((
+        PyArray1::from_vec(py, distance),
+        PyArray1::from_vec(py, cell),
+        to_2d(py, normal, n, 2),
+    ))
+}
+
+/// Noiseless sonar readings, one per pose row (u, v, heading; grid-local cells and radians):
+/// (range [cells], kind code 1 direct / 2 multipath / 4 none, true axis range [cells]).
+#[pyfunction]
+#[pyo3(signature = (occ, dist, poses, beam_width, ray_step, critical_angle, max_bounces, min_range, max_range, normal_radius))]
+#[allow(clippy::too_many_arguments, clippy::type_complexity)]
+fn sonar_scan<'py>(
+    py: Python<'py>,
+    occ: PyReadonlyArray2<'py, u8>,
+    dist: Option<PyReadonlyArray2<'py, f64>>,
+    poses: PyReadonlyArray2<'py, f64>,
+    beam_width: f64,
+    ray_step: f64,
+    critical_angle: f64,
+    max_bounces: u32,
+    min_range: f64,
+    max_range: f64,
+    normal_radius: i64,
+) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<u8>>, Bound<'py, PyArray1<f64>>)> {
+    check_grid_args(&occ, &dist, &poses, max_range)?;
+    let params = sonar::SonarParams {
+        beam_width,
+        ray_step,
+        critical_angle,
+        max_bounces,
+        min_range,
+        max_range,
+        normal_radius,
+    };
+    params.check().map_err(to_py_err)?;
+    let (rows, cols) = (occ.shape()[0], occ.shape()[1]);
+    let o = slice(&occ, "occ")?;
+    let d = match &dist {
+        Some(d) => Some(slice(d, "dist")?),
+        None => None,
+    };
+    let p = slice(&poses, "poses")?;
+    let pts: Vec<(f64, f64, f64)> = p.chunks_exact(3).map(|q| (q[0], q[1], q[2])).collect();
+    if pts.iter().any(|&(u, v, a)| !(u.is_finite() && v.is_finite() && a.is_finite())) {
+        return Err(PyValueError::new_err("poses must be finite"));
+    }
+    let echoes = py.detach(|| sonar::sonar_scan(o, d, rows, cols, &pts, &params));
+    Ok((
+        PyArray1::from_vec(py, echoes.iter().map(|e| e.range).collect()),
+        PyArray1::from_vec(py, echoes.iter().map(|e| e.kind).collect()),
+        PyArray1::from_vec(py, echoes.iter().map(|e| e.axis_range).collect()),
+    ))
 }
 
 /// The arrays of a Voronoi graph, see `voronoi_graph`.
@@ -403,5 +474,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(shortest_path, m)?)?;
     m.add_function(wrap_pyfunction!(line_of_sight, m)?)?;
     m.add_function(wrap_pyfunction!(cast_rays, m)?)?;
+    m.add_function(wrap_pyfunction!(sonar_scan, m)?)?;
     Ok(())
 }

@@ -125,7 +125,8 @@ def drive(
     speed_mps, turn_rate_radps, rate_hz : float
         All > 0.
     duration_s : float, optional
-        Stop after this long (default: at the last waypoint).
+        The run's length: cut short, or, when longer than the path, the robot waits at the last
+        waypoint (default: until the last waypoint).
 
     Returns
     -------
@@ -159,7 +160,10 @@ def drive(
         x, y = nx, ny
         knots_t.append(t_total)
         knots_p.append((x, y, th))
-    end = t_total if duration_s is None else min(t_total, float(duration_s))
+    end = t_total if duration_s is None else float(duration_s)
+    if end > t_total:
+        knots_t.append(end)
+        knots_p.append((x, y, th))
     times = np.arange(0.0, end + 1e-9, 1.0 / rate_hz)
     kt = np.asarray(knots_t)
     kp = np.asarray(knots_p)
