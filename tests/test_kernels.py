@@ -219,7 +219,8 @@ def test_voronoi_graph_of_a_corridor_by_hand() -> None:
 
 
 def _first_occupied_by_sampling(occ: np.ndarray, u: float, v: float, a: float, rng: float):  # type: ignore[no-untyped-def]
-    """Walks the ray in steps of 1e-3 cells: the first occupied cell it samples."""
+    """Walks the ray in steps of 1e-3 cells: the first occupied cell it samples and the
+    distance at which it does, or None."""
     t = np.arange(0.0, rng, 1e-3)
     uu, vv = u + t * math.cos(a), v + t * math.sin(a)
     c, r = np.floor(uu).astype(int), np.floor(vv).astype(int)
@@ -227,28 +228,53 @@ def _first_occupied_by_sampling(occ: np.ndarray, u: float, v: float, a: float, r
     first_out = np.argmin(inside) if not inside.all() else len(t)
     r, c = r[:first_out], c[:first_out]
     hit = occ[r, c]
-    return (int(r[np.argmax(hit)]), int(c[np.argmax(hit)])) if hit.any() else (-1, -1)
+    if not hit.any():
+        return None
+    k = int(np.argmax(hit))
+    return (int(r[k]), int(c[k])), float(t[k])
 
 
 @settings(max_examples=40, deadline=None)
 @given(st.integers(0, 2**32 - 1))
 def test_cast_rays_match_a_sampled_reference(seed: int) -> None:
+    # The exact traversal finds the first occupied cell the ray touches. A sampler walking in
+    # steps of 1e-3 cells finds the same cell at the same distance (to within a step), except
+    # where the ray clips a corner of a cell over less than a step: then the caster's hit is an
+    # occupied cell entered no later than the sampler's, within two steps of it.
     rng = np.random.default_rng(seed)
     occ = rng.random((25, 30)) < 0.08
     grid_ = OccupancyGrid(occ.astype(np.float32), GridSpec(1.0, rows=25, cols=30))
     origins = rng.uniform((0.0, 0.0), (30.0, 25.0), (50, 2))
     angles = rng.uniform(-math.pi, math.pi, 50)
-    fast = cast_rays(grid_, origins, angles, max_range_m=15.0)
-    exact = cast_rays(grid_, origins, angles, max_range_m=15.0, accelerated=False)
+    fast = cast_rays(grid_, origins, angles, max_range_m=15.0, accelerated=True)
+    exact = cast_rays(grid_, origins, angles, max_range_m=15.0)
     np.testing.assert_array_equal(fast.cells, exact.cells)
     np.testing.assert_array_equal(fast.ranges_m, exact.ranges_m)
     for (u, v), a, cell, dist in zip(origins, angles, exact.cells, exact.ranges_m, strict=True):
-        want = _first_occupied_by_sampling(occ, u, v, a, 15.0)
-        if want == (-1, -1):
-            assert tuple(cell) == (-1, -1) or dist >= 14.99
+        sampled = _first_occupied_by_sampling(occ, u, v, a, 15.0)
+        if sampled is None:
+            assert tuple(cell) == (-1, -1) or dist >= 15.0 - 2e-3
+            continue
+        want, t = sampled
+        assert tuple(cell) != (-1, -1)
+        assert occ[cell[0], cell[1]]
+        if tuple(cell) == want:
+            assert t - 2e-3 <= dist <= t + 1e-9
         else:
-            assert tuple(cell) == want
-            # The sampled first hit lies at most one sample step beyond the exact entry point.
-            hu, hv = u + dist * math.cos(a), v + dist * math.sin(a)
-            assert math.floor(hv + 1e-9 * math.sin(a)) in (want[0], want[0] - 1, want[0] + 1)
-            assert math.floor(hu + 1e-9 * math.cos(a)) in (want[1], want[1] - 1, want[1] + 1)
+            # A clipped corner: the ray's chord through the caster's cell (slab test) starts at
+            # the reported distance and is too short for the sampler to see.
+            t0, t1 = _slab(u, v, a, cell)
+            assert t0 == pytest.approx(dist, abs=1e-9) and t1 - t0 < 2e-3 and dist <= t
+
+
+def _slab(u: float, v: float, a: float, cell: np.ndarray) -> tuple[float, float]:
+    """Entry and exit parameters of the ray through the closed square of ``cell``."""
+    lo, hi = [-math.inf], [math.inf]
+    for o, d, c in ((u, math.cos(a), int(cell[1])), (v, math.sin(a), int(cell[0]))):
+        if abs(d) < 1e-15:
+            assert c <= o <= c + 1
+            continue
+        ta, tb = sorted(((c - o) / d, (c + 1 - o) / d))
+        lo.append(ta)
+        hi.append(tb)
+    return max(lo), min(hi)

@@ -550,7 +550,7 @@ def cast_rays(
     angles: ArrayLike,
     *,
     max_range_m: float,
-    accelerated: bool = True,
+    accelerated: bool = False,
 ) -> RayHits:
     """Casts many rays on a map's occupied cells (``p > 0.5``) at once, on all cores.
 
@@ -563,8 +563,9 @@ def cast_rays(
         World heading of each ray [rad].
     max_range_m : float
     accelerated : bool, optional
-        March on the distance field of the occupied cells before the exact traversal (the same
-        results, faster on open maps; the field costs one EDT).
+        March on the distance field of the occupied cells before the exact traversal: the same
+        results, but slower on every map measured here (each step is a random read of an
+        8-byte field, where the traversal reads the 1-byte mask in order), so off by default.
 
     Notes
     -----

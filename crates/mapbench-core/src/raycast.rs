@@ -24,8 +24,8 @@
 //! origin).
 //!
 //! Speed (single thread, 100-cell rays from random free points at random angles, see the
-//! ignored timing test): about 7 M rays/s on a 1200 x 1200 floor plan and 3.5 M rays/s on a
-//! 4096 x 4096 one for [`cast_exact`], whose reads of the one-byte mask are independent and
+//! ignored timing test, on a 2-core virtual machine): about 7 M rays/s on a 1200 x 1200 floor
+//! plan and 3 M rays/s on a 4096 x 4096 one for [`cast_exact`], whose reads of the one-byte mask are independent and
 //! pipelined. [`cast_distance_field`] is exact too but slower on such maps: each of its steps is
 //! a dependent random read of an eight-byte-per-cell field, which costs more than the columns it
 //! skips unless the free space is far wider than rooms of a few metres.
@@ -835,7 +835,8 @@ pub(crate) fn par_map<T: Send, F: Fn(usize) -> T + Sync>(
 const RAYS_PER_THREAD: usize = 8192;
 
 /// Casts ray `i` from `origins[i]` at `angles[i]`, with [`cast_distance_field`] when `dist_cells`
-/// is given and [`cast_exact`] otherwise (the results are the same). Large batches are spread
+/// is given and [`cast_exact`] otherwise (the results are the same; on floor plans of rooms a
+/// few metres wide the exact traversal is the faster, see the module documentation). Large batches are spread
 /// over all cores (`std::thread::scope`, contiguous chunks); the output is in input order and
 /// does not depend on the number of threads.
 ///

@@ -288,7 +288,7 @@ fn better(a: (f64, u8), b: (f64, u8)) -> bool {
 /// The noiseless reading of the transducer at `pose = (u, v, heading)` (cells, radians, grid
 /// frame) on the grid `occ` (non-zero = surface), by the model of the module documentation.
 /// `dist_cells`, the distance field of [`raycast::cast_distance_field`], only changes the speed
-/// of the casts (their hits are identical).
+/// of the casts (their hits are identical; at sonar ranges in rooms, `None` is the faster).
 ///
 /// The rays are traced on in the order of their first hits, nearest first, and those whose
 /// first hit lies beyond the best echo found so far are not (no echo of theirs can be nearer),

@@ -368,7 +368,11 @@ fn sonar_scan<'py>(
     min_range: f64,
     max_range: f64,
     normal_radius: i64,
-) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<u8>>, Bound<'py, PyArray1<f64>>)> {
+) -> PyResult<(
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<u8>>,
+    Bound<'py, PyArray1<f64>>,
+)> {
     check_grid_args(&occ, &dist, &poses, max_range)?;
     let params = sonar::SonarParams {
         beam_width,
@@ -388,7 +392,10 @@ fn sonar_scan<'py>(
     };
     let p = slice(&poses, "poses")?;
     let pts: Vec<(f64, f64, f64)> = p.chunks_exact(3).map(|q| (q[0], q[1], q[2])).collect();
-    if pts.iter().any(|&(u, v, a)| !(u.is_finite() && v.is_finite() && a.is_finite())) {
+    if pts
+        .iter()
+        .any(|&(u, v, a)| !(u.is_finite() && v.is_finite() && a.is_finite()))
+    {
         return Err(PyValueError::new_err("poses must be finite"));
     }
     let echoes = py.detach(|| sonar::sonar_scan(o, d, rows, cols, &pts, &params));

@@ -244,7 +244,9 @@ def _read_sensors(
     spec = ideal.spec
     res = spec.resolution_m
     occ = np.ascontiguousarray(ideal.occupied, np.uint8)
-    dist = distance_transform(ideal.occupied) if ideal.occupied.any() else None
+    # The exact traversal alone is faster than marching on a distance field here (see
+    # benchmarks.raycast), and gives the same readings.
+    dist = None
     world = transducer_poses(poses, rig)  # (T, n, 3)
     steps, n = world.shape[:2]
     u, v = spec.world_to_local(world[..., 0].ravel(), world[..., 1].ravel())
