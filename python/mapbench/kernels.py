@@ -200,7 +200,7 @@ def grid_distances(
     .. [1] E. W. Dijkstra, "A note on two problems in connexion with graphs", Numerische
        Mathematik 1 (1959) 269-271.
     """
-    res = _check_length(resolution_m, "resolution_m", positive=True)
+    res = check_length(resolution_m, "resolution_m", positive=True)
     m = _as_mask(traversable, "traversable")
     src = np.ascontiguousarray(np.asarray(sources, dtype=np.int64).ravel())
     try:
@@ -267,8 +267,8 @@ def seen_from(
     .. [1] J. Amanatides and A. Woo, "A Fast Voxel Traversal Algorithm for Ray Tracing",
        Eurographics 1987.
     """
-    res = _check_length(resolution_m, "resolution_m", positive=True)
-    rng = _check_length(range_m, "range_m")
+    res = check_length(resolution_m, "resolution_m", positive=True)
+    rng = check_length(range_m, "range_m")
     r = _as_mask(region, "region")
     o = _as_mask(occluders, "occluders")
     if r.shape != o.shape:
@@ -276,7 +276,9 @@ def seen_from(
     return _core.seen_from(r, o, rng / res).astype(bool)
 
 
-def _check_length(value: float, name: str, *, positive: bool = False) -> float:
+def check_length(value: float, name: str, *, positive: bool = False) -> float:
+    """A finite length >= 0 (> 0 with ``positive``) as a float, or an InvalidInputError
+    naming the argument."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
         raise InvalidInputError(f"{name} must be a number, got {value!r}")
     value = float(value)
@@ -489,8 +491,8 @@ def voronoi_graph(
     >>> g.node_kinds, g.n_edges
     (('dead_end', 'dead_end'), 1)
     """
-    radius = _check_length(robot_radius_m, "robot_radius_m")
-    branch = _check_length(min_branch_m, "min_branch_m")
+    radius = check_length(robot_radius_m, "robot_radius_m")
+    branch = check_length(min_branch_m, "min_branch_m")
     if isinstance(grid, OccupancyGrid):
         if resolution_m is not None:
             raise InvalidInputError("resolution_m is taken from the map; do not pass it")
@@ -500,7 +502,7 @@ def voronoi_graph(
         res = (
             1.0
             if resolution_m is None
-            else _check_length(resolution_m, "resolution_m", positive=True)
+            else check_length(resolution_m, "resolution_m", positive=True)
         )
         free = _as_mask(grid, "traversable mask").astype(bool)
         spec = GridSpec(res, rows=free.shape[0], cols=free.shape[1])
@@ -593,7 +595,7 @@ def cast_rays(
     if not (np.isfinite(o).all() and np.isfinite(a).all()):
         raise InvalidInputError("origins and angles must be finite")
     spec = grid.spec
-    rng = _check_length(max_range_m, "max_range_m")
+    rng = check_length(max_range_m, "max_range_m")
     u, v = spec.world_to_local(o[:, 0], o[:, 1])
     poses = np.ascontiguousarray(np.stack([u, v, a - spec.origin_yaw_rad], axis=1))
     occ = np.ascontiguousarray(grid.occupied, np.uint8)

@@ -44,6 +44,40 @@ fn to_2d<'py, T: numpy::Element>(
     PyArray2::from_owned_array(py, a)
 }
 
+/// Applies a pointwise conversion to two coordinate arrays of the same length, without the GIL,
+/// and returns the results as an (N, 2) array.
+fn map_pairs<'py, A, B, F>(
+    py: Python<'py>,
+    a: &PyReadonlyArray1<'py, A>,
+    b: &PyReadonlyArray1<'py, A>,
+    names: (&str, &str),
+    f: F,
+) -> PyResult<Bound<'py, PyArray2<B>>>
+where
+    A: numpy::Element + Copy + Sync,
+    B: numpy::Element + Send,
+    F: Fn(A, A) -> (B, B) + Sync,
+{
+    let (xs, ys) = (slice(a, names.0)?, slice(b, names.1)?);
+    if xs.len() != ys.len() {
+        return Err(PyValueError::new_err(format!(
+            "{} and {} must have the same length",
+            names.0, names.1
+        )));
+    }
+    let n = xs.len();
+    let out = py.detach(|| {
+        let mut out = Vec::with_capacity(2 * n);
+        for (&x, &y) in xs.iter().zip(ys) {
+            let (p, q) = f(x, y);
+            out.push(p);
+            out.push(q);
+        }
+        out
+    });
+    Ok(to_2d(py, out, n, 2))
+}
+
 /// World points -> (row, col) of the cells holding them, as an (N, 2) array (may lie outside
 /// the grid).
 #[pyfunction]
@@ -54,23 +88,7 @@ fn world_to_cell<'py>(
     y_m: PyReadonlyArray1<'py, f64>,
 ) -> PyResult<Bound<'py, PyArray2<i64>>> {
     let g = spec_from(spec)?;
-    let (xs, ys) = (slice(&x_m, "x_m")?, slice(&y_m, "y_m")?);
-    if xs.len() != ys.len() {
-        return Err(PyValueError::new_err(
-            "x_m and y_m must have the same length",
-        ));
-    }
-    let n = xs.len();
-    let out = py.detach(|| {
-        let mut out = Vec::with_capacity(2 * n);
-        for (&x, &y) in xs.iter().zip(ys) {
-            let (r, c) = g.world_to_cell(x, y);
-            out.push(r);
-            out.push(c);
-        }
-        out
-    });
-    Ok(to_2d(py, out, n, 2))
+    map_pairs(py, &x_m, &y_m, ("x_m", "y_m"), |x, y| g.world_to_cell(x, y))
 }
 
 /// World points -> continuous grid-local coordinates (u along columns, v along rows) in cells,
@@ -83,23 +101,9 @@ fn world_to_local<'py>(
     y_m: PyReadonlyArray1<'py, f64>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let g = spec_from(spec)?;
-    let (xs, ys) = (slice(&x_m, "x_m")?, slice(&y_m, "y_m")?);
-    if xs.len() != ys.len() {
-        return Err(PyValueError::new_err(
-            "x_m and y_m must have the same length",
-        ));
-    }
-    let n = xs.len();
-    let out = py.detach(|| {
-        let mut out = Vec::with_capacity(2 * n);
-        for (&x, &y) in xs.iter().zip(ys) {
-            let (u, v) = g.world_to_local(x, y);
-            out.push(u);
-            out.push(v);
-        }
-        out
-    });
-    Ok(to_2d(py, out, n, 2))
+    map_pairs(py, &x_m, &y_m, ("x_m", "y_m"), |x, y| {
+        g.world_to_local(x, y)
+    })
 }
 
 /// (row, col) -> world points of the cell centres, as an (N, 2) array of (x_m, y_m).
@@ -111,23 +115,9 @@ fn cell_to_world<'py>(
     cols: PyReadonlyArray1<'py, i64>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let g = spec_from(spec)?;
-    let (rs, cs) = (slice(&rows, "rows")?, slice(&cols, "cols")?);
-    if rs.len() != cs.len() {
-        return Err(PyValueError::new_err(
-            "rows and cols must have the same length",
-        ));
-    }
-    let n = rs.len();
-    let out = py.detach(|| {
-        let mut out = Vec::with_capacity(2 * n);
-        for (&r, &c) in rs.iter().zip(cs) {
-            let (x, y) = g.cell_to_world(r, c);
-            out.push(x);
-            out.push(y);
-        }
-        out
-    });
-    Ok(to_2d(py, out, n, 2))
+    map_pairs(py, &rows, &cols, ("rows", "cols"), |r, c| {
+        g.cell_to_world(r, c)
+    })
 }
 
 /// Cells whose centres lie inside the rings (even-odd rule), as a (rows, cols) uint8 mask.

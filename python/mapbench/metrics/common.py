@@ -12,12 +12,12 @@ import numpy as np
 
 from mapbench.errors import InvalidInputError, MapbenchError
 from mapbench.grid import UNKNOWN, GridSpec, OccupancyGrid
-from mapbench.kernels import distance_transform, label
+from mapbench.kernels import check_length, distance_transform, label
 
 if TYPE_CHECKING:
     from numpy.typing import NDArray
 
-__all__ = ["MetricWarning", "Reachable", "on_ideal_grid", "reachable_space"]
+__all__ = ["MetricWarning", "Reachable", "check_length", "on_ideal_grid", "reachable_space"]
 
 #: Default robot radius [m]: the Pioneer 3-DX.
 ROBOT_RADIUS_M = 0.26
@@ -25,16 +25,6 @@ ROBOT_RADIUS_M = 0.26
 
 class MetricWarning(UserWarning):
     """A metric is undefined for these inputs (it returns NaN and says why)."""
-
-
-def check_length(value: float, name: str, *, positive: bool = False) -> float:
-    """A finite length >= 0 (> 0 with ``positive``), or an InvalidInputError naming it."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
-        raise InvalidInputError(f"{name} must be a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v) or v < 0 or (positive and v == 0):
-        raise InvalidInputError(f"{name} must be finite and {'>' if positive else '>='} 0, got {v}")
-    return v
 
 
 def _check_grid(grid: object, name: str) -> OccupancyGrid:
