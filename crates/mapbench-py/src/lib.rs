@@ -4,6 +4,7 @@
 //! calls these; here arrays are borrowed without copying, the GIL is released around every
 //! kernel, and kernel errors become Python exceptions in one place, [`to_py_err`].
 
+mod builders;
 use mapbench_core::{
     edt, label as cc, paths, raster, raycast, sonar, visibility, voronoi, Error, GridSpec,
 };
@@ -472,5 +473,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(line_of_sight, m)?)?;
     m.add_function(wrap_pyfunction!(cast_rays, m)?)?;
     m.add_function(wrap_pyfunction!(sonar_scan, m)?)?;
+    builders::register(m)?;
     Ok(())
 }

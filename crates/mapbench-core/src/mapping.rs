@@ -1,0 +1,777 @@
+//! Map building from range readings (DESIGN section 7): sensor models ([`models`]), update
+//! rules and the builder state [`GridBuilder`].
+//!
+//! Geometry is that of [`crate::raycast`]: grid-local cells, `u` along the columns and `v` along
+//! the rows, cell `[r, c]` with its centre at `(c + 0.5, r + 0.5)`, angles in radians in the grid
+//! frame. A reading is a sensor pose `(u, v, heading)`, a range `R` [cells] and a no-echo flag
+//! (no echo means "nothing within `max_range`": `R` is then taken as `max_range`, whatever the
+//! array holds; an echo beyond `max_range` is read as `max_range`).
+//!
+//! For a cell, `d` is the distance from the sensor to its centre [cells] and `a` the signed
+//! angle of its centre off the beam axis [rad]. A sonar reading touches the cells of its cone,
+//! `|a| <= beam_width / 2` and `d <= extent`, where the extent is where the model's evidence
+//! ends (`min(R + eps, max_range)` for Moravec-Elfes, `R + thickness / 2 + 3 sigma_range` for
+//! Matthies-Elfes, `R + 3 delta(R)` for Konolige, `R + thickness / 2` for the plain model, and
+//! `max_range` for no-echo readings, each capped at `max_range`); the cells of the bounding box
+//! of the cone's sector are tested exactly. A laser reading touches the cells whose centres lie
+//! within `ray_width / 2` of its ray (lateral distance), with `d` the distance along the ray.
+//!
+//! # Update rules
+//!
+//! - `moravec-elfes` (Moravec and Elfes 1985, exactly DESIGN 7.1): arrays `Emp` and `Occ` start
+//!   at 0. Per reading, in one pass over the cone: `Emp <- Emp + pE - Emp pE`, and `pO' = pO (1 -
+//!   Emp)` (with the updated `Emp`) summed over the beam front; then in a second pass `pO'' = pO'
+//!   / sum pO'` and `Occ <- Occ + pO'' - Occ pO''`. The occupied step is skipped for no-echo
+//!   readings (and when the sum is 0). The map is `Occ` where `Occ >= Emp`, else `-Emp`, mapped
+//!   to `p = 0.5 + value / 2`.
+//! - `matthies-elfes` (Matthies and Elfes 1988): recursive Bayes in log-odds, `L <- clamp(L +
+//!   logit(p), -l_max, l_max)` with `p` the clamped Gaussian inverse model
+//!   [`models::matthies_elfes`] and the prior 0.5 (`L = 0`).
+//! - `konolige` (Konolige 1997): `L <- L + (1 - w) ln Lambda` with `ln Lambda` of
+//!   [`models::konolige_increment`], clamped to `[-l_max, l_max]`, plus two extensions:
+//!   - pose buckets (`pose_buckets = n > 0`): each cell keeps `n` bins of the bearing of the
+//!     sensor as seen from the cell, `atan2(v_s - v_c, u_s - u_c)`, bin `floor((bearing + pi) n /
+//!     (2 pi))`. Each bin holds the increment of the last reading that fell in it, `L` is the
+//!     sum of the bins, and a new reading replaces its bin's value `b` by `(1 - w) ln Lambda + w
+//!     b` (adding the difference to `L`), so one pose cannot drive a cell past `n` readings' worth
+//!     of evidence. Cells to which a reading gives exactly no evidence (`ln Lambda = 0`, e.g.
+//!     beyond the range where `alpha` vanishes) keep their bin. `L` is clamped only on output.
+//!     The range band of DESIGN 7.3 is not part of the bin (not implemented).
+//!   - dynamic mixture (`mixture = 1`): the reading's model is `(1 - w) p_normal + w
+//!     p_specular`, with the specular model "no information" (increment 0, or the bin's old
+//!     value with buckets). `w` comes from the current map, before the reading: march the beam
+//!     axis from `min_range` to `min(R, max_range)` in steps of 0.5 cells; the first cell with
+//!     `L > logit(mixture_occupied)` is the predicted hit (none: `w = 0`); the surface normal
+//!     there is the Sobel gradient `g` of `p = logistic(L)` over its 3 x 3 neighbourhood (border
+//!     cells repeated), the incidence `phi = acos(|dir . g| / |g|)` (`w = 0` when `|g| <
+//!     1e-9`), and `w = smoothstep(incidence_lo, incidence_hi, phi)`. This estimate is a
+//!     reconstruction (the paper's is not public).
+//! - `log-odds-sonar`, `log-odds-laser` (Thrun, Burgard and Fox, table 9.2): `L <- clamp(L +
+//!   l, -l_max, l_max)` with `l` of [`models::inverse_range_sensor_model`] (prior `l_0 = 0`).
+//!
+//! The occupancy of the log-odds paradigms is `logistic(clamp(L, -l_max, l_max))`; untouched
+//! cells are 0.5.
+//!
+//! # Parameters
+//!
+//! In cells and radians (the caller converts metres with the resolution; the defaults assume
+//! 0.05 m cells and the Pioneer sonar of DESIGN section 6). Every paradigm takes only its own
+//! names, see [`param_table`]:
+//!
+//! | name | default | unit | paradigms |
+//! |---|---|---|---|
+//! | `beam_width` | 0.5236 (30 deg) | rad, in (0, pi] | all sonar |
+//! | `ray_width` | 1.0 | cells, > 0 | log-odds-laser |
+//! | `min_range` | 2.0 (0.1 m); 0 for the laser | cells, >= 0 | all |
+//! | `max_range` | 100.0 (5 m) | cells, > `min_range` | all |
+//! | `range_error` | 2.0 (0.1 m), `eps` | cells, > 0 | moravec-elfes |
+//! | `sigma_range` | 1.0 (0.05 m) | cells, > 0 | matthies-elfes |
+//! | `sigma_angle` | 0.1309 (7.5 deg) | rad, > 0 | matthies-elfes |
+//! | `thickness` | 2.0 (0.1 m); 1.0 for the laser | cells, > 0 | matthies-elfes, log-odds-* |
+//! | `p_min`, `p_max` | 0.1, 0.9 | probability, 0 < p_min <= 0.5 <= p_max < 1 | matthies-elfes |
+//! | `delta0` | 0.2 (0.01 m) | cells, > 0 | konolige |
+//! | `delta1` | 0.015 | 1, >= 0 | konolige |
+//! | `alpha0` | 0.6 | probability, in [0, 1) | konolige |
+//! | `alpha1` | 0.0125 (0.25 / m) | 1/cells, >= 0 | konolige |
+//! | `hazard` | 0.01 (1 / max_range) | 1/cells, > 0 | konolige |
+//! | `pose_buckets` | 8 | count, integer in 0..=64, 0 = off | konolige |
+//! | `mixture` | 1 | switch, 0 or 1 | konolige |
+//! | `incidence_lo`, `incidence_hi` | 0.2618, 0.5236 (15, 30 deg) | rad, 0 <= lo < hi <= pi/2 | konolige |
+//! | `mixture_occupied` | 0.7 | probability, in (0.5, 1) | konolige |
+//! | `l_occ` | 0.85 (p = 0.70) | log-odds, >= 0 | log-odds-* |
+//! | `l_free` | -0.4 (p = 0.40) | log-odds, <= 0 | log-odds-* |
+//! | `l_max` | 4.6 (p = 0.990) | log-odds, > 0 | all but moravec-elfes |
+
+pub mod models;
+
+use crate::error::{Error, Result};
+use models::{logistic, logit, smoothstep};
+use std::f64::consts::{FRAC_PI_2, PI, TAU};
+
+/// A map-building paradigm (DESIGN section 7).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Paradigm {
+    /// `moravec-elfes`: Moravec and Elfes 1985.
+    MoravecElfes,
+    /// `matthies-elfes`: Matthies and Elfes 1988, Gaussian model.
+    MatthiesElfes,
+    /// `konolige`: Konolige 1997, with pose buckets and the dynamic mixture.
+    Konolige,
+    /// `log-odds-sonar`: Probabilistic Robotics table 9.2 over a cone.
+    LogOddsSonar,
+    /// `log-odds-laser`: Probabilistic Robotics table 9.2 along one ray.
+    LogOddsLaser,
+}
+
+impl Paradigm {
+    /// Every paradigm, in the order of DESIGN section 7.
+    pub const ALL: [Paradigm; 5] = [
+        Paradigm::MoravecElfes,
+        Paradigm::MatthiesElfes,
+        Paradigm::Konolige,
+        Paradigm::LogOddsSonar,
+        Paradigm::LogOddsLaser,
+    ];
+
+    /// The paradigm's name, as Python spells it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Paradigm::MoravecElfes => "moravec-elfes",
+            Paradigm::MatthiesElfes => "matthies-elfes",
+            Paradigm::Konolige => "konolige",
+            Paradigm::LogOddsSonar => "log-odds-sonar",
+            Paradigm::LogOddsLaser => "log-odds-laser",
+        }
+    }
+}
+
+impl std::str::FromStr for Paradigm {
+    type Err = Error;
+
+    fn from_str(s: &str) -> Result<Paradigm> {
+        Paradigm::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| {
+                let names: Vec<&str> = Paradigm::ALL.iter().map(|k| k.name()).collect();
+                Error::InvalidArgument(format!(
+                    "unknown map-building kind {s:?}; expected one of {}",
+                    names.join(", ")
+                ))
+            })
+    }
+}
+
+/// Every parameter of every paradigm; see the module documentation for units and ranges. A
+/// paradigm reads only the fields [`param_table`] lists for it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[allow(missing_docs)]
+pub struct Params {
+    pub beam_width: f64,
+    pub ray_width: f64,
+    pub min_range: f64,
+    pub max_range: f64,
+    pub range_error: f64,
+    pub sigma_range: f64,
+    pub sigma_angle: f64,
+    pub thickness: f64,
+    pub p_min: f64,
+    pub p_max: f64,
+    pub delta0: f64,
+    pub delta1: f64,
+    pub alpha0: f64,
+    pub alpha1: f64,
+    pub hazard: f64,
+    pub pose_buckets: f64,
+    pub mixture: f64,
+    pub incidence_lo: f64,
+    pub incidence_hi: f64,
+    pub mixture_occupied: f64,
+    pub l_occ: f64,
+    pub l_free: f64,
+    pub l_max: f64,
+}
+
+/// 30 degrees, the Pioneer's sonar beam.
+const BEAM: f64 = std::f64::consts::FRAC_PI_6;
+
+/// The parameters of a paradigm with their defaults, in a fixed order.
+pub fn param_table(kind: Paradigm) -> &'static [(&'static str, f64)] {
+    match kind {
+        Paradigm::MoravecElfes => &[
+            ("beam_width", BEAM),
+            ("min_range", 2.0),
+            ("max_range", 100.0),
+            ("range_error", 2.0),
+        ],
+        Paradigm::MatthiesElfes => &[
+            ("beam_width", BEAM),
+            ("min_range", 2.0),
+            ("max_range", 100.0),
+            ("sigma_range", 1.0),
+            ("sigma_angle", BEAM / 4.0),
+            ("thickness", 2.0),
+            ("p_min", 0.1),
+            ("p_max", 0.9),
+            ("l_max", 4.6),
+        ],
+        Paradigm::Konolige => &[
+            ("beam_width", BEAM),
+            ("min_range", 2.0),
+            ("max_range", 100.0),
+            ("delta0", 0.2),
+            ("delta1", 0.015),
+            ("alpha0", 0.6),
+            ("alpha1", 0.0125),
+            ("hazard", 0.01),
+            ("pose_buckets", 8.0),
+            ("mixture", 1.0),
+            ("incidence_lo", BEAM / 2.0),
+            ("incidence_hi", BEAM),
+            ("mixture_occupied", 0.7),
+            ("l_max", 4.6),
+        ],
+        Paradigm::LogOddsSonar => &[
+            ("beam_width", BEAM),
+            ("min_range", 2.0),
+            ("max_range", 100.0),
+            ("thickness", 2.0),
+            ("l_occ", 0.85),
+            ("l_free", -0.4),
+            ("l_max", 4.6),
+        ],
+        Paradigm::LogOddsLaser => &[
+            ("ray_width", 1.0),
+            ("min_range", 0.0),
+            ("max_range", 100.0),
+            ("thickness", 1.0),
+            ("l_occ", 0.85),
+            ("l_free", -0.4),
+            ("l_max", 4.6),
+        ],
+    }
+}
+
+impl Params {
+    fn field(&mut self, name: &str) -> Option<&mut f64> {
+        Some(match name {
+            "beam_width" => &mut self.beam_width,
+            "ray_width" => &mut self.ray_width,
+            "min_range" => &mut self.min_range,
+            "max_range" => &mut self.max_range,
+            "range_error" => &mut self.range_error,
+            "sigma_range" => &mut self.sigma_range,
+            "sigma_angle" => &mut self.sigma_angle,
+            "thickness" => &mut self.thickness,
+            "p_min" => &mut self.p_min,
+            "p_max" => &mut self.p_max,
+            "delta0" => &mut self.delta0,
+            "delta1" => &mut self.delta1,
+            "alpha0" => &mut self.alpha0,
+            "alpha1" => &mut self.alpha1,
+            "hazard" => &mut self.hazard,
+            "pose_buckets" => &mut self.pose_buckets,
+            "mixture" => &mut self.mixture,
+            "incidence_lo" => &mut self.incidence_lo,
+            "incidence_hi" => &mut self.incidence_hi,
+            "mixture_occupied" => &mut self.mixture_occupied,
+            "l_occ" => &mut self.l_occ,
+            "l_free" => &mut self.l_free,
+            "l_max" => &mut self.l_max,
+            _ => return None,
+        })
+    }
+
+    /// The parameters of `kind`: its defaults ([`param_table`]) overridden by `given`. Errors
+    /// name every unknown parameter, or the first out of its valid range.
+    pub fn resolve(kind: Paradigm, given: &[(&str, f64)]) -> Result<Params> {
+        let mut p = Params {
+            beam_width: BEAM,
+            ray_width: 1.0,
+            min_range: 2.0,
+            max_range: 100.0,
+            range_error: 2.0,
+            sigma_range: 1.0,
+            sigma_angle: BEAM / 4.0,
+            thickness: 2.0,
+            p_min: 0.1,
+            p_max: 0.9,
+            delta0: 0.2,
+            delta1: 0.015,
+            alpha0: 0.6,
+            alpha1: 0.0125,
+            hazard: 0.01,
+            pose_buckets: 8.0,
+            mixture: 1.0,
+            incidence_lo: BEAM / 2.0,
+            incidence_hi: BEAM,
+            mixture_occupied: 0.7,
+            l_occ: 0.85,
+            l_free: -0.4,
+            l_max: 4.6,
+        };
+        let table = param_table(kind);
+        for &(name, value) in table {
+            *p.field(name).expect("the table names fields") = value;
+        }
+        let mut unknown: Vec<&str> = given
+            .iter()
+            .map(|&(n, _)| n)
+            .filter(|n| !table.iter().any(|&(t, _)| t == *n))
+            .collect();
+        if !unknown.is_empty() {
+            unknown.sort_unstable();
+            let known: Vec<&str> = table.iter().map(|&(n, _)| n).collect();
+            return Err(Error::InvalidArgument(format!(
+                "unknown parameter(s) for {}: {}; expected some of {}",
+                kind.name(),
+                unknown.join(", "),
+                known.join(", ")
+            )));
+        }
+        for &(name, value) in given {
+            *p.field(name).expect("checked above") = value;
+        }
+        p.check(kind)?;
+        Ok(p)
+    }
+
+    /// The parameters `kind` uses, with their values, in the order of [`param_table`].
+    pub fn named(&self, kind: Paradigm) -> Vec<(&'static str, f64)> {
+        let mut p = *self;
+        param_table(kind)
+            .iter()
+            .map(|&(n, _)| (n, *p.field(n).expect("the table names fields")))
+            .collect()
+    }
+
+    fn check(&self, kind: Paradigm) -> Result<()> {
+        let mut me = *self;
+        for &(name, _) in param_table(kind) {
+            let v = *me.field(name).expect("the table names fields");
+            if !v.is_finite() {
+                return Err(Error::InvalidArgument(format!(
+                    "{name} must be finite, got {v}"
+                )));
+            }
+        }
+        let used = |n: &str| param_table(kind).iter().any(|&(t, _)| t == n);
+        let rules: [(&str, bool, &str); 20] = [
+            (
+                "beam_width",
+                self.beam_width > 0.0 && self.beam_width <= PI,
+                "in (0, pi] rad",
+            ),
+            ("ray_width", self.ray_width > 0.0, "> 0 cells"),
+            ("min_range", self.min_range >= 0.0, ">= 0 cells"),
+            ("max_range", self.max_range > self.min_range, "> min_range"),
+            ("range_error", self.range_error > 0.0, "> 0 cells"),
+            ("sigma_range", self.sigma_range > 0.0, "> 0 cells"),
+            ("sigma_angle", self.sigma_angle > 0.0, "> 0 rad"),
+            ("thickness", self.thickness > 0.0, "> 0 cells"),
+            (
+                "p_min",
+                self.p_min > 0.0 && self.p_min <= 0.5,
+                "in (0, 0.5]",
+            ),
+            (
+                "p_max",
+                self.p_max >= 0.5 && self.p_max < 1.0,
+                "in [0.5, 1)",
+            ),
+            ("delta0", self.delta0 > 0.0, "> 0 cells"),
+            ("delta1", self.delta1 >= 0.0, ">= 0"),
+            ("alpha0", (0.0..1.0).contains(&self.alpha0), "in [0, 1)"),
+            ("alpha1", self.alpha1 >= 0.0, ">= 0 per cell"),
+            ("hazard", self.hazard > 0.0, "> 0 per cell"),
+            (
+                "pose_buckets",
+                self.pose_buckets.fract() == 0.0 && (0.0..=64.0).contains(&self.pose_buckets),
+                "an integer in 0..=64",
+            ),
+            (
+                "mixture",
+                self.mixture == 0.0 || self.mixture == 1.0,
+                "0 or 1",
+            ),
+            (
+                "incidence_hi",
+                self.incidence_lo >= 0.0
+                    && self.incidence_lo < self.incidence_hi
+                    && self.incidence_hi <= FRAC_PI_2,
+                "such that 0 <= incidence_lo < incidence_hi <= pi/2",
+            ),
+            (
+                "mixture_occupied",
+                self.mixture_occupied > 0.5 && self.mixture_occupied < 1.0,
+                "in (0.5, 1)",
+            ),
+            ("l_max", self.l_max > 0.0, "> 0"),
+        ];
+        for (name, ok, what) in rules {
+            if used(name) && !ok {
+                let v = *me.field(name).expect("rules name fields");
+                return Err(Error::InvalidArgument(format!(
+                    "{name} must be {what}, got {v}"
+                )));
+            }
+        }
+        if used("l_occ") && !(self.l_occ >= 0.0 && self.l_free <= 0.0) {
+            return Err(Error::InvalidArgument(format!(
+                "l_occ must be >= 0 and l_free <= 0, got {} and {}",
+                self.l_occ, self.l_free
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Wraps an angle into `[-pi, pi)`.
+fn wrap(x: f64) -> f64 {
+    (x + PI).rem_euclid(TAU) - PI
+}
+
+/// Calls `f(index, d, a, dx, dy)` for every cell of the grid whose centre lies in the sector of
+/// the sensor at `pose`, within `half` of its heading and `extent` of its position; `(dx, dy)`
+/// is the centre minus the sensor position.
+fn cone_cells(
+    rows: usize,
+    cols: usize,
+    pose: (f64, f64, f64),
+    half: f64,
+    extent: f64,
+    mut f: impl FnMut(usize, f64, f64, f64, f64),
+) {
+    let (u, v, h) = pose;
+    let (s, c) = h.sin_cos();
+    let mut lo = (u, v);
+    let mut hi = (u, v);
+    let mut add = |ang: f64| {
+        let (x, y) = (u + extent * ang.cos(), v + extent * ang.sin());
+        lo = (lo.0.min(x), lo.1.min(y));
+        hi = (hi.0.max(x), hi.1.max(y));
+    };
+    add(h - half);
+    add(h + half);
+    for k in 0..4 {
+        let card = k as f64 * FRAC_PI_2;
+        if wrap(card - h).abs() <= half {
+            add(card);
+        }
+    }
+    let Some((c0, c1)) = span(lo.0, hi.0, cols) else {
+        return;
+    };
+    let Some((r0, r1)) = span(lo.1, hi.1, rows) else {
+        return;
+    };
+    let (e2, cos_half) = (extent * extent, half.cos());
+    for r in r0..=r1 {
+        let dy = r as f64 + 0.5 - v;
+        for col in c0..=c1 {
+            let dx = col as f64 + 0.5 - u;
+            let d2 = dx * dx + dy * dy;
+            if d2 > e2 {
+                continue;
+            }
+            let dot = dx * c + dy * s;
+            let d = d2.sqrt();
+            // A cheap pre-test with slack; the exact test is on the angle below.
+            if dot < cos_half * d - 1e-9 {
+                continue;
+            }
+            let a = if d2 == 0.0 {
+                0.0
+            } else {
+                (c * dy - s * dx).atan2(dot)
+            };
+            if a.abs() <= half {
+                f(r * cols + col, d, a, dx, dy);
+            }
+        }
+    }
+}
+
+/// The cells whose centres lie in `[lo, hi]` along an axis of `n` cells, or `None`.
+fn span(lo: f64, hi: f64, n: usize) -> Option<(usize, usize)> {
+    let a = (lo - 0.5).ceil().max(0.0);
+    let b = (hi - 0.5).floor().min(n as f64 - 1.0);
+    (a <= b).then_some((a as usize, b as usize))
+}
+
+/// Calls `f(index, s)` for every cell whose centre lies within `half_width` of the ray from
+/// the sensor at `pose`, at a distance `s` in `[0, extent]` along it.
+fn ray_cells(
+    rows: usize,
+    cols: usize,
+    pose: (f64, f64, f64),
+    half_width: f64,
+    extent: f64,
+    mut f: impl FnMut(usize, f64),
+) {
+    let (u, v, h) = pose;
+    let (s, c) = h.sin_cos();
+    let (u1, v1) = (u + extent * c, v + extent * s);
+    let Some((c0, c1)) = span(u.min(u1) - half_width, u.max(u1) + half_width, cols) else {
+        return;
+    };
+    let Some((r0, r1)) = span(v.min(v1) - half_width, v.max(v1) + half_width, rows) else {
+        return;
+    };
+    for r in r0..=r1 {
+        let dy = r as f64 + 0.5 - v;
+        for col in c0..=c1 {
+            let dx = col as f64 + 0.5 - u;
+            let along = dx * c + dy * s;
+            if along >= 0.0 && along <= extent && (c * dy - s * dx).abs() <= half_width {
+                f(r * cols + col, along);
+            }
+        }
+    }
+}
+
+/// What the builder keeps per cell.
+#[derive(Debug, Clone)]
+enum State {
+    MoravecElfes {
+        emp: Vec<f64>,
+        occ: Vec<f64>,
+        /// Scratch: the beam front of the current reading, `(cell, pO')`.
+        front: Vec<(usize, f64)>,
+    },
+    LogOdds {
+        l: Vec<f64>,
+        /// Konolige's pose buckets, `pose_buckets` values per cell; empty when off.
+        buckets: Vec<f32>,
+    },
+}
+
+/// The state of one map being built by one paradigm; see the module documentation.
+#[derive(Debug, Clone)]
+pub struct GridBuilder {
+    kind: Paradigm,
+    rows: usize,
+    cols: usize,
+    params: Params,
+    state: State,
+}
+
+impl GridBuilder {
+    /// An empty map (every cell unknown) of `rows x cols` cells built by `kind` with `params`
+    /// overriding its defaults (see [`Params::resolve`]).
+    pub fn new(kind: Paradigm, rows: usize, cols: usize, params: &[(&str, f64)]) -> Result<Self> {
+        let params = Params::resolve(kind, params)?;
+        let n = rows
+            .checked_mul(cols)
+            .filter(|&n| n <= isize::MAX as usize / 8)
+            .ok_or_else(|| Error::TooLarge(format!("a {rows} x {cols} grid is too large")))?;
+        let state = match kind {
+            Paradigm::MoravecElfes => State::MoravecElfes {
+                emp: vec![0.0; n],
+                occ: vec![0.0; n],
+                front: Vec::new(),
+            },
+            _ => {
+                let bins = if kind == Paradigm::Konolige {
+                    params.pose_buckets as usize
+                } else {
+                    0
+                };
+                let len = n
+                    .checked_mul(bins)
+                    .filter(|&m| m <= isize::MAX as usize / 4);
+                let len = len.ok_or_else(|| {
+                    Error::TooLarge(format!("{bins} pose buckets on {rows} x {cols} cells"))
+                })?;
+                State::LogOdds {
+                    l: vec![0.0; n],
+                    buckets: vec![0.0; len],
+                }
+            }
+        };
+        Ok(GridBuilder {
+            kind,
+            rows,
+            cols,
+            params,
+            state,
+        })
+    }
+
+    /// The paradigm.
+    pub fn kind(&self) -> Paradigm {
+        self.kind
+    }
+
+    /// The resolved parameters.
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    /// Integrates readings in order: reading `i` is the range `ranges[i]` [cells] of the sensor
+    /// at `sensors[i] = (u, v, heading)` (cells, radians, grid frame), with no echo when
+    /// `no_echo[i]`.
+    ///
+    /// # Panics
+    ///
+    /// When the slices differ in length, or a pose or range is not finite or a range is
+    /// negative (the bindings check these first).
+    pub fn integrate(&mut self, sensors: &[(f64, f64, f64)], ranges: &[f64], no_echo: &[bool]) {
+        assert!(
+            sensors.len() == ranges.len() && ranges.len() == no_echo.len(),
+            "sensors, ranges and no_echo differ in length"
+        );
+        for ((&pose, &r), &none) in sensors.iter().zip(ranges).zip(no_echo) {
+            assert!(
+                pose.0.is_finite() && pose.1.is_finite() && pose.2.is_finite(),
+                "pose must be finite, got {pose:?}"
+            );
+            assert!(
+                r.is_finite() && r >= 0.0,
+                "range must be finite and >= 0, got {r}"
+            );
+            let r = if none {
+                self.params.max_range
+            } else {
+                r.min(self.params.max_range)
+            };
+            self.reading(pose, r, !none);
+        }
+    }
+
+    fn reading(&mut self, pose: (f64, f64, f64), r: f64, echo: bool) {
+        let (rows, cols, kind) = (self.rows, self.cols, self.kind);
+        let p = self.params;
+        let half = p.beam_width / 2.0;
+        match &mut self.state {
+            State::MoravecElfes { emp, occ, front } => {
+                let extent = (r + p.range_error).min(p.max_range);
+                front.clear();
+                let mut sum = 0.0;
+                cone_cells(rows, cols, pose, half, extent, |i, d, a, _, _| {
+                    let pe = models::moravec_elfes_empty(d, a, r, &p);
+                    if pe > 0.0 {
+                        emp[i] += pe - emp[i] * pe;
+                    }
+                    if echo {
+                        let po = models::moravec_elfes_occupied(d, a, r, &p) * (1.0 - emp[i]);
+                        if po > 0.0 {
+                            front.push((i, po));
+                            sum += po;
+                        }
+                    }
+                });
+                if sum > 0.0 {
+                    for &(i, po) in front.iter() {
+                        let q = po / sum;
+                        occ[i] += q - occ[i] * q;
+                    }
+                }
+            }
+            State::LogOdds { l, buckets } => {
+                let clamp = |x: f64| x.clamp(-p.l_max, p.l_max);
+                match kind {
+                    Paradigm::MatthiesElfes => {
+                        let extent = if echo {
+                            (r + p.thickness / 2.0 + 3.0 * p.sigma_range).min(p.max_range)
+                        } else {
+                            p.max_range
+                        };
+                        cone_cells(rows, cols, pose, half, extent, |i, d, a, _, _| {
+                            let pm = models::matthies_elfes(d, a, r, echo, &p);
+                            l[i] = clamp(l[i] + logit(pm));
+                        });
+                    }
+                    Paradigm::LogOddsSonar => {
+                        let extent = (r + p.thickness / 2.0).min(p.max_range);
+                        cone_cells(rows, cols, pose, half, extent, |i, d, a, _, _| {
+                            let inc = models::inverse_range_sensor_model(d, a, r, echo, &p);
+                            l[i] = clamp(l[i] + inc);
+                        });
+                    }
+                    Paradigm::LogOddsLaser => {
+                        let extent = (r + p.thickness / 2.0).min(p.max_range);
+                        ray_cells(rows, cols, pose, p.ray_width / 2.0, extent, |i, s| {
+                            let inc = models::inverse_range_sensor_model(s, 0.0, r, echo, &p);
+                            l[i] = clamp(l[i] + inc);
+                        });
+                    }
+                    Paradigm::Konolige => {
+                        let w = specular_weight(l, rows, cols, pose, r, &p);
+                        let extent = if echo {
+                            (r + 3.0 * models::konolige_delta(r, &p)).min(p.max_range)
+                        } else {
+                            p.max_range
+                        };
+                        let bins = p.pose_buckets as usize;
+                        cone_cells(rows, cols, pose, half, extent, |i, d, a, dx, dy| {
+                            let inc = models::konolige_increment(d, a, r, echo, &p);
+                            if inc == 0.0 {
+                                return;
+                            }
+                            if bins == 0 {
+                                l[i] = clamp(l[i] + (1.0 - w) * inc);
+                            } else {
+                                let bearing = (-dy).atan2(-dx);
+                                let b =
+                                    (((bearing + PI) / TAU * bins as f64) as usize).min(bins - 1);
+                                let slot = &mut buckets[i * bins + b];
+                                let old = *slot as f64;
+                                let new = ((1.0 - w) * inc + w * old) as f32;
+                                l[i] += new as f64 - old;
+                                *slot = new;
+                            }
+                        });
+                    }
+                    Paradigm::MoravecElfes => unreachable!("Moravec-Elfes has its own state"),
+                }
+            }
+        }
+    }
+
+    /// The map, `rows x cols` probabilities of occupancy in `[0, 1]` in row-major order, 0.5
+    /// for unknown (untouched) cells; see the module documentation.
+    pub fn occupancy(&self) -> Vec<f32> {
+        match &self.state {
+            State::MoravecElfes { emp, occ, .. } => emp
+                .iter()
+                .zip(occ)
+                .map(|(&e, &o)| {
+                    let value = if o >= e { o } else { -e };
+                    (0.5 + value / 2.0) as f32
+                })
+                .collect(),
+            State::LogOdds { l, .. } => {
+                let m = self.params.l_max;
+                l.iter().map(|&x| logistic(x.clamp(-m, m)) as f32).collect()
+            }
+        }
+    }
+}
+
+/// Konolige's mixture weight `w` of the specular model for a reading of range `r` from `pose`,
+/// from the current log-odds `l`; see the module documentation.
+fn specular_weight(
+    l: &[f64],
+    rows: usize,
+    cols: usize,
+    pose: (f64, f64, f64),
+    r: f64,
+    p: &Params,
+) -> f64 {
+    if p.mixture == 0.0 {
+        return 0.0;
+    }
+    let threshold = logit(p.mixture_occupied);
+    let (s, c) = pose.2.sin_cos();
+    let end = r.min(p.max_range);
+    let mut t = p.min_range;
+    while t <= end {
+        let (u, v) = (pose.0 + t * c, pose.1 + t * s);
+        t += 0.5;
+        if !(u >= 0.0 && v >= 0.0 && u < cols as f64 && v < rows as f64) {
+            continue;
+        }
+        let (row, col) = (v as usize, u as usize);
+        if l[row * cols + col] <= threshold {
+            continue;
+        }
+        let at = |dr: isize, dc: isize| {
+            let rr = (row as isize + dr).clamp(0, rows as isize - 1) as usize;
+            let cc = (col as isize + dc).clamp(0, cols as isize - 1) as usize;
+            logistic(l[rr * cols + cc])
+        };
+        let gx = at(-1, 1) + 2.0 * at(0, 1) + at(1, 1) - at(-1, -1) - 2.0 * at(0, -1) - at(1, -1);
+        let gy = at(1, -1) + 2.0 * at(1, 0) + at(1, 1) - at(-1, -1) - 2.0 * at(-1, 0) - at(-1, 1);
+        let norm = gx.hypot(gy);
+        if norm < 1e-9 {
+            return 0.0;
+        }
+        let phi = ((c * gx + s * gy).abs() / norm).min(1.0).acos();
+        return smoothstep(p.incidence_lo, p.incidence_hi, phi);
+    }
+    0.0
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,392 @@
+use super::*;
+
+fn builder(kind: Paradigm, rows: usize, cols: usize, params: &[(&str, f64)]) -> GridBuilder {
+    GridBuilder::new(kind, rows, cols, params).unwrap()
+}
+
+fn one(b: &mut GridBuilder, pose: (f64, f64, f64), r: f64, no_echo: bool) {
+    b.integrate(&[pose], &[r], &[no_echo]);
+}
+
+fn log_odds(b: &GridBuilder) -> &[f64] {
+    match &b.state {
+        State::LogOdds { l, .. } => l,
+        State::MoravecElfes { .. } => panic!("not a log-odds builder"),
+    }
+}
+
+fn deg(x: f64) -> f64 {
+    x.to_radians()
+}
+
+#[test]
+fn moravec_elfes_one_narrow_reading_by_hand() {
+    // An 11 x 12 grid, the sensor at the centre of cell [5, 0] looking along +u, R = 6,
+    // eps = 1, Rmin = 1, w = 0.3 rad: only row 5 is in the cone up to R + eps = 7 (the nearest
+    // off-axis cell inside +-0.15 rad is [4, 7], 7.07 away). On the axis d = col:
+    // pE = 1 - ((d - 1) / 4)^2 = 1, 0.9375, 0.75, 0.4375, 0 at d = 1..5; pO = 1 - (d - 6)^2 is
+    // 1 at d = 6 only, so the front is one cell and Occ = 1 there.
+    let p = [
+        ("beam_width", 0.3),
+        ("min_range", 1.0),
+        ("range_error", 1.0),
+    ];
+    let mut b = builder(Paradigm::MoravecElfes, 11, 12, &p);
+    one(&mut b, (0.5, 5.5, 0.0), 6.0, false);
+    let m = b.occupancy();
+    #[rustfmt::skip]
+    let expected_row5 = [0.5, 0.0, 0.031_25, 0.125, 0.281_25, 0.5, 1.0, 0.5, 0.5, 0.5, 0.5, 0.5];
+    for (i, &v) in m.iter().enumerate() {
+        let want = if i / 12 == 5 {
+            expected_row5[i % 12]
+        } else {
+            0.5
+        };
+        assert_eq!(v, want, "cell [{}, {}]", i / 12, i % 12);
+    }
+    // A second identical reading: Emp <- 0.75 + 0.75 - 0.75^2 = 0.9375 at d = 3; the front
+    // still has pO' = 1 (Emp = 0 there), so Occ <- 1 + 1 - 1 = 1.
+    one(&mut b, (0.5, 5.5, 0.0), 6.0, false);
+    let m = b.occupancy();
+    assert_eq!(m[5 * 12 + 3], 0.5 - 0.9375 / 2.0);
+    assert_eq!(m[5 * 12 + 6], 1.0);
+    // A no-echo reading changes no Occ: the cell at d = 6 stays at 1.
+    one(&mut b, (0.5, 5.5, 0.0), 0.0, true);
+    assert_eq!(b.occupancy()[5 * 12 + 6], 1.0);
+}
+
+#[test]
+fn moravec_elfes_front_is_normalised() {
+    // Same reading with w = 1 rad: the front spreads over rows 4..6; off the axis, at [4, 6]:
+    // d = sqrt 37, a = atan(1/6), pO = (1 - 0.0827^2)(1 - 0.3303^2) = 0.884801.
+    let p = [
+        ("beam_width", 1.0),
+        ("min_range", 1.0),
+        ("range_error", 1.0),
+    ];
+    let mut b = builder(Paradigm::MoravecElfes, 11, 12, &p);
+    one(&mut b, (0.5, 5.5, 0.0), 6.0, false);
+    let State::MoravecElfes { occ, emp, .. } = &b.state else {
+        unreachable!()
+    };
+    let sum: f64 = occ.iter().sum();
+    assert!((sum - 1.0).abs() < 1e-12, "sum over the front {sum}");
+    assert!((occ[4 * 12 + 6] / occ[5 * 12 + 6] - 0.884_801).abs() < 1e-6);
+    assert_eq!(occ[4 * 12 + 6], occ[6 * 12 + 6]);
+    assert!(occ.iter().filter(|&&o| o > 0.0).count() > 3);
+    // Every cell with Occ > 0 lies within eps of R, and empties lie before R - eps.
+    for (i, (&o, &e)) in occ.iter().zip(emp).enumerate() {
+        let (dx, dy) = ((i % 12) as f64, (i / 12) as f64 - 5.0);
+        let d = dx.hypot(dy);
+        assert!(o == 0.0 || (d - 6.0).abs() <= 1.0);
+        assert!(e == 0.0 || (1.0..=5.0).contains(&d));
+    }
+}
+
+#[test]
+fn matthies_elfes_updates_in_log_odds_and_clamps() {
+    let mut b = builder(Paradigm::MatthiesElfes, 40, 60, &[]);
+    let pose = (0.5, 20.5, 0.0);
+    one(&mut b, pose, 30.0, false);
+    let m = b.occupancy();
+    // On the axis, d = col: at d = R the model gives 0.762017 (see the model's tests), well
+    // before it p_min, far beyond it nothing.
+    assert!((m[20 * 60 + 30] - 0.762_017).abs() < 1e-6);
+    assert!((m[20 * 60 + 10] - 0.1).abs() < 1e-6);
+    assert_eq!(m[20 * 60 + 50], 0.5);
+    for _ in 0..100 {
+        one(&mut b, pose, 30.0, false);
+    }
+    let m = b.occupancy();
+    assert_eq!(m[20 * 60 + 30], logistic(4.6) as f32);
+    assert_eq!(m[20 * 60 + 10], logistic(-4.6) as f32);
+}
+
+#[test]
+fn log_odds_laser_one_ray_by_hand() {
+    // Sensor at the centre of [2, 0] looking along +u, R = 5, thickness 1: cells [2, 0..5]
+    // (s = 0..4) are free, [2, 5] (|s - R| < 0.5) occupied, nothing else changes.
+    let mut b = builder(Paradigm::LogOddsLaser, 5, 8, &[]);
+    one(&mut b, (0.5, 2.5, 0.0), 5.0, false);
+    let (free, occ) = (logistic(-0.4) as f32, logistic(0.85) as f32);
+    let m = b.occupancy();
+    for (i, &v) in m.iter().enumerate() {
+        let want = match (i / 8, i % 8) {
+            (2, 0..=4) => free,
+            (2, 5) => occ,
+            _ => 0.5,
+        };
+        assert_eq!(v, want, "cell [{}, {}]", i / 8, i % 8);
+    }
+    // A diagonal ray leaves no gaps: it touches a cell in every column it crosses.
+    let mut b = builder(Paradigm::LogOddsLaser, 8, 8, &[]);
+    one(&mut b, (0.5, 0.5, deg(30.0)), 7.0, false);
+    let m = b.occupancy();
+    for c in 0..6 {
+        assert!((0..8).any(|r| m[r * 8 + c] != 0.5), "column {c}");
+    }
+}
+
+#[test]
+fn log_odds_sonar_cone_by_hand() {
+    let mut b = builder(Paradigm::LogOddsSonar, 40, 60, &[]);
+    one(&mut b, (0.5, 20.5, 0.0), 30.0, false);
+    let (free, occ) = (logistic(-0.4) as f32, logistic(0.85) as f32);
+    let m = b.occupancy();
+    let at = |r: usize, c: usize| m[r * 60 + c];
+    assert_eq!(at(20, 10), free);
+    assert_eq!(at(20, 30), occ);
+    assert_eq!(at(20, 31), 0.5); // d = R + 1 = R + thickness / 2: l_0
+    assert_eq!(at(20, 1), 0.5); // before min_range
+    assert_eq!(at(25, 20), free); // a = atan(5 / 20) = 14.0 deg, inside the 15-deg half-cone
+    assert_eq!(at(26, 20), 0.5); // a = 16.7 deg
+                                 // No echo: free out to the max range, no occupied cells.
+    let mut b = builder(Paradigm::LogOddsSonar, 40, 120, &[]);
+    one(&mut b, (0.5, 20.5, 0.0), 17.0, true);
+    let m = b.occupancy();
+    assert_eq!(m[20 * 120 + 100], free);
+    assert_eq!(m[20 * 120 + 101], 0.5);
+    assert!(m.iter().all(|&v| v == free || v == 0.5));
+}
+
+/// A sensor `dist` cells from the centre of cell `[30, 30]` at bearing `bearing` (as seen from
+/// the cell), looking at it.
+fn looking_at_centre(bearing: f64, dist: f64) -> (f64, f64, f64) {
+    let (s, c) = bearing.sin_cos();
+    (30.5 + dist * c, 30.5 + dist * s, bearing + PI)
+}
+
+#[test]
+fn konolige_pose_buckets_cap_one_pose() {
+    let target = 30 * 60 + 30;
+    let pose = looking_at_centre(deg(22.5), 20.0);
+    // Free evidence: no echo, the cell 20 cells down the axis gets ln(1 - alpha(20)) = ln 0.55.
+    let inc = 0.55f64.ln();
+    let bucketed = |n: usize| {
+        let mut b = builder(Paradigm::Konolige, 60, 60, &[("mixture", 0.0)]);
+        for _ in 0..n {
+            one(&mut b, pose, 0.0, true);
+        }
+        log_odds(&b)[target]
+    };
+    assert!((bucketed(1) - inc).abs() < 1e-6);
+    assert_eq!(bucketed(100), bucketed(1), "one pose fills one bucket");
+    // Without buckets 100 readings reach the clamp.
+    let mut b = builder(
+        Paradigm::Konolige,
+        60,
+        60,
+        &[("mixture", 0.0), ("pose_buckets", 0.0)],
+    );
+    for _ in 0..100 {
+        one(&mut b, pose, 0.0, true);
+    }
+    assert_eq!(log_odds(&b)[target], -4.6);
+    // Readings from 4 and from 8 bearings (the centres of distinct bins) add up: L = 4 inc and
+    // 8 inc (clamped to -l_max on output), whatever their repetitions.
+    for n_bearings in [4usize, 8] {
+        let mut b = builder(Paradigm::Konolige, 60, 60, &[("mixture", 0.0)]);
+        for _ in 0..25 {
+            for k in 0..n_bearings {
+                let bearing = deg(22.5 + k as f64 * 360.0 / n_bearings as f64);
+                one(&mut b, looking_at_centre(bearing, 20.0), 0.0, true);
+            }
+        }
+        let l = log_odds(&b)[target];
+        assert!(
+            (l - n_bearings as f64 * inc).abs() < 1e-5,
+            "{n_bearings}: {l}"
+        );
+        let p = b.occupancy()[target];
+        println!("{n_bearings} bearings: L = {l:.4}, p = {p:.4}");
+    }
+    let mut b = builder(Paradigm::Konolige, 60, 60, &[("mixture", 0.0)]);
+    one(&mut b, pose, 0.0, true);
+    let p_one = b.occupancy()[target];
+    assert!((p_one as f64 - logistic(inc)).abs() < 1e-6);
+}
+
+/// A horizontal wall on rows 50..54 of an 80 x 100 grid seen head-on from below, then crossed
+/// by `oblique` no-echo readings at 60 degrees of incidence; returns the mean occupancy of the
+/// wall's first row over columns 30..55 after the head-on and after the oblique readings.
+fn wall_after_oblique(mixture: f64, oblique: bool) -> (f64, f64) {
+    let p = [("mixture", mixture), ("pose_buckets", 0.0)];
+    let mut b = builder(Paradigm::Konolige, 80, 100, &p);
+    for pass in 0..3 {
+        for k in 0..40 {
+            let u = 10.5 + 2.0 * k as f64 + pass as f64 * 0.5;
+            one(&mut b, (u, 30.0, FRAC_PI_2), 20.0, false);
+        }
+    }
+    let mean = |b: &GridBuilder| {
+        let m = b.occupancy();
+        (30..55).map(|c| m[50 * 100 + c] as f64).sum::<f64>() / 25.0
+    };
+    let seen = mean(&b);
+    if oblique {
+        for k in 0..16 {
+            one(&mut b, (10.0 + 2.0 * k as f64, 40.0, deg(30.0)), 0.0, true);
+        }
+    }
+    (seen, mean(&b))
+}
+
+#[test]
+fn konolige_mixture_keeps_a_wall_seen_obliquely() {
+    let (seen, with) = wall_after_oblique(1.0, true);
+    let (seen_without, without) = wall_after_oblique(0.0, true);
+    println!("wall row: seen {seen:.3}; after oblique readings {with:.3} with the mixture, {without:.3} without");
+    assert_eq!(seen, seen_without, "head-on readings are not specular");
+    assert!(seen > 0.95);
+    assert!(with > 0.95, "the mixture keeps the wall: {with}");
+    assert!(without < 0.5, "without it the wall is erased: {without}");
+    // With the mixture, the head-on readings alone give the same wall as with the oblique ones.
+    assert_eq!(wall_after_oblique(1.0, false).1, with);
+}
+
+#[test]
+fn konolige_mixture_weight_from_the_map() {
+    // Incidence 0 on a seen wall: w = 0; 60 degrees: w = 1; nothing predicted: w = 0.
+    let mut b = builder(Paradigm::Konolige, 80, 100, &[("pose_buckets", 0.0)]);
+    for k in 0..40 {
+        one(
+            &mut b,
+            (10.5 + 2.0 * k as f64, 30.0, FRAC_PI_2),
+            20.0,
+            false,
+        );
+    }
+    let (l, p) = (log_odds(&b).to_vec(), b.params);
+    assert_eq!(
+        specular_weight(&l, 80, 100, (50.5, 30.0, FRAC_PI_2), 30.0, &p),
+        0.0
+    );
+    assert_eq!(
+        specular_weight(&l, 80, 100, (30.0, 40.0, deg(30.0)), 100.0, &p),
+        1.0
+    );
+    assert_eq!(
+        specular_weight(&l, 80, 100, (50.5, 40.0, -FRAC_PI_2), 30.0, &p),
+        0.0
+    );
+}
+
+#[test]
+fn every_paradigm_stays_in_range() {
+    for kind in Paradigm::ALL {
+        let mut b = builder(kind, 50, 70, &[]);
+        let poses: Vec<_> = (0..200)
+            .map(|i| (5.0 + (i % 7) as f64, 25.0 + (i % 5) as f64, 0.1 * i as f64))
+            .collect();
+        let ranges: Vec<f64> = (0..200).map(|i| 5.0 + (i % 30) as f64).collect();
+        let none: Vec<bool> = (0..200).map(|i| i % 9 == 0).collect();
+        b.integrate(&poses, &ranges, &none);
+        let m = b.occupancy();
+        assert_eq!(m.len(), 50 * 70);
+        assert!(m.iter().all(|v| (0.0..=1.0).contains(v)), "{kind:?}");
+        assert!(m.iter().any(|&v| v != 0.5), "{kind:?}");
+    }
+}
+
+#[test]
+fn kinds_and_params_are_checked() {
+    let e = "voronoi".parse::<Paradigm>().unwrap_err().to_string();
+    assert!(e.contains("voronoi") && e.contains("moravec-elfes"), "{e}");
+    for kind in Paradigm::ALL {
+        assert_eq!(kind.name().parse::<Paradigm>().unwrap(), kind);
+        let b = builder(kind, 3, 3, &[]);
+        let named = b.params().named(kind);
+        assert_eq!(named.len(), param_table(kind).len());
+        assert!(b.occupancy().iter().all(|&v| v == 0.5));
+    }
+    let e = GridBuilder::new(
+        Paradigm::MoravecElfes,
+        3,
+        3,
+        &[("sigma_range", 1.0), ("bogus", 2.0)],
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("bogus") && e.contains("sigma_range"), "{e}");
+    let bad: [(Paradigm, &str, f64); 6] = [
+        (Paradigm::MoravecElfes, "range_error", 0.0),
+        (Paradigm::MoravecElfes, "max_range", 1.0),
+        (Paradigm::MatthiesElfes, "p_min", 0.0),
+        (Paradigm::Konolige, "pose_buckets", 2.5),
+        (Paradigm::Konolige, "incidence_lo", 1.0),
+        (Paradigm::LogOddsSonar, "l_free", 0.5),
+    ];
+    for (kind, name, v) in bad {
+        let e = GridBuilder::new(kind, 3, 3, &[(name, v)])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains(if name == "incidence_lo" {
+                "incidence"
+            } else {
+                name
+            }),
+            "{e}"
+        );
+    }
+    let e = GridBuilder::new(Paradigm::LogOddsLaser, 3, 3, &[("l_max", f64::NAN)]).unwrap_err();
+    assert!(e.to_string().contains("finite"));
+    assert!(matches!(
+        GridBuilder::new(Paradigm::LogOddsSonar, usize::MAX, 2, &[]),
+        Err(Error::TooLarge(_))
+    ));
+}
+
+/// Timing, not a test of speed: run with
+/// `cargo test --release -p mapbench-core -- --ignored --nocapture mapping_timing`.
+#[test]
+#[ignore]
+fn mapping_timing() {
+    // 20 000 readings from random poses on a 1200 x 1200 grid (0.05 m cells), ranges uniform in
+    // 10..100 cells (0.5 to 5 m), one in ten without an echo, every paradigm at its defaults.
+    let side = 1200usize;
+    let mut state = 3u64;
+    let mut next = || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let n = 20_000;
+    let mut poses = Vec::with_capacity(n);
+    let mut ranges = Vec::with_capacity(n);
+    let mut none = Vec::with_capacity(n);
+    for _ in 0..n {
+        poses.push((
+            100.0 + next() * 1000.0,
+            100.0 + next() * 1000.0,
+            next() * TAU,
+        ));
+        ranges.push(10.0 + 90.0 * next());
+        none.push(next() < 0.1);
+    }
+    for kind in Paradigm::ALL {
+        let mut b = builder(kind, side, side, &[]);
+        let t = std::time::Instant::now();
+        b.integrate(&poses, &ranges, &none);
+        let secs = t.elapsed().as_secs_f64();
+        println!(
+            "{:>15}: {:>8.0} readings/s ({n} readings in {secs:.3} s)",
+            kind.name(),
+            n as f64 / secs
+        );
+    }
+    let mut b = builder(
+        Paradigm::Konolige,
+        side,
+        side,
+        &[("pose_buckets", 0.0), ("mixture", 0.0)],
+    );
+    let t = std::time::Instant::now();
+    b.integrate(&poses, &ranges, &none);
+    let secs = t.elapsed().as_secs_f64();
+    println!(
+        "konolige, no extensions: {:>8.0} readings/s",
+        n as f64 / secs
+    );
+}
