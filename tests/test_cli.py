@@ -426,3 +426,46 @@ def test_score_of_an_npz_with_an_unsupported_compression(
     bad.write_bytes(bytes(data))
     done = run_process(tmp_path, "score", "corridor", str(bad))
     assert_one_error_line(done.returncode, done.stderr, str(bad))
+
+
+def test_paradigms_lists_every_preset(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["paradigms"]) == 0
+    out = capsys.readouterr().out
+    for name in ("moravec-elfes", "matthies-elfes", "konolige", "konolige+lfp", "log-odds"):
+        assert f"\n{name}\n" in out
+
+
+def test_simulate_then_build_then_score(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    log = tmp_path / "run.log.gz"
+    assert main(["simulate", "corridor", "--duration", "20", "--seed", "2", "-o", str(log)]) == 0
+    assert main(["log", "info", str(log), "--json"]) == 0
+    assert main(["build", "moravec-elfes", str(log), "-o", str(tmp_path / "m.yaml")]) == 0
+    grid = read_map(tmp_path / "m.yaml")
+    assert grid.occupied.any() and grid.free.any()
+    capsys.readouterr()
+    assert main(["score", "corridor", str(tmp_path / "m.yaml"), "--json"]) == 0
+    assert "map_score_normalised" in json.loads(capsys.readouterr().out)
+
+
+def test_a_user_class_runs_through_build(tmp_path: Path) -> None:
+    # test_builders.MyBuilder is the 20-line user class of the builder tests; pytest puts the
+    # tests folder on sys.path, so the CLI finds it by module:Class like any installed module.
+    log = tmp_path / "run.log"
+    assert main(["simulate", "corridor", "--duration", "10", "-o", str(log)]) == 0
+    out = tmp_path / "mine.npz"
+    assert main(["build", "test_builders:MyBuilder", str(log), "-o", str(out)]) == 0
+    assert read_map(out).shape[0] > 0
+
+
+def test_build_with_a_bad_param_is_one_error_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    log = tmp_path / "run.log"
+    assert main(["simulate", "corridor", "--duration", "5", "-o", str(log)]) == 0
+    capsys.readouterr()
+    assert (
+        main(["build", "konolige", str(log), "-o", str(tmp_path / "m.yaml"), "--param", "nope"])
+        == 1
+    )
+    err = capsys.readouterr().err
+    assert err.startswith("mapbench: error:") and err.count("\n") == 1

@@ -259,6 +259,41 @@ def _cmd_log(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_paradigms(args: argparse.Namespace) -> int:
+    from mapbench.builders.build import paradigm_table
+
+    print(paradigm_table())
+    return 0
+
+
+def _cmd_build(args: argparse.Namespace) -> int:
+    from mapbench.builders.build import build_map, parse_params
+    from mapbench.logs.carmen import read_carmen
+
+    params = parse_params(args.param or [])
+    log = read_carmen(args.log, sort=args.sort)
+    with _progress(f"building {args.paradigm}") as bar:
+        task = bar.add_task("build", total=log.steps)
+
+        def report(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total)
+
+        grid = build_map(
+            log,
+            args.paradigm,
+            resolution_m=args.resolution,
+            pose=args.pose,
+            params=params,
+            progress=report,
+        )
+    grid.write(args.output)
+    print(
+        f"wrote {args.output}: {grid.spec.rows} x {grid.spec.cols} cells of "
+        f"{grid.resolution_m:g} m, {args.paradigm} on {log.steps} steps ({args.pose} poses)"
+    )
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="mapbench",
@@ -348,6 +383,34 @@ def _parser() -> argparse.ArgumentParser:
     )
     sim.add_argument("-o", "--output", type=Path, required=True, help="CARMEN log (.log[.gz])")
     sim.set_defaults(func=_cmd_simulate)
+
+    par = sub.add_parser("paradigms", help="list the map-building paradigms and their parameters")
+    par.set_defaults(func=_cmd_paradigms)
+
+    bd = sub.add_parser("build", help="build a map from a sensor log")
+    bd.add_argument(
+        "paradigm", metavar="PARADIGM", help="a preset (see `mapbench paradigms`) or module:Class"
+    )
+    bd.add_argument("log", type=Path, metavar="LOG", help="CARMEN log (.log[.gz])")
+    bd.add_argument("-o", "--output", type=Path, required=True, help="map file (.yaml or .npz)")
+    bd.add_argument(
+        "--pose",
+        choices=("true", "odometry"),
+        default="true",
+        help="which poses to build with (default true)",
+    )
+    bd.add_argument(
+        "--resolution", type=float, default=0.05, metavar="M", help="cell size [m] (default 0.05)"
+    )
+    bd.add_argument(
+        "--param", action="append", metavar="KEY=VALUE", help="a paradigm parameter (repeatable)"
+    )
+    bd.add_argument(
+        "--sort",
+        action="store_true",
+        help="sort readings whose timestamps run backwards instead of refusing",
+    )
+    bd.set_defaults(func=_cmd_build)
 
     lg = sub.add_parser("log", help="inspect sensor logs")
     lsub = lg.add_subparsers(dest="log_command", required=True, metavar="ACTION")

@@ -1,0 +1,206 @@
+"""Build a map from a sensor log with a named paradigm: the library side of ``mapbench build``
+and ``mapbench paradigms``."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from mapbench.builders.presets import make, paradigms
+from mapbench.builders.protocol import check_occupancy
+from mapbench.errors import InvalidInputError
+from mapbench.grid import GridSpec, OccupancyGrid
+from mapbench.logs.sensorlog import SensorLog
+from mapbench.mapfiles import DEFAULT_MAX_CELLS
+
+__all__ = ["build_map", "grid_for", "paradigm_table", "parse_params"]
+
+
+def _poses(log: SensorLog, pose: str) -> np.ndarray:
+    if pose == "true":
+        if log.true_poses is None:
+            raise InvalidInputError(
+                "the log has no true poses; build with pose='odometry' (--pose odometry)"
+            )
+        return np.asarray(log.true_poses)
+    if pose == "odometry":
+        return np.asarray(log.odom_poses)
+    raise InvalidInputError(f"pose must be 'true' or 'odometry', got {pose!r}")
+
+
+def grid_for(log: SensorLog, poses: np.ndarray, resolution_m: float) -> GridSpec:
+    """The grid (yaw 0, origin on a multiple of ``resolution_m``) covering every sensor
+    position and every echo's endpoint of ``log`` at ``poses``, plus one cell; no-echo
+    readings only clear space, so they do not widen it.
+
+    Raises
+    ------
+    InvalidInputError
+        When no pose is known, or the grid would exceed the map files' cell limit.
+    """
+    if not (math.isfinite(resolution_m) and resolution_m > 0):
+        raise InvalidInputError(f"resolution_m must be > 0, got {resolution_m!r}")
+    ok = np.isfinite(poses).all(axis=1)
+    if not ok.any():
+        raise InvalidInputError("the log has no known pose to build a map from")
+    p = poses[ok]
+    m = log.rig.poses()
+    c, s = np.cos(p[:, 2:3]), np.sin(p[:, 2:3])
+    sx = p[:, 0:1] + c * m[None, :, 0] - s * m[None, :, 1]
+    sy = p[:, 1:2] + s * m[None, :, 0] + c * m[None, :, 1]
+    heading = p[:, 2:3] + m[None, :, 2]
+    r = np.asarray(log.ranges_m, np.float64)[ok]
+    echo = ~np.asarray(log.no_echo)[ok]
+    xs = np.concatenate([sx.ravel(), (sx + r * np.cos(heading))[echo]])
+    ys = np.concatenate([sy.ravel(), (sy + r * np.sin(heading))[echo]])
+    x0 = math.floor(xs.min() / resolution_m) - 1
+    y0 = math.floor(ys.min() / resolution_m) - 1
+    cols = math.floor(xs.max() / resolution_m) + 2 - x0
+    rows = math.floor(ys.max() / resolution_m) + 2 - y0
+    if rows * cols > DEFAULT_MAX_CELLS:
+        raise InvalidInputError(
+            f"a grid of {rows} x {cols} cells at {resolution_m:g} m is too large; "
+            "use a coarser resolution or give the grid"
+        )
+    return GridSpec(resolution_m, x0 * resolution_m, y0 * resolution_m, 0.0, rows=rows, cols=cols)
+
+
+def build_map(
+    log: SensorLog,
+    paradigm: str,
+    *,
+    resolution_m: float = 0.05,
+    pose: str = "true",
+    spec: GridSpec | None = None,
+    params: dict[str, Any] | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> OccupancyGrid:
+    """Build the occupancy grid of ``log`` with a paradigm.
+
+    Parameters
+    ----------
+    log : SensorLog
+        The readings and poses.
+    paradigm : str
+        A preset of :func:`~mapbench.builders.presets.paradigms` or a user class
+        ``"module:Class"``.
+    resolution_m : float
+        Cell size [m] of the grid made when ``spec`` is not given.
+    pose : {"true", "odometry"}
+        Which poses place the readings. Steps whose pose is unknown (NaN) are skipped.
+    spec : GridSpec, optional
+        The grid to build; by default :func:`grid_for` the log at ``resolution_m``.
+    params : dict, optional
+        The paradigm's parameters (see :mod:`mapbench.builders.presets`).
+    progress : callable, optional
+        Called as ``progress(done, total)`` as steps are integrated.
+
+    Returns
+    -------
+    OccupancyGrid
+        The builder's map, checked (shape, finite, in [0, 1]).
+
+    Examples
+    --------
+    >>> from mapbench.sim import simulate
+    >>> log = simulate("corridor", seed=0, duration_s=5.0)
+    >>> grid = build_map(log, "konolige+lfp", resolution_m=0.1)
+    >>> bool(grid.occupied.any() and grid.free.any()), grid.spec.origin_yaw_rad
+    (True, 0.0)
+
+    """
+    poses = _poses(log, pose)
+    grid = grid_for(log, poses, resolution_m) if spec is None else spec
+    builder = make(paradigm, grid, log.rig, **(params or {}))
+    total = log.steps
+    ranges = np.asarray(log.ranges_m, np.float64)
+    known = np.isfinite(poses).all(axis=1)
+    every = max(1, total // 100)
+    for k in range(total):
+        if known[k]:
+            x, y, th = poses[k]
+            builder.integrate((float(x), float(y), float(th)), ranges[k])
+        if progress is not None and ((k + 1) % every == 0 or k + 1 == total):
+            progress(k + 1, total)
+    return OccupancyGrid(check_occupancy(builder.occupancy(), grid, paradigm), grid)
+
+
+def parse_params(items: Sequence[str]) -> dict[str, Any]:
+    """``["key=value", ...]`` as a dict: numbers (int when integral in form, else float),
+    ``true``/``false`` as bools, anything else a string.
+
+    Raises
+    ------
+    InvalidInputError
+        Naming the item that is not ``key=value``, has an empty or non-identifier key, a
+        non-finite number, or repeats a key.
+
+    Examples
+    --------
+    >>> parse_params(["beam_width_deg=25", "range_error_m=0.05", "action=clip", "x=true"])
+    {'beam_width_deg': 25, 'range_error_m': 0.05, 'action': 'clip', 'x': True}
+    >>> parse_params(["sigma"])
+    Traceback (most recent call last):
+    ...
+    mapbench.errors.InvalidInputError: parameter 'sigma' must be key=value
+    """
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        key, text = key.strip(), text.strip()
+        if not sep:
+            raise InvalidInputError(f"parameter {item!r} must be key=value")
+        if not key.isidentifier():
+            raise InvalidInputError(f"parameter {item!r}: {key!r} is not a parameter name")
+        if not text:
+            raise InvalidInputError(f"parameter {item!r} has no value")
+        if key in out:
+            raise InvalidInputError(f"parameter {key!r} is given twice")
+        out[key] = _value(item, text)
+    return out
+
+
+def _value(item: str, text: str) -> Any:
+    if text.lower() in ("true", "false"):
+        return text.lower() == "true"
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        value = float(text)
+    except ValueError:
+        return text
+    if not math.isfinite(value):
+        raise InvalidInputError(f"parameter {item!r}: the value must be finite")
+    return value
+
+
+def paradigm_table() -> str:
+    """The presets as text for ``mapbench paradigms``: per preset its name, description,
+    source and parameters with defaults."""
+    lines = [
+        "Kernel parameters are in cells (of 0.05 m, rescaled on other grids) and radians;",
+        "give a length in metres with the suffix _m (range_error_m=0.1), an angle in degrees",
+        "with _deg. beam_width, min_range and max_range come from the log's sensor rig.",
+        "",
+    ]
+    for p in paradigms():
+        lines.append(p["name"])
+        lines.append(f"    {p['description']}")
+        lines.append(f"    source: {p['source']}")
+        kernels = ", ".join(f"{k} {v}" for k, v in p["kernels"].items() if v)
+        lines.append(f"    kernels: {kernels}")
+        if p["parameters"]:
+            params = ", ".join(f"{k}={_fmt(v)}" for k, v in p["parameters"].items())
+            lines.append(f"    parameters: {params}")
+        else:
+            lines.append("    parameters: (the kernels are not built)")
+    return "\n".join(lines)
+
+
+def _fmt(value: Any) -> str:
+    return f"{value:.6g}" if isinstance(value, float) else str(value)

@@ -1,0 +1,438 @@
+"""Linear feature prediction (LFP): a sonar reading filter that predicts each reading from the
+walls seen so far and discards (or clips) the specular ones.
+
+After O'Sullivan (2003): walls are fitted as line segments to the endpoints of reliable readings
+in a sliding window; each new reading's beam axis is intersected with those segments, giving
+the range the map predicts and the beam's angle of incidence on the wall. A reading that comes
+back much longer than predicted, at an incidence beyond the critical angle, has been mirrored
+away by the wall (a specular or multipath echo) and is not evidence of free space up to its
+range.
+
+What is implemented here (the thesis' exact procedure is not reproduced; this is a
+reconstruction of DESIGN section 7.4, every threshold a parameter of :class:`LfpParams`):
+
+1. *Reliable readings.* A reading is a candidate when it had an echo and is shorter than
+   ``reliable_range_m``; a candidate becomes reliable when its endpoint (along the beam axis)
+   lies within ``consistency_m`` of the endpoint of a candidate from another of the last
+   ``consistency_steps`` steps (nearby poses seeing the same surface). Reliable endpoints of the
+   last ``window_steps`` steps form the window.
+2. *Line features.* Every ``refit_every`` steps, lines are extracted from the window by
+   sequential RANSAC (``ransac_iterations`` random point pairs drawn from a
+   ``numpy.random.Generator`` seeded with ``seed``; the pair with most points within
+   ``inlier_m`` wins; its inliers are refitted by total least squares and removed; repeated up
+   to ``max_lines`` times while a line has at least ``min_inliers`` points). Each line is split
+   into segments at gaps longer than ``max_gap_m`` along it; segments of fewer than
+   ``min_inliers`` points are dropped.
+3. *Prediction.* Each reading's beam axis (from its transducer's world pose) is intersected with
+   every segment, extended by ``extent_margin_m`` at both ends; the nearest intersection gives
+   the predicted range ``r_pred`` and the incidence ``phi`` (angle between the axis and the
+   wall's normal). Readings that meet no segment (or no segment within the maximum range) get
+   no prediction.
+4. *Confidence and decision.* ``confidence = exp(-(r - r_pred)^2 / (2 range_tolerance_m^2))``
+   (1 without a prediction). A reading is *specular* when ``phi > critical_angle_rad``,
+   ``r > r_pred`` and ``confidence < min_confidence``; a no-echo reading counts as ``r =
+   rig.max_range_m``, so it is specular when a wall it meets obliquely is predicted well
+   within range. Specular readings are either discarded (``action="discard"``: replaced by a
+   no-echo reading at ``rig.max_range_m``, as the sensor would report no return; a no-echo
+   reading stays as it is) or clipped to the predicted wall (``action="clip"``: ``r <-
+   r_pred``, so they confirm the wall instead of clearing space
+   behind it). Specular readings never enter the window.
+
+References
+----------
+.. [1] E. O'Sullivan, "Linear feature prediction for sonar map building", PhD thesis,
+   University of Limerick, 2003.
+.. [2] M. A. Fischler and R. C. Bolles, "Random sample consensus", Communications of the ACM
+   24(6), 1981 (RANSAC).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, fields
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from mapbench.errors import InvalidInputError
+
+if TYPE_CHECKING:
+    from mapbench.builders.protocol import MapBuilder
+    from mapbench.logs.sensorlog import SensorRig
+
+__all__ = ["Lfp", "LfpAssessment", "LfpFilter", "LfpParams"]
+
+
+@dataclass(frozen=True)
+class LfpParams:
+    """Settings of :class:`LfpFilter`; every one is checked when the filter is made.
+
+    Attributes
+    ----------
+    reliable_range_m : float
+        Readings shorter than this [m] (and with an echo) are candidates for the window; > 0.
+    consistency_m : float
+        Two candidates' endpoints this close [m] confirm each other; > 0.
+    consistency_steps : int
+        How many earlier steps a candidate is compared with; >= 1.
+    window_steps : int
+        How many steps of reliable endpoints the window keeps; >= 1.
+    refit_every : int
+        Lines are refitted every this many steps; >= 1.
+    ransac_iterations : int
+        Point pairs tried per line; >= 1.
+    inlier_m : float
+        Distance from a line [m] within which a point supports it; > 0.
+    min_inliers : int
+        Fewest points of a line and of each of its segments; >= 2.
+    max_lines : int
+        Most lines extracted per fit; >= 1.
+    max_gap_m : float
+        A line is split into segments at gaps longer than this [m]; > 0.
+    extent_margin_m : float
+        Segments are extended by this [m] at both ends when a beam is intersected; >= 0.
+    critical_angle_rad : float
+        Incidence beyond which a wall reflects the beam away [rad]; in (0, pi/2).
+        Default 22.5 degrees, as in the simulator.
+    range_tolerance_m : float
+        Spread of the confidence's Gaussian in ``r - r_pred`` [m]; > 0.
+    min_confidence : float
+        Oblique readings longer than predicted with a confidence below this are specular;
+        in (0, 1).
+    action : {"discard", "clip"}
+        What becomes of a specular reading: a no-echo reading at the rig's maximum range, or
+        the predicted range.
+    seed : int
+        Seed of the RANSAC generator.
+    """
+
+    reliable_range_m: float = 2.0
+    consistency_m: float = 0.1
+    consistency_steps: int = 10
+    window_steps: int = 100
+    refit_every: int = 5
+    ransac_iterations: int = 200
+    inlier_m: float = 0.06
+    min_inliers: int = 8
+    max_lines: int = 8
+    max_gap_m: float = 0.5
+    extent_margin_m: float = 0.1
+    critical_angle_rad: float = math.radians(22.5)
+    range_tolerance_m: float = 0.15
+    min_confidence: float = 0.5
+    action: str = "discard"
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        positive = ("reliable_range_m", "consistency_m", "inlier_m", "max_gap_m")
+        for name in (*positive, "range_tolerance_m"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise InvalidInputError(f"lfp: {name} must be a number > 0, got {value!r}")
+        if not (math.isfinite(self.extent_margin_m) and self.extent_margin_m >= 0):
+            raise InvalidInputError(
+                f"lfp: extent_margin_m must be >= 0, got {self.extent_margin_m!r}"
+            )
+        if not 0 < self.critical_angle_rad < math.pi / 2:
+            raise InvalidInputError(
+                f"lfp: critical_angle_rad must lie in (0, pi/2), got {self.critical_angle_rad!r}"
+            )
+        if not 0 < self.min_confidence < 1:
+            raise InvalidInputError(
+                f"lfp: min_confidence must lie in (0, 1), got {self.min_confidence!r}"
+            )
+        minimum = {"consistency_steps": 1, "window_steps": 1, "refit_every": 1}
+        minimum |= {"ransac_iterations": 1, "min_inliers": 2, "max_lines": 1}
+        for name, low in minimum.items():
+            value = getattr(self, name)
+            if isinstance(value, float) and value.is_integer():
+                value = int(value)
+                object.__setattr__(self, name, value)
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise InvalidInputError(f"lfp: {name} must be an integer >= {low}, got {value!r}")
+        if self.action not in ("discard", "clip"):
+            raise InvalidInputError(f"lfp: action must be 'discard' or 'clip', got {self.action!r}")
+        if isinstance(self.seed, float) and self.seed.is_integer():
+            object.__setattr__(self, "seed", int(self.seed))
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
+            raise InvalidInputError(f"lfp: seed must be an integer, got {self.seed!r}")
+
+    @classmethod
+    def names(cls) -> list[str]:
+        """The settings' names, in declaration order."""
+        return [f.name for f in fields(cls)]
+
+    @classmethod
+    def from_dict(cls, params: dict[str, Any]) -> LfpParams:
+        """Settings from a dict, refusing unknown names."""
+        unknown = sorted(set(params) - set(cls.names()))
+        if unknown:
+            raise InvalidInputError(
+                f"lfp: unknown parameter(s) {', '.join(unknown)}; known: {', '.join(cls.names())}"
+            )
+        return cls(**params)
+
+
+@dataclass(frozen=True)
+class LfpAssessment:
+    """What :class:`LfpFilter` made of one step's readings (each array ``(n,)``).
+
+    Attributes
+    ----------
+    predicted_m : array of float
+        Range the line features predict [m], NaN without a prediction.
+    incidence_rad : array of float
+        Angle between the beam axis and the predicted wall's normal [rad], NaN without one.
+    confidence : array of float
+        Agreement of reading and prediction in [0, 1] (1 without a prediction).
+    specular : array of bool
+        Readings judged specular.
+    """
+
+    predicted_m: np.ndarray
+    incidence_rad: np.ndarray
+    confidence: np.ndarray
+    specular: np.ndarray
+
+
+@dataclass(frozen=True)
+class _Segment:
+    point: np.ndarray  # a point on the line, world [m]
+    direction: np.ndarray  # unit vector along it
+    normal: np.ndarray  # unit normal
+    lo: float  # extent along ``direction`` from ``point`` [m]
+    hi: float
+
+
+class LfpFilter:
+    """Linear feature prediction over a stream of readings (see the module docstring).
+
+    Parameters
+    ----------
+    rig : SensorRig
+        The sensors the readings come from.
+    **params
+        Settings of :class:`LfpParams`.
+
+    Examples
+    --------
+    A fan of five sonars facing a wall 1 m ahead, driven sideways: the wall becomes a line
+    feature. Its readings agree with the prediction and are kept; a 3 m reading of the -20
+    degree sonar (20 degrees of incidence) is specular once the critical angle is 0.3 rad.
+
+    >>> from mapbench.logs import SensorRig, Transducer
+    >>> rig = SensorRig("fan", "sonar", tuple(Transducer(0, 0, math.radians(a))
+    ...                 for a in (-20, -10, 0, 10, 20)), math.radians(10), 0.1, 5.0)
+    >>> f = LfpFilter(rig, min_inliers=4, refit_every=1)
+    >>> for y in np.linspace(-0.3, 0.3, 6):
+    ...     _ = f.filter((0.0, y, 0.0), 1.0 / np.cos(np.radians([-20, -10, 0, 10, 20])))
+    >>> ranges, keep = f.filter((0.0, 0.0, 0.0), np.array([1.06, 1.02, 1.0, 1.02, 1.06]))
+    >>> bool(keep.all())
+    True
+    >>> f2 = LfpFilter(rig, min_inliers=4, refit_every=1, critical_angle_rad=0.3)
+    >>> for y in np.linspace(-0.3, 0.3, 6):
+    ...     _ = f2.filter((0.0, y, 0.0), 1.0 / np.cos(np.radians([-20, -10, 0, 10, 20])))
+    >>> ranges, keep = f2.filter((0.0, 0.0, 0.0), np.array([3.0, 1.02, 1.0, 1.02, 1.06]))
+    >>> keep.tolist(), float(ranges[0])
+    ([False, True, True, True, True], 5.0)
+    """
+
+    def __init__(self, rig: SensorRig, **params: Any) -> None:
+        self.rig = rig
+        self.params = LfpParams.from_dict(params)
+        self._rng = np.random.default_rng(self.params.seed)
+        self._mount = rig.poses()
+        self._step = 0
+        # Candidates of recent steps: (step, endpoints (k, 2), already-in-window flags (k,)).
+        self._candidates: deque[tuple[int, np.ndarray, np.ndarray]] = deque()
+        self._window: deque[tuple[int, np.ndarray]] = deque()
+        self._segments: list[_Segment] = []
+        self.last: LfpAssessment | None = None
+
+    @property
+    def segments(self) -> list[tuple[tuple[float, float], tuple[float, float]]]:
+        """The current line features as world end points ``((x0, y0), (x1, y1))`` [m]."""
+        return [
+            (
+                (
+                    float(s.point[0] + s.lo * s.direction[0]),
+                    float(s.point[1] + s.lo * s.direction[1]),
+                ),
+                (
+                    float(s.point[0] + s.hi * s.direction[0]),
+                    float(s.point[1] + s.hi * s.direction[1]),
+                ),
+            )
+            for s in self._segments
+        ]
+
+    def filter(
+        self, pose: tuple[float, float, float], ranges_m: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Assess one step's readings and return ``(ranges_m, keep_mask)``: the readings with
+        the specular ones discarded or clipped (a new array; the input is not modified), and
+        False for the readings judged specular. ``self.last`` holds the step's
+        :class:`LfpAssessment`."""
+        r = np.asarray(ranges_m, np.float64).ravel()
+        if r.shape != (self.rig.n,):
+            raise InvalidInputError(
+                f"lfp: expected {self.rig.n} readings (one per transducer), got {r.shape[0]}"
+            )
+        x, y, th = (float(v) for v in pose)
+        c, s = math.cos(th), math.sin(th)
+        m = self._mount
+        sx = x + c * m[:, 0] - s * m[:, 1]
+        sy = y + s * m[:, 0] + c * m[:, 1]
+        dx, dy = np.cos(th + m[:, 2]), np.sin(th + m[:, 2])
+        echo = r < self.rig.max_range_m
+        assessment = self._assess(sx, sy, dx, dy, r)
+        self.last = assessment
+        out = r.copy()
+        spec = assessment.specular
+        if self.params.action == "discard":
+            out[spec] = self.rig.max_range_m
+        else:
+            out[spec] = assessment.predicted_m[spec]
+        candidate = echo & ~spec & (r < self.params.reliable_range_m)
+        ends = np.stack([sx + r * dx, sy + r * dy], axis=1)[candidate]
+        self._add_candidates(ends)
+        self._step += 1
+        if self._step % self.params.refit_every == 0:
+            self._fit()
+        return out, ~spec
+
+    def _assess(
+        self,
+        sx: np.ndarray,
+        sy: np.ndarray,
+        dx: np.ndarray,
+        dy: np.ndarray,
+        r: np.ndarray,
+    ) -> LfpAssessment:
+        p = self.params
+        n = len(r)
+        predicted = np.full(n, np.nan)
+        incidence = np.full(n, np.nan)
+        for seg in self._segments:
+            # Ray s + t d meets the line where n . (s + t d - point) = 0.
+            denom = seg.normal[0] * dx + seg.normal[1] * dy
+            num = seg.normal[0] * (seg.point[0] - sx) + seg.normal[1] * (seg.point[1] - sy)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = np.where(np.abs(denom) > 1e-9, num / denom, np.nan)
+            hx, hy = sx + t * dx, sy + t * dy
+            along = (hx - seg.point[0]) * seg.direction[0] + (hy - seg.point[1]) * seg.direction[1]
+            margin = p.extent_margin_m
+            hit = (t > 0) & (t <= self.rig.max_range_m)
+            hit &= (along >= seg.lo - margin) & (along <= seg.hi + margin)
+            nearer = hit & ~(predicted <= t)
+            predicted[nearer] = t[nearer]
+            incidence[nearer] = np.arccos(np.clip(np.abs(denom[nearer]), 0.0, 1.0))
+        known = np.isfinite(predicted)
+        confidence = np.ones(n)
+        diff = r[known] - predicted[known]
+        confidence[known] = np.exp(-0.5 * (diff / p.range_tolerance_m) ** 2)
+        specular = np.zeros(n, bool)
+        specular[known] = (
+            (incidence[known] > p.critical_angle_rad)
+            & (diff > 0)
+            & (confidence[known] < p.min_confidence)
+        )
+        return LfpAssessment(predicted, incidence, confidence, specular)
+
+    def _add_candidates(self, ends: np.ndarray) -> None:
+        p = self.params
+        while self._candidates and self._candidates[0][0] < self._step - p.consistency_steps:
+            self._candidates.popleft()
+        new_flags = np.zeros(len(ends), bool)
+        if len(ends):
+            for _, old, old_flags in self._candidates:
+                if not len(old):
+                    continue
+                d2 = ((ends[:, None, :] - old[None, :, :]) ** 2).sum(axis=2)
+                close = d2 <= p.consistency_m**2
+                matched_new = close.any(axis=1)
+                matched_old = close.any(axis=0) & ~old_flags
+                if matched_old.any():
+                    self._window.append((self._step, old[matched_old]))
+                    old_flags |= matched_old
+                new_flags |= matched_new
+            if new_flags.any():
+                self._window.append((self._step, ends[new_flags]))
+        self._candidates.append((self._step, ends, new_flags))
+        while self._window and self._window[0][0] <= self._step - p.window_steps:
+            self._window.popleft()
+
+    def _fit(self) -> None:
+        p = self.params
+        if not self._window:
+            self._segments = []
+            return
+        pts = np.concatenate([e for _, e in self._window])
+        segments: list[_Segment] = []
+        for _ in range(p.max_lines):
+            if len(pts) < p.min_inliers:
+                break
+            i = self._rng.integers(0, len(pts), size=p.ransac_iterations)
+            j = self._rng.integers(0, len(pts), size=p.ransac_iterations)
+            d = pts[j] - pts[i]
+            length = np.hypot(d[:, 0], d[:, 1])
+            ok = length > p.inlier_m
+            if not ok.any():
+                break
+            normals = np.stack([-d[ok, 1], d[ok, 0]], axis=1) / length[ok, None]
+            offsets = pts[None, :, :] - pts[i[ok]][:, None, :]  # (pairs, points, 2)
+            dist = np.abs((offsets * normals[:, None, :]).sum(axis=2))
+            counts = (dist <= p.inlier_m).sum(axis=1)
+            best = int(np.argmax(counts))
+            if counts[best] < p.min_inliers:
+                break
+            inliers = dist[best] <= p.inlier_m
+            segments.extend(self._segments_of(pts[inliers]))
+            pts = pts[~inliers]
+        self._segments = segments
+
+    def _segments_of(self, pts: np.ndarray) -> list[_Segment]:
+        p = self.params
+        centre = pts.mean(axis=0)
+        # Total least squares: the direction of largest spread.
+        _, _, vt = np.linalg.svd(pts - centre, full_matrices=False)
+        direction = vt[0]
+        normal = np.array([-direction[1], direction[0]])
+        along = np.sort((pts - centre) @ direction)
+        breaks = np.flatnonzero(np.diff(along) > p.max_gap_m)
+        out = []
+        for chunk in np.split(along, breaks + 1):
+            if len(chunk) >= p.min_inliers:
+                out.append(_Segment(centre, direction, normal, float(chunk[0]), float(chunk[-1])))
+        return out
+
+
+class Lfp:
+    """A map builder that passes each step's readings through an :class:`LfpFilter` before
+    the wrapped builder integrates them.
+
+    Parameters
+    ----------
+    inner : MapBuilder
+        The builder that makes the map.
+    rig : SensorRig
+        The rig of the readings.
+    **params
+        Settings of :class:`LfpParams`.
+    """
+
+    def __init__(self, inner: MapBuilder, rig: SensorRig, **params: Any) -> None:
+        self.inner = inner
+        self.filter = LfpFilter(rig, **params)
+        self.discarded = 0
+
+    def integrate(self, pose: tuple[float, float, float], ranges_m: np.ndarray) -> None:
+        """Filter, then integrate into the wrapped builder."""
+        ranges, keep = self.filter.filter(pose, ranges_m)
+        self.discarded += int((~keep).sum())
+        self.inner.integrate(pose, ranges)
+
+    def occupancy(self) -> np.ndarray:
+        """The wrapped builder's map."""
+        return self.inner.occupancy()

@@ -1,0 +1,519 @@
+"""Map builders: the plugin protocol and loading of user classes, presets and their parameters,
+linear feature prediction on simulated logs, and whole maps built from simulated and real logs.
+
+The floors asserted on simulated logs were measured with the seeds used here (and a couple of
+others) and set a little below the worst of them; they are quoted beside each assertion.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mapbench import worlds
+from mapbench.builders import (
+    Lfp,
+    LfpFilter,
+    LfpParams,
+    MapBuilder,
+    build_map,
+    check_occupancy,
+    grid_for,
+    load_class,
+    make,
+    names,
+    paradigm_table,
+    paradigms,
+    parse_params,
+)
+from mapbench.errors import InvalidInputError, MapbenchError
+from mapbench.grid import GridSpec, OccupancyGrid
+from mapbench.kernels import distance_transform
+from mapbench.logs import (
+    PIONEER_3DX,
+    ReadingKind,
+    SensorLog,
+    SensorRig,
+    Transducer,
+    read_radish,
+    read_udacity_sonar,
+)
+from mapbench.mapfiles import read_map
+from mapbench.sim import simulate
+
+
+class MyBuilder:
+    """A user builder: per cell, echo endpoints are hits and points along the beam axis before
+    them misses (no-echo readings count nothing); p = hits / (hits + misses), 0.5 unseen."""
+
+    def __init__(self, grid, rig, *, step_cells=0.5):  # type: ignore[no-untyped-def]
+        self.grid, self.rig, self.step = grid, rig, step_cells * grid.resolution_m
+        self.hits = np.zeros(grid.shape)
+        self.seen = np.zeros(grid.shape)
+
+    def _mark(self, counts, x, y):  # type: ignore[no-untyped-def]
+        rows, cols = self.grid.world_to_cell(x, y)
+        inside = self.grid.contains(rows, cols)
+        np.add.at(counts, (rows[inside], cols[inside]), 1.0)
+
+    def integrate(self, pose, ranges_m):  # type: ignore[no-untyped-def]
+        x, y, th = pose
+        m = self.rig.poses()
+        sx = x + math.cos(th) * m[:, 0] - math.sin(th) * m[:, 1]
+        sy = y + math.sin(th) * m[:, 0] + math.cos(th) * m[:, 1]
+        dx, dy = np.cos(th + m[:, 2]), np.sin(th + m[:, 2])
+        echo = ranges_m < self.rig.max_range_m
+        for i in np.flatnonzero(echo):
+            d = np.arange(0.0, ranges_m[i] - self.grid.resolution_m, self.step)
+            self._mark(self.seen, sx[i] + d * dx[i], sy[i] + d * dy[i])
+        ends = (sx + ranges_m * dx)[echo], (sy + ranges_m * dy)[echo]
+        self._mark(self.hits, *ends)
+        self._mark(self.seen, *ends)
+
+    def occupancy(self):  # type: ignore[no-untyped-def]
+        p = np.divide(self.hits, self.seen, out=np.full(self.grid.shape, 0.5), where=self.seen > 0)
+        return p.astype(np.float32)
+
+
+class NotABuilder:
+    def occupancy(self) -> np.ndarray:
+        return np.zeros((1, 1), np.float32)
+
+
+class BadOutput(MyBuilder):
+    def occupancy(self):  # type: ignore[no-untyped-def]
+        out = super().occupancy()
+        out[0, 0] = np.nan
+        return out
+
+
+NOT_A_CLASS = 3
+
+SPEC = GridSpec(0.1, rows=4, cols=5)
+
+#: Floors of (occupied cells near walls, free cells inside the world that are ideal free) on
+#: the corridor, seed 3, 60 s; measured 0.82 / 0.84, 0.98 / 0.83, 0.58 / 0.80, 0.63 / 0.80,
+#: 0.96 / 0.80, 0.96 / 0.79, 0.94 / 0.79 in this order. Seed 1 gives about the same; seed 2
+#: (a tour that sees the walls more obliquely) 0.35 to 0.77 near walls, 0.79 to 0.85 free.
+CORRIDOR_FLOORS = {
+    "konolige": (0.75, 0.75),
+    "konolige+lfp": (0.9, 0.75),
+    "log-odds": (0.5, 0.75),
+    "matthies-elfes": (0.55, 0.75),
+    "matthies-elfes+lfp": (0.9, 0.75),
+    "moravec-elfes": (0.9, 0.75),
+    "moravec-elfes+lfp": (0.85, 0.75),
+}
+
+#: Share of occupied cells in maps of the real logs (measured 0.014, 0.056, 0.022 for the
+#: Udacity log, 0.024 for the Intel log): a sanity band, neither empty nor mostly walls.
+REAL_OCCUPIED_BAND = (0.005, 0.15)
+
+
+@pytest.fixture(scope="module")
+def corridor_log() -> SensorLog:
+    return simulate("corridor", seed=3, duration_s=60)
+
+
+@pytest.fixture(scope="module")
+def corridor_ideal() -> OccupancyGrid:
+    return worlds.ideal_map("corridor")
+
+
+def wall_and_free_shares(grid: OccupancyGrid, ideal: OccupancyGrid) -> tuple[float, float]:
+    """Share of the map's occupied cells within 0.15 m of an ideal wall, and share of its free
+    cells inside the world (where the ideal map is known) that are ideal free.
+
+    Outside the world the ideal map is unknown; sonar cones of no-echo readings (48 % of the
+    corridor's readings: walls met obliquely) clear space there, beyond the walls, in every
+    paradigm, which the first share of free cells printed (all free cells) shows."""
+    assert grid.spec == ideal.spec
+    near_wall = distance_transform(ideal.occupied, resolution_m=ideal.resolution_m) <= 0.15
+    occupied, free = grid.occupied, grid.free
+    print(f"free cells that are ideal free, all: {float(ideal.free[free].mean()):.3f}")
+    inside = free & ~ideal.unknown_cells
+    return float(near_wall[occupied].mean()), float(ideal.free[inside].mean())
+
+
+# --- protocol and loading ---------------------------------------------------------------------
+
+
+def test_user_class_follows_the_protocol() -> None:
+    assert isinstance(MyBuilder(SPEC, PIONEER_3DX), MapBuilder)
+    assert not isinstance(NotABuilder(), MapBuilder)
+
+
+def test_load_class_finds_a_class_of_the_test_module() -> None:
+    assert load_class("test_builders:MyBuilder").__name__ == "MyBuilder"
+
+
+@pytest.mark.parametrize(
+    ("name", "message"),
+    [
+        ("no_such_module_here:X", "cannot import module 'no_such_module_here'"),
+        ("test_builders:Missing", "has no attribute 'Missing'"),
+        ("test_builders:NOT_A_CLASS", "is not a class"),
+        ("test_builders:NotABuilder", r"no integrate\(pose, ranges_m\) method"),
+    ],
+)
+def test_load_class_errors_name_the_problem(name: str, message: str) -> None:
+    with pytest.raises(MapbenchError, match=message):
+        load_class(name)
+
+
+@pytest.mark.parametrize("name", ["MyBuilder", "test_builders:", ":MyBuilder"])
+def test_load_class_needs_module_and_class(name: str) -> None:
+    with pytest.raises(InvalidInputError, match="'module:Class'"):
+        load_class(name)
+
+
+def test_load_class_from_a_file_on_the_path(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    (tmp_path / "my_plugin_mod.py").write_text(
+        "import numpy as np\n"
+        "class Flat:\n"
+        "    def __init__(self, grid, rig, value=0.25):\n"
+        "        self.out = np.full(grid.shape, value, np.float32)\n"
+        "    def integrate(self, pose, ranges_m):\n"
+        "        pass\n"
+        "    def occupancy(self):\n"
+        "        return self.out\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    builder = make("my_plugin_mod:Flat", SPEC, PIONEER_3DX, value=0.75)
+    assert np.all(builder.occupancy() == 0.75)
+
+
+def test_check_occupancy_converts_and_rejects() -> None:
+    out = check_occupancy(np.ones(SPEC.shape, np.int64), SPEC, "b")
+    assert out.dtype == np.float32 and out.flags.c_contiguous
+    bad = {
+        "has shape": np.zeros((5, 4)),
+        "non-finite": np.full(SPEC.shape, np.inf),
+        "probabilities lie in": np.full(SPEC.shape, -0.5),
+        "must hold numbers": np.zeros(SPEC.shape, bool),
+    }
+    for message, array in bad.items():
+        with pytest.raises(InvalidInputError, match=f"map builder 'b'.*{message}"):
+            check_occupancy(array, SPEC, "b")
+
+
+# --- presets, make, parameters ----------------------------------------------------------------
+
+
+def test_preset_names() -> None:
+    base = ["konolige", "matthies-elfes", "moravec-elfes"]
+    assert names() == sorted([*base, *(f"{b}+lfp" for b in base), "log-odds"])
+
+
+def test_make_unknown_name_lists_the_presets() -> None:
+    with pytest.raises(InvalidInputError, match=r"unknown paradigm 'elfes'; known: konolige, "):
+        make("elfes", SPEC, PIONEER_3DX)
+
+
+def test_sonar_paradigms_refuse_a_laser_rig() -> None:
+    laser = SensorRig("fan", "laser", (Transducer(0.0, 0.0, 0.0),), 0.0, 0.0, 30.0)
+    for name in ("moravec-elfes", "konolige+lfp", "matthies-elfes"):
+        with pytest.raises(InvalidInputError, match="does not model laser sensors"):
+            make(name, SPEC, laser)
+
+
+def test_make_user_class_with_bad_parameters() -> None:
+    with pytest.raises(InvalidInputError, match="cannot make 'test_builders:MyBuilder'"):
+        make("test_builders:MyBuilder", SPEC, PIONEER_3DX, nonsense=1)
+
+
+def test_paradigms_list_sources_and_lfp_parameters() -> None:
+    listed = paradigms()
+    assert [p["name"] for p in listed] == names()
+    for p in listed:
+        assert p["description"] and p["source"]
+        lfp = "critical_angle_rad" in p["parameters"]
+        assert lfp == p["name"].endswith("+lfp")
+        if lfp:
+            assert "O'Sullivan" in p["source"]
+            assert p["parameters"]["critical_angle_rad"] == pytest.approx(math.radians(22.5))
+    table = paradigm_table()
+    for name in names():
+        assert f"\n{name}\n" in f"\n{table}\n"
+
+
+def test_parse_params_values() -> None:
+    got = parse_params(["a=1", "b=-2.5e-1", "c=true", "d=False", "e=clip", " f = 3 "])
+    assert got == {"a": 1, "b": -0.25, "c": True, "d": False, "e": "clip", "f": 3}
+    assert isinstance(got["a"], int) and parse_params([]) == {}
+
+
+@pytest.mark.parametrize(
+    ("items", "message"),
+    [
+        (["a"], "'a' must be key=value"),
+        (["=1"], "'=1': '' is not a parameter name"),
+        (["a b=1"], "is not a parameter name"),
+        (["a="], "'a=' has no value"),
+        (["a=1", "a=2"], "'a' is given twice"),
+        (["a=nan"], "'a=nan': the value must be finite"),
+    ],
+)
+def test_parse_params_errors_name_the_item(items: list[str], message: str) -> None:
+    with pytest.raises(InvalidInputError, match=message):
+        parse_params(items)
+
+
+# --- linear feature prediction ----------------------------------------------------------------
+
+
+def specular_detection(seed: int, **params: object) -> tuple[float, float]:
+    """Precision and recall of LFP's specular flags on echo readings against the simulator's
+    MULTIPATH readings (no-echo readings, flagged or not, are left out), on 120 s in the star
+    world with the true poses."""
+    log = simulate("star", seed=seed, duration_s=120)
+    lfp = LfpFilter(log.rig, **params)
+    flagged = np.zeros(log.ranges_m.shape, bool)
+    for k in range(log.steps):
+        _, keep = lfp.filter(tuple(log.true_poses[k]), log.ranges_m[k])
+        flagged[k] = ~keep
+    echo = ~log.no_echo
+    multipath = (log.kinds == ReadingKind.MULTIPATH) & echo
+    hits = int((flagged & multipath).sum())
+    return hits / max(int((flagged & echo).sum()), 1), hits / int(multipath.sum())
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_lfp_detects_specular_readings(seed: int) -> None:
+    precision, recall = specular_detection(seed)
+    print(f"lfp on star seed {seed}: precision {precision:.3f} recall {recall:.3f}")
+    # Measured with the defaults: seed 1 0.904 / 0.350, seed 2 0.854 / 0.286
+    # (seeds 3 and 4: 0.847 / 0.247, 0.912 / 0.339).
+    assert precision >= 0.80
+    assert recall >= 0.25
+
+
+def wall_rig_steps() -> list[tuple[tuple[float, float, float], np.ndarray]]:
+    """A robot driving along a wall 1 m to its left (y = 1), front sonars seeing open space."""
+    m = PIONEER_3DX.poses()
+    steps = []
+    for x in np.arange(0.0, 3.0, 0.1):
+        ranges = np.full(PIONEER_3DX.n, PIONEER_3DX.max_range_m)
+        for i, (_, ty, yaw) in enumerate(m):
+            if math.sin(yaw) > 0.3:  # beams towards the wall
+                ranges[i] = (1.0 - ty) / math.sin(yaw)
+        steps.append(((float(x), 0.0, 0.0), ranges))
+    return steps
+
+
+def test_lfp_fits_the_wall_and_flags_a_long_oblique_reading() -> None:
+    lfp = LfpFilter(PIONEER_3DX, refit_every=1)
+    for pose, ranges in wall_rig_steps():
+        lfp.filter(pose, ranges)
+    (_, y0), (_, y1) = lfp.segments[0]
+    assert y0 == pytest.approx(1.0, abs=0.02) and y1 == pytest.approx(1.0, abs=0.02)
+    # Transducer 1 looks 50 degrees left: 40 degrees of incidence on the wall, beyond 22.5.
+    ranges = wall_rig_steps()[-1][1].copy()
+    ranges[1] = 3.0
+    before = ranges.copy()
+    out, keep = lfp.filter((3.0, 0.0, 0.0), ranges)
+    assert np.array_equal(ranges, before)  # the input is not modified
+    assert keep.tolist() == [i != 1 for i in range(16)]
+    assert out[1] == PIONEER_3DX.max_range_m
+    assert lfp.last is not None
+    assert lfp.last.predicted_m[1] == pytest.approx(
+        (1.0 - 0.119) / math.sin(math.radians(50)), abs=0.05
+    )
+    assert lfp.last.incidence_rad[1] == pytest.approx(math.radians(40), abs=0.03)
+
+
+def test_lfp_clip_replaces_a_specular_reading_by_the_prediction() -> None:
+    lfp = LfpFilter(PIONEER_3DX, refit_every=1, action="clip")
+    for pose, ranges in wall_rig_steps():
+        lfp.filter(pose, ranges)
+    ranges = wall_rig_steps()[-1][1].copy()
+    ranges[1] = 3.0
+    out, keep = lfp.filter((3.0, 0.0, 0.0), ranges)
+    assert not keep[1] and out[1] == pytest.approx(lfp.last.predicted_m[1])
+
+
+def test_lfp_is_deterministic() -> None:
+    log = simulate("star", seed=5, duration_s=20)
+    outs = []
+    for _ in range(2):
+        lfp = LfpFilter(log.rig, seed=9)
+        outs.append(
+            np.array(
+                [lfp.filter(p, r)[0] for p, r in zip(log.true_poses, log.ranges_m, strict=True)]
+            )
+        )
+    assert np.array_equal(outs[0], outs[1])
+
+
+@pytest.mark.parametrize(
+    ("params", "message"),
+    [
+        ({"window": 3}, "unknown parameter.*window"),
+        ({"action": "drop"}, "action must be"),
+        ({"critical_angle_rad": 2.0}, "critical_angle_rad must lie in"),
+        ({"min_inliers": 1}, "min_inliers must be an integer >= 2"),
+        ({"inlier_m": 0.0}, "inlier_m must be a number > 0"),
+    ],
+)
+def test_lfp_parameters_are_checked(params: dict[str, object], message: str) -> None:
+    with pytest.raises(InvalidInputError, match=message):
+        LfpParams.from_dict(params)
+
+
+def test_lfp_wrapper_filters_before_integrating() -> None:
+    spec = GridSpec(0.05, -1.0, -1.0, rows=60, cols=100)
+    inner = MyBuilder(spec, PIONEER_3DX)
+    wrapped = Lfp(inner, PIONEER_3DX, refit_every=1)
+    assert isinstance(wrapped, MapBuilder)
+    for pose, ranges in wall_rig_steps():
+        wrapped.integrate(pose, ranges)
+    ranges = wall_rig_steps()[-1][1].copy()
+    ranges[1] = 3.0
+    wrapped.integrate((3.0, 0.0, 0.0), ranges)
+    assert wrapped.discarded == 1
+    assert wrapped.occupancy() is not None and inner.hits.sum() > 0
+
+
+# --- building maps ----------------------------------------------------------------------------
+
+
+def test_grid_covers_the_readings_on_resolution_multiples(corridor_log: SensorLog) -> None:
+    spec = grid_for(corridor_log, np.asarray(corridor_log.true_poses), 0.05)
+    assert spec.origin_yaw_rad == 0.0
+    for origin in (spec.origin_x_m, spec.origin_y_m):
+        assert origin / 0.05 == pytest.approx(round(origin / 0.05), abs=1e-9)
+    log = corridor_log
+    poses = np.asarray(log.true_poses)
+    echo = ~log.no_echo
+    heading = poses[:, 2:3] + log.rig.poses()[None, :, 2]  # transducer offsets are < 0.3 m
+    xs = (poses[:, 0:1] + log.ranges_m * np.cos(heading))[echo]
+    ys = (poses[:, 1:2] + log.ranges_m * np.sin(heading))[echo]
+    rows, cols = spec.world_to_cell(xs, ys)
+    assert spec.contains(rows, cols).all()
+    assert spec.width_m <= xs.max() - xs.min() + 2 * 0.3 + 3 * 0.05
+    assert spec.height_m <= ys.max() - ys.min() + 2 * 0.3 + 3 * 0.05
+
+
+def test_build_map_with_a_user_class(
+    corridor_log: SensorLog, corridor_ideal: OccupancyGrid
+) -> None:
+    calls = []
+    grid = build_map(
+        corridor_log,
+        "test_builders:MyBuilder",
+        spec=corridor_ideal.spec,
+        params={"step_cells": 0.5},
+        progress=lambda done, total: calls.append((done, total)),
+    )
+    near_wall, free_ok = wall_and_free_shares(grid, corridor_ideal)
+    print(f"user builder on corridor: occupied near walls {near_wall:.3f}, free ok {free_ok:.3f}")
+    # Measured with seeds 1, 2, 3: near walls 0.92, 0.85, 0.91; free inside the world and
+    # ideal free 0.90, 0.89, 0.90 (axis rays pass walls where an off-axis ray echoed later).
+    assert near_wall >= 0.8 and free_ok >= 0.85
+    assert calls[-1] == (corridor_log.steps, corridor_log.steps)
+    odometry = build_map(corridor_log, "test_builders:MyBuilder", pose="odometry")
+    assert odometry.occupied.any()
+
+
+def test_build_map_checks_the_user_output(corridor_log: SensorLog) -> None:
+    with pytest.raises(InvalidInputError, match=r"'test_builders:BadOutput'.*non-finite"):
+        build_map(corridor_log, "test_builders:BadOutput")
+
+
+def test_build_map_errors(corridor_log: SensorLog) -> None:
+    with pytest.raises(InvalidInputError, match="pose must be 'true' or 'odometry'"):
+        build_map(corridor_log, "test_builders:MyBuilder", pose="slam")
+    no_truth = SensorLog(
+        rig=corridor_log.rig,
+        times_s=corridor_log.times_s,
+        odom_poses=corridor_log.odom_poses,
+        ranges_m=corridor_log.ranges_m,
+    )
+    with pytest.raises(InvalidInputError, match="no true poses"):
+        build_map(no_truth, "test_builders:MyBuilder")
+    with pytest.raises(InvalidInputError, match="resolution_m must be > 0"):
+        build_map(corridor_log, "test_builders:MyBuilder", resolution_m=0.0)
+
+
+@pytest.mark.shared_data
+def test_real_logs_build_with_a_user_class_and_lfp(shared_data: Path, tmp_path: Path) -> None:
+    logs = shared_data / "logs"
+    udacity = read_udacity_sonar(
+        logs / "udacity-sonar-measurement.txt", logs / "udacity-sonar-poses.txt"
+    )
+    intel = read_radish(logs / "intel-corrected.log.gz")
+    for name, log in (("udacity", udacity), ("intel", intel)):
+        grid = build_map(log, "test_builders:MyBuilder", resolution_m=0.1)
+        grid.write(tmp_path / f"{name}.yaml", image=f"{name}.png")
+        back = read_map(tmp_path / f"{name}.yaml")
+        assert back.shape == grid.shape
+        occupied = float(grid.occupied.mean())
+        print(f"{name}: {grid.shape} cells, occupied {occupied:.3f}")
+        assert REAL_OCCUPIED_BAND[0] <= occupied <= REAL_OCCUPIED_BAND[1]
+
+
+# --- the presets over the compiled kernels ----------------------------------------------------
+
+
+def test_rust_builder_takes_the_rig_and_metres() -> None:
+    spec = GridSpec(0.1, rows=10, cols=10)
+    builder = make("moravec-elfes", spec, PIONEER_3DX, range_error_m=0.3)
+    params = builder.params()
+    assert params["max_range"] == pytest.approx(50.0)  # 5 m in 0.1 m cells
+    assert params["min_range"] == pytest.approx(1.0)
+    assert params["beam_width"] == pytest.approx(math.radians(30))
+    assert params["range_error"] == pytest.approx(3.0)
+    default = make("matthies-elfes", spec, PIONEER_3DX).params()
+    assert default["sigma_range"] == pytest.approx(0.5)  # 0.05 m, whatever the cell size
+    with pytest.raises(InvalidInputError, match=r"unknown parameter.*bogus.*known: "):
+        make("konolige", spec, PIONEER_3DX, bogus=1.0)
+    with pytest.raises(InvalidInputError, match="moravec-elfes: range_error must be > 0"):
+        make("moravec-elfes+lfp", spec, PIONEER_3DX, range_error_m=0.0)
+    with pytest.raises(InvalidInputError, match="lfp: unknown parameter"):
+        LfpFilter(PIONEER_3DX, range_error_m=0.1)
+
+
+def test_preset_output_is_a_map_of_the_grid() -> None:
+    spec = GridSpec(0.05, -2.0, -2.0, rows=80, cols=80)
+    for name in names():
+        builder = make(name, spec, PIONEER_3DX)
+        assert isinstance(builder, MapBuilder)
+        assert np.all(builder.occupancy() == 0.5)
+        builder.integrate((0.0, 0.0, 0.0), np.full(PIONEER_3DX.n, 1.0))
+        out = check_occupancy(builder.occupancy(), spec, name)
+        assert (out > 0.5).any() and (out < 0.5).any()
+
+
+@pytest.mark.parametrize("name", names())
+def test_every_preset_maps_the_corridor(
+    name: str, corridor_log: SensorLog, corridor_ideal: OccupancyGrid
+) -> None:
+    grid = build_map(corridor_log, name, spec=corridor_ideal.spec)
+    near_wall, free_ok = wall_and_free_shares(grid, corridor_ideal)
+    print(f"{name} on corridor: occupied near walls {near_wall:.3f}, free ok {free_ok:.3f}")
+    floor_wall, floor_free = CORRIDOR_FLOORS[name]
+    assert near_wall >= floor_wall and free_ok >= floor_free
+
+
+@pytest.mark.shared_data
+def test_real_logs_build_with_presets(shared_data: Path, tmp_path: Path) -> None:
+    logs = shared_data / "logs"
+    udacity = read_udacity_sonar(
+        logs / "udacity-sonar-measurement.txt", logs / "udacity-sonar-poses.txt"
+    )
+    intel = read_radish(logs / "intel-corrected.log.gz")
+    runs = [("udacity", udacity, n, 0.05) for n in ("moravec-elfes", "konolige+lfp", "log-odds")]
+    runs.append(("intel", intel, "log-odds", 0.1))
+    for label, log, name, resolution_m in runs:
+        grid = build_map(log, name, resolution_m=resolution_m)
+        stem = f"{label}-{name}"
+        grid.write(tmp_path / f"{stem}.yaml", image=f"{stem}.png")
+        assert (tmp_path / f"{stem}.png").is_file()
+        occupied = float(grid.occupied.mean())
+        print(f"{stem}: {grid.shape} cells, occupied {occupied:.3f}")
+        assert REAL_OCCUPIED_BAND[0] <= occupied <= REAL_OCCUPIED_BAND[1]
