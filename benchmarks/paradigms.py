@@ -32,9 +32,8 @@ def main() -> None:
     print(f"- {os.cpu_count()} cores, one used; mapbench {mapbench.__version__}")
     t = time.perf_counter()
     sonar = mapbench.sim.simulate("office", duration_s=600.0, seed=0)
-    print(
-        f"- sonar log: {sonar.steps} steps x 16 sonars (simulated in {time.perf_counter() - t:.1f} s)"
-    )
+    took = time.perf_counter() - t
+    print(f"- sonar log: {sonar.steps} steps x 16 sonars (simulated in {took:.1f} s)")
     print("\n| preset | build of the 10-minute run [s] | sonar readings/s | goal: run < 1 s |")
     print("|---|---|---|---|")
     for name in names():
