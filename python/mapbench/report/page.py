@@ -1,0 +1,500 @@
+"""The suite report: one static HTML page over a results database (DESIGN section 9).
+
+:func:`write_report` reads the ``runs`` table of a results database and the artefacts beside
+it (``runs/<run_id>/map.npz``, ``worlds/<world>-<resolution>.npz``) and writes ``index.html``
+with its figures as PNG files beside it. The page is made from a jinja2 template with
+autoescaping on: paradigm names, world names and error texts come from user configs and are
+only ever shown as text.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sqlite3
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import jinja2
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from mapbench.errors import FileFormatError, MapbenchError
+
+__all__ = ["METRICS", "Metric", "add_parser", "cmd_report", "load_runs", "write_report"]
+
+
+@dataclass(frozen=True)
+class Metric:
+    """One column of the results table."""
+
+    key: str
+    label: str
+    family: str
+    higher_is_better: bool
+    description: str
+
+    def value(self, metrics: dict[str, Any]) -> float | None:
+        """This metric from a run's ``metrics_json`` (``None`` when absent or undefined)."""
+        node: Any = metrics
+        for part in self.key.split("."):
+            if not isinstance(node, dict):
+                return None
+            node = node.get(part)
+        if isinstance(node, bool) or not isinstance(node, int | float) or math.isnan(node):
+            return None
+        return float(node)
+
+
+#: The table's columns, in order; ``family`` groups them for the rankings.
+METRICS: tuple[Metric, ...] = (
+    Metric("cross_correlation", "C", "cellwise", True, "Baron's cross correlation"),
+    Metric("map_score_normalised", "NMS", "cellwise", True, "normalised map score"),
+    Metric(
+        "occupied_map_score_normalised",
+        "NMS occ",
+        "cellwise",
+        True,
+        "normalised occupied map score",
+    ),
+    Metric("path_analysis.false_negative_rate", "FN", "paths", False, "failed pairs / pairs"),
+    Metric("path_analysis.false_positive_rate", "FP", "paths", False, "colliding edges / edges"),
+    Metric(
+        "path_analysis.false_positive_length_rate",
+        "FP len",
+        "paths",
+        False,
+        "colliding length / graph length",
+    ),
+)
+
+#: The metrics each family's ranking averages over (DESIGN section 9).
+FAMILIES: dict[str, tuple[str, ...]] = {
+    "cellwise": ("C", "NMS"),
+    "paths": ("FN", "FP"),
+}
+
+#: ``score`` keyword arguments that may be recorded in a run's metric settings.
+_SCORE_SETTINGS = (
+    "robot_radius_m",
+    "detect_range_m",
+    "min_branch_m",
+    "unknown_traversable",
+    "endpoint_tolerance_m",
+    "known_only",
+    "start",
+    "align",
+)
+
+#: Row labels of the difficulty figures, with units.
+_DIFFICULTY_LABELS = {
+    "total_path_m": "total path [m]",
+    "narrowest_passage_m": "narrowest passage [m]",
+    "free_area_m2": "free area [m²]",
+    "reachable_area_m2": "reachable area [m²]",
+    "corner_angle_histogram": "corner angles",
+}
+
+_COLUMNS = (
+    "run_id, world, paradigm, seed, localisation, config_json, status, error, metrics_json, "
+    "version, git_rev, host, finished_at"
+)
+
+
+@dataclass(frozen=True)
+class Run:
+    """One row of the ``runs`` table, JSON columns decoded."""
+
+    run_id: str
+    world: str
+    paradigm: str
+    seed: int
+    localisation: str
+    config: dict[str, Any]
+    status: str
+    error: str
+    metrics: dict[str, Any]
+    version: str
+    git_rev: str
+    host: str
+    finished_at: str
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    @property
+    def group(self) -> tuple[str, str]:
+        return (self.paradigm, self.localisation)
+
+
+def _json_object(text: str | None, path: Path, run_id: str, column: str) -> dict[str, Any]:
+    if not text:
+        return {}
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise FileFormatError(path, f"run {run_id}: not valid JSON ({e})", field=column) from None
+    return value if isinstance(value, dict) else {}
+
+
+def load_runs(db_path: str | Path) -> list[Run]:
+    """Every run of a results database, sorted by world, paradigm, localisation and seed.
+
+    Raises
+    ------
+    MapbenchError
+        The file is missing or is not a results database.
+    """
+    path = Path(db_path)
+    if not path.is_file():
+        raise MapbenchError(f"{path}: no such results database")
+    try:
+        con = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
+        try:
+            rows = con.execute(f"SELECT {_COLUMNS} FROM runs").fetchall()
+        finally:
+            con.close()
+    except sqlite3.DatabaseError as e:
+        raise FileFormatError(path, f"not a mapbench results database ({e})") from None
+    runs = []
+    for r in rows:
+        runs.append(
+            Run(
+                run_id=str(r[0]),
+                world=str(r[1]),
+                paradigm=str(r[2]),
+                seed=int(r[3]),
+                localisation=str(r[4]),
+                config=_json_object(r[5], path, r[0], "config_json"),
+                status=str(r[6]),
+                error="" if r[7] is None else str(r[7]),
+                metrics=_json_object(r[8], path, r[0], "metrics_json"),
+                version=str(r[9] or ""),
+                git_rev=str(r[10] or ""),
+                host=str(r[11] or ""),
+                finished_at=str(r[12] or ""),
+            )
+        )
+    runs.sort(key=lambda r: (r.world, r.paradigm, r.localisation, r.seed, r.run_id))
+    return runs
+
+
+# --- statistics ---------------------------------------------------------------------------
+
+
+def _mean_std(values: list[float]) -> tuple[float, float] | None:
+    """Mean and sample standard deviation (0 for a single value); ``None`` when empty."""
+    if not values:
+        return None
+    mean = sum(values) / len(values)
+    if len(values) < 2:
+        return mean, 0.0
+    var = sum((v - mean) ** 2 for v in values) / (len(values) - 1)
+    return mean, math.sqrt(var)
+
+
+#: Decimals shown in the results tables.
+_DIGITS = 3
+
+
+def _table(runs: list[Run], groups: list[tuple[str, str]]) -> list[dict[str, Any]]:
+    """One row per (paradigm, localisation): the cells with mean, std, n and the best mark."""
+    rows = []
+    for paradigm, loc in groups:
+        mine = [r for r in runs if r.group == (paradigm, loc)]
+        cells = []
+        for m in METRICS:
+            vals = [v for r in mine if (v := m.value(r.metrics)) is not None]
+            cells.append({"stats": _mean_std(vals), "n": len(vals), "best": False})
+        rows.append({"paradigm": paradigm, "localisation": loc, "runs": len(mine), "cells": cells})
+    # The best is judged on the means as shown, so equal-looking values are all marked.
+    for j, m in enumerate(METRICS):
+        shown = [round(c["stats"][0], _DIGITS) for row in rows if (c := row["cells"][j])["stats"]]
+        if not shown:
+            continue
+        best = max(shown) if m.higher_is_better else min(shown)
+        for row in rows:
+            stats = row["cells"][j]["stats"]
+            if stats is not None and round(stats[0], _DIGITS) == best:
+                row["cells"][j]["best"] = True
+    for row in rows:
+        for cell in row["cells"]:
+            stats = cell.pop("stats")
+            cell["text"] = (
+                "n/a" if stats is None else f"{stats[0]:.{_DIGITS}f} ± {stats[1]:.{_DIGITS}f}"
+            )
+            cell["mean"] = None if stats is None else stats[0]
+    return rows
+
+
+def _rankings(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per family: the rows ordered by their mean rank over the family's metrics (rank 1 the
+    best; ties share the better rank; a metric a row lacks counts as last)."""
+    index = {m.label: j for j, m in enumerate(METRICS)}
+    out = []
+    for family, labels in FAMILIES.items():
+        entries = []
+        for row in rows:
+            ranks = []
+            for label in labels:
+                j = index[label]
+                sign = 1.0 if METRICS[j].higher_is_better else -1.0
+                mine = row["cells"][j]["mean"]
+                if mine is None:
+                    ranks.append(len(rows))
+                    continue
+                better = sum(
+                    1
+                    for other in rows
+                    if other["cells"][j]["mean"] is not None
+                    and sign * other["cells"][j]["mean"] > sign * mine
+                )
+                ranks.append(better + 1)
+            entries.append(
+                {
+                    "paradigm": row["paradigm"],
+                    "localisation": row["localisation"],
+                    "ranks": ranks,
+                    "mean_rank": sum(ranks) / len(ranks),
+                }
+            )
+        entries.sort(key=lambda e: (e["mean_rank"], e["paradigm"], e["localisation"]))
+        for place, e in enumerate(entries, start=1):
+            e["place"] = place
+        out.append({"family": family, "metrics": list(labels), "entries": entries})
+    return out
+
+
+# --- figures ------------------------------------------------------------------------------
+
+
+def _save(fig: Figure, path: Path) -> None:
+    fig.savefig(path, dpi=90)
+    fig.clear()
+
+
+def _world_map_path(root: Path, run: Run) -> Path:
+    res = run.config.get("resolution_m")
+    if not isinstance(res, int | float) or isinstance(res, bool):
+        raise MapbenchError(f"run {run.run_id}: config_json has no resolution_m")
+    return root / "worlds" / f"{run.world}-{float(res):g}.npz"
+
+
+def _score_kwargs(run: Run) -> dict[str, Any]:
+    settings = run.config.get("metrics") or run.metrics.get("settings") or {}
+    kwargs = {k: settings[k] for k in _SCORE_SETTINGS if settings.get(k) is not None}
+    if "start" in kwargs:
+        kwargs["start"] = tuple(kwargs["start"])
+    return kwargs
+
+
+def _ideal_figure(ideal: Any, run: Run, path: Path) -> list[tuple[str, str]]:
+    """Draws the ideal map with its Voronoi graph; returns the difficulty figures as rows."""
+    from mapbench.metrics import MetricWarning, environment_difficulty
+    from mapbench.report.figures import plot_graph, plot_map
+
+    kwargs = _score_kwargs(run)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", MetricWarning)
+        d = environment_difficulty(
+            ideal,
+            **{k: kwargs[k] for k in ("robot_radius_m", "min_branch_m") if k in kwargs},
+        )
+    fig = Figure(figsize=(6, 5), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    plot_map(ax, ideal, title="ideal map with its Voronoi graph")
+    plot_graph(ax, d.graph)
+    _save(fig, path)
+    figures = d.to_dict()
+    bins = figures.pop("corner_angle_bins_deg")
+    rows = []
+    for key, value in figures.items():
+        if isinstance(value, float):
+            text = "n/a" if math.isnan(value) else f"{value:.2f}"
+        elif isinstance(value, dict):
+            text = ", ".join(f"{v} {k}" for k, v in value.items())
+        elif isinstance(value, list):
+            text = ", ".join(
+                f"{lo}-{hi}°: {n}" for lo, hi, n in zip(bins[:-1], bins[1:], value, strict=True)
+            )
+        else:
+            text = str(value)
+        rows.append((_DIFFICULTY_LABELS.get(key, key.replace("_", " ")), text))
+    return rows
+
+
+def _run_figure(ideal: Any, run: Run, generated: Any, path: Path) -> str:
+    """Draws the path analysis of one run's map; returns a one-line summary."""
+    from mapbench.metrics import MetricWarning, score
+    from mapbench.report.figures import plot_path_analysis
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", MetricWarning)
+        result = score(ideal, generated, **_score_kwargs(run))
+    fig = Figure(figsize=(6, 5), layout="constrained")
+    FigureCanvasAgg(fig)
+    plot_path_analysis(fig.subplots(), ideal, result)
+    _save(fig, path)
+    pa = result.path_analysis
+    return (
+        f"{pa.failed_pair_count} of {pa.pairs} pairs failed, "
+        f"{len(pa.colliding_edges)} of {pa.edges} edges collide"
+    )
+
+
+def _figure_run(runs: list[Run]) -> Run:
+    """The run whose map represents a paradigm in a world: true pose if present, first seed."""
+    return min(runs, key=lambda r: (r.localisation != "true", r.seed, r.localisation, r.run_id))
+
+
+def _worlds(root: Path, out: Path, runs: list[Run]) -> list[dict[str, Any]]:
+    from mapbench.mapfiles import read_map
+
+    sections = []
+    for wi, world in enumerate(sorted({r.world for r in runs if r.ok})):
+        here = [r for r in runs if r.ok and r.world == world]
+        section: dict[str, Any] = {
+            "name": world,
+            "ideal_img": None,
+            "difficulty": [],
+            "note": None,
+            "maps": [],
+        }
+        sections.append(section)
+        try:
+            ideal = read_map(_world_map_path(root, here[0]))
+        except (MapbenchError, OSError) as e:
+            section["note"] = f"no ideal map: {e}"
+            continue
+        name = f"world{wi}-ideal.png"
+        section["difficulty"] = _ideal_figure(ideal, here[0], out / name)
+        section["ideal_img"] = name
+        for pi, paradigm in enumerate(sorted({r.paradigm for r in here})):
+            run = _figure_run([r for r in here if r.paradigm == paradigm])
+            entry: dict[str, Any] = {
+                "paradigm": paradigm,
+                "localisation": run.localisation,
+                "seed": run.seed,
+                "run_id": run.run_id,
+                "img": None,
+                "summary": "",
+            }
+            section["maps"].append(entry)
+            try:
+                generated = read_map(root / "runs" / run.run_id / "map.npz")
+            except (MapbenchError, OSError) as e:
+                entry["summary"] = f"no map: {e}"
+                continue
+            name = f"world{wi}-paradigm{pi}.png"
+            entry["summary"] = _run_figure(ideal, run, generated, out / name)
+            entry["img"] = name
+    return sections
+
+
+# --- the page -----------------------------------------------------------------------------
+
+
+def _distinct(values: list[str]) -> str:
+    found = sorted({v for v in values if v})
+    return ", ".join(found) if found else "unknown"
+
+
+def _finished_range(runs: list[Run]) -> str:
+    times = sorted(r.finished_at for r in runs if r.finished_at)
+    if not times:
+        return "unknown"
+    return times[0] if times[0] == times[-1] else f"{times[0]} to {times[-1]}"
+
+
+def _environment() -> jinja2.Environment:
+    return jinja2.Environment(
+        loader=jinja2.PackageLoader("mapbench.report", "templates"),
+        autoescape=True,
+        undefined=jinja2.StrictUndefined,
+        trim_blocks=True,
+        lstrip_blocks=True,
+    )
+
+
+def write_report(db_path: str | Path, out_dir: str | Path) -> Path:
+    """Writes the HTML report of a results database; returns the path of ``index.html``.
+
+    Parameters
+    ----------
+    db_path : str or Path
+        The results database (SQLite, table ``runs``), with ``runs/<run_id>/map.npz`` and
+        ``worlds/<world>-<resolution>.npz`` beside it.
+    out_dir : str or Path
+        Created when missing; gets ``index.html`` and the PNG figures it shows.
+
+    Returns
+    -------
+    Path
+        ``out_dir / "index.html"``.
+    """
+    db = Path(db_path)
+    runs = load_runs(db)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    ok = [r for r in runs if r.ok]
+    groups = sorted({r.group for r in ok})
+    per_world = []
+    for world in sorted({r.world for r in ok}):
+        mine = [r for r in ok if r.world == world]
+        per_world.append({"name": world, "rows": _table(mine, sorted({r.group for r in mine}))})
+    rows = _table(ok, groups)
+    page = (
+        _environment()
+        .get_template("report.html.j2")
+        .render(
+            db_name=db.name,
+            runs_ok=len(ok),
+            runs_failed=len(runs) - len(ok),
+            versions=_distinct([r.version for r in runs]),
+            git_revs=_distinct([r.git_rev for r in runs]),
+            hosts=_distinct([r.host for r in runs]),
+            finished=_finished_range(runs),
+            worlds_count=len({r.world for r in runs}),
+            seeds=sorted({r.seed for r in runs}),
+            metrics=METRICS,
+            rows=rows,
+            per_world=per_world,
+            rankings=_rankings(rows),
+            worlds=_worlds(db.parent, out, runs),
+            failed=[r for r in runs if not r.ok],
+        )
+    )
+    index = out / "index.html"
+    index.write_text(page, encoding="utf-8")
+    return index
+
+
+# --- command line -------------------------------------------------------------------------
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """``mapbench report RESULTS.sqlite -o DIR``."""
+    out = args.output if args.output is not None else Path(args.results).parent / "report"
+    index = write_report(args.results, out)
+    print(f"wrote {index}")
+    return 0
+
+
+def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Adds the ``report`` subcommand to a ``parser.add_subparsers()`` object."""
+    p = subparsers.add_parser("report", help="write the HTML report of a results database")
+    p.add_argument("results", type=Path, metavar="RESULTS.sqlite", help="the results database")
+    p.add_argument(
+        "-o",
+        "--output",
+        type=Path,
+        metavar="DIR",
+        help="output folder (default: report/ beside the database)",
+    )
+    p.set_defaults(func=cmd_report)
+    return p

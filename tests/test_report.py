@@ -1,0 +1,296 @@
+"""The HTML report over a tiny, hand-made results folder (the runner's SQLite schema)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sqlite3
+import subprocess
+from html.parser import HTMLParser
+from pathlib import Path
+
+import pytest
+
+from mapbench import worlds
+from mapbench.distort import distort
+from mapbench.errors import MapbenchError
+from mapbench.metrics import score
+from mapbench.report.page import add_parser, write_report
+
+SCRIPT = "<script>alert(1)</script>"
+ERROR = "ValueError: <b>bad</b> sensor & co"
+PNG = b"\x89PNG\r\n\x1a\n"
+CHROMIUM = Path("/usr/bin/chromium")
+RESOLUTION_M = 0.2
+SCHEMA = """
+CREATE TABLE runs(run_id TEXT PRIMARY KEY, world TEXT, paradigm TEXT, seed INTEGER,
+  localisation TEXT, config_json TEXT, status TEXT, error TEXT, metrics_json TEXT,
+  timings_json TEXT, version TEXT, git_rev TEXT, host TEXT, finished_at TEXT)
+"""
+#: (paradigm, localisation) -> salt-and-pepper severity: the first is the better map.
+GROUPS = {
+    ("moravec-elfes", "true"): 0.05,
+    ("moravec-elfes", "odometry"): 0.1,
+    (SCRIPT, "true"): 0.3,
+}
+WORLDS = ("corridor", "loop")
+SEEDS = (0, 1)
+#: The results table's metric columns, by header label, with the better direction.
+BETTER = {"C": max, "NMS": max, "FN": min, "FP": min}
+
+
+def _metrics_json(ideal, generated) -> str:  # type: ignore[no-untyped-def]
+    d = score(ideal, generated).to_dict()
+    pa = d["path_analysis"]
+    d["path_analysis"] = {
+        k: pa[k]
+        for k in (
+            "endpoints",
+            "pairs",
+            "failed_pairs",
+            "false_negative_rate",
+            "edges",
+            "colliding_edges",
+            "false_positive_rate",
+            "false_positive_length_rate",
+            "path_length_ratio_mean",
+        )
+    }
+    return json.dumps(d)
+
+
+def _insert(con: sqlite3.Connection, **row: object) -> None:
+    cols = ", ".join(row)
+    con.execute(
+        f"INSERT INTO runs({cols}) VALUES ({', '.join('?' * len(row))})", list(row.values())
+    )
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("results")
+    (root / "worlds").mkdir()
+    db = root / "results.sqlite"
+    con = sqlite3.connect(db)
+    con.execute(SCHEMA)
+    n = 0
+    for world in WORLDS:
+        ideal = worlds.ideal_map(world, resolution_m=RESOLUTION_M)
+        ideal.write(root / "worlds" / f"{world}-{RESOLUTION_M:g}.npz")
+        for (paradigm, loc), severity in GROUPS.items():
+            for seed in SEEDS:
+                n += 1
+                run_id = f"run{n:03d}"
+                generated = distort(ideal, "salt_and_pepper", severity, seed=seed)
+                (root / "runs" / run_id).mkdir(parents=True)
+                generated.write(root / "runs" / run_id / "map.npz")
+                config = {
+                    "world": world,
+                    "resolution_m": RESOLUTION_M,
+                    "paradigm": paradigm,
+                    "seed": seed,
+                    "localisation": loc,
+                    "metrics": {"robot_radius_m": 0.26, "detect_range_m": 5.0},
+                }
+                _insert(
+                    con,
+                    run_id=run_id,
+                    world=world,
+                    paradigm=paradigm,
+                    seed=seed,
+                    localisation=loc,
+                    config_json=json.dumps(config),
+                    status="ok",
+                    error=None,
+                    metrics_json=_metrics_json(ideal, generated),
+                    timings_json=json.dumps({"build_s": 0.1}),
+                    version="0.1.0",
+                    git_rev="abc1234",
+                    host="testhost",
+                    finished_at=f"2026-01-01T00:00:{n:02d}",
+                )
+    _insert(
+        con,
+        run_id="failed01",
+        world="loop",
+        paradigm="moravec-elfes",
+        seed=2,
+        localisation="true",
+        config_json=json.dumps({"world": "loop", "resolution_m": RESOLUTION_M}),
+        status="failed",
+        error=ERROR,
+        metrics_json=None,
+        timings_json=None,
+        version="0.1.0",
+        git_rev="abc1234",
+        host="testhost",
+        finished_at="2026-01-01T00:01:00",
+    )
+    con.commit()
+    con.close()
+    return db
+
+
+@pytest.fixture(scope="module")
+def report(results: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return write_report(results, tmp_path_factory.mktemp("report"))
+
+
+class _Page(HTMLParser):
+    """Collects every start tag, and the rows of tables by id as (text, classes) cells."""
+
+    def __init__(self) -> None:
+        super().__init__(convert_charrefs=True)
+        self.tags: list[tuple[str, dict[str, str | None]]] = []
+        self.tables: dict[str, list[list[tuple[str, set[str]]]]] = {}
+        self.heads: dict[str, list[tuple[str, dict[str, str | None]]]] = {}
+        self.text: list[str] = []
+        self._table: str | None = None
+        self._section = ""
+        self._cell: list[str] | None = None
+        self._attrs: dict[str, str | None] = {}
+
+    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+        a = dict(attrs)
+        self.tags.append((tag, a))
+        if tag == "table":
+            self._table = a.get("id")
+        elif self._table and tag in ("thead", "tbody"):
+            self._section = tag
+        elif self._table and tag == "tr" and self._section == "tbody":
+            self.tables.setdefault(self._table, []).append([])
+        elif self._table and tag in ("td", "th"):
+            self._cell, self._attrs = [], a
+
+    def handle_endtag(self, tag: str) -> None:
+        if tag == "table":
+            self._table = None
+        elif tag in ("td", "th") and self._cell is not None and self._table:
+            text = "".join(self._cell).strip()
+            if self._section == "tbody":
+                classes = set((self._attrs.get("class") or "").split())
+                self.tables[self._table][-1].append((text, classes))
+            else:
+                self.heads.setdefault(self._table, []).append((text, self._attrs))
+            self._cell = None
+
+    def handle_data(self, data: str) -> None:
+        self.text.append(data)
+        if self._cell is not None:
+            self._cell.append(data)
+
+
+def _parse(index: Path) -> _Page:
+    page = _Page()
+    page.feed(index.read_text(encoding="utf-8"))
+    page.close()
+    return page
+
+
+def test_one_row_per_paradigm_and_localisation(report: Path) -> None:
+    rows = _parse(report).tables["results"]
+    assert sorted((r[0][0], r[1][0]) for r in rows) == sorted(GROUPS)
+    assert all(int(r[2][0]) == len(WORLDS) * len(SEEDS) for r in rows)
+    per_world = _parse(report).tables["results-per-world"]
+    assert len(per_world) == len(WORLDS) * len(GROUPS)
+
+
+def test_summary_counts_ok_and_failed_runs(report: Path) -> None:
+    text = "".join(_parse(report).text)
+    n_ok = len(WORLDS) * len(GROUPS) * len(SEEDS)
+    assert f"{n_ok} ok, 1 failed" in text
+    assert "abc1234" in text and "testhost" in text and "0.1.0" in text
+
+
+def test_every_image_is_a_png_beside_the_page(report: Path) -> None:
+    srcs = [a["src"] for tag, a in _parse(report).tags if tag == "img"]
+    # Per world: the ideal map and one map per paradigm.
+    assert len(srcs) == len(WORLDS) * (1 + len({p for p, _ in GROUPS}))
+    for src in srcs:
+        assert src is not None and "/" not in src
+        path = report.parent / src
+        assert path.read_bytes()[:8] == PNG
+
+
+def test_names_and_errors_are_escaped_text(report: Path) -> None:
+    page = _parse(report)
+    tags = {tag for tag, _ in page.tags}
+    assert "script" not in tags and "b" not in tags
+    html = report.read_text(encoding="utf-8")
+    assert SCRIPT not in html and "&lt;script&gt;alert(1)&lt;/script&gt;" in html
+    assert any(row[0][0] == SCRIPT for row in page.tables["results"])
+    failed = page.tables["failed"]
+    assert len(failed) == 1 and failed[0][0][0] == "failed01" and failed[0][-1][0] == ERROR
+
+
+def test_best_value_per_metric_is_marked(report: Path) -> None:
+    page = _parse(report)
+    for table, key in (("results", lambda r: ""), ("results-per-world", lambda r: r[0][0])):
+        labels = [text.split()[0] for text, _ in page.heads[table]]
+        rows = page.tables[table]
+        for label, pick in BETTER.items():
+            j = labels.index(label)
+            for group in {key(r) for r in rows}:
+                mine = [r for r in rows if key(r) == group]
+                means = [float(r[j][0].split()[0]) for r in mine]
+                marked = [m for r, m in zip(mine, means, strict=True) if "best" in r[j][1]]
+                assert marked and all(m == pick(means) for m in marked), (table, group, label)
+                assert len(marked) == means.count(pick(means))
+    # The cleanest map (lowest severity) has the best C overall.
+    rows = page.tables["results"]
+    c = [text.split()[0] for text, _ in page.heads["results"]].index("C")
+    best = [(r[0][0], r[1][0]) for r in rows if "best" in r[c][1]]
+    assert best == [("moravec-elfes", "true")]
+
+
+def test_rankings_cover_both_families(report: Path) -> None:
+    page = _parse(report)
+    for family in ("cellwise", "paths"):
+        rows = page.tables[f"ranking-{family}"]
+        assert [r[0][0] for r in rows] == [str(i) for i in range(1, len(GROUPS) + 1)]
+    assert page.tables["ranking-cellwise"][-1][1][0] == SCRIPT
+
+
+def test_cli_writes_the_report(results: Path, tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    parser = argparse.ArgumentParser()
+    add_parser(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["report", str(results), "-o", str(tmp_path / "out")])
+    assert args.func(args) == 0
+    assert (tmp_path / "out" / "index.html").is_file()
+    assert "index.html" in capsys.readouterr().out
+
+
+def test_missing_or_foreign_database_is_one_error(tmp_path: Path) -> None:
+    with pytest.raises(MapbenchError, match="no such results database"):
+        write_report(tmp_path / "nope.sqlite", tmp_path / "out")
+    other = tmp_path / "other.sqlite"
+    sqlite3.connect(other).close()
+    with pytest.raises(MapbenchError, match="not a mapbench results database"):
+        write_report(other, tmp_path / "out")
+
+
+@pytest.mark.skipif(not CHROMIUM.exists(), reason=f"{CHROMIUM} not installed (Debian chromium)")
+def test_page_renders_in_headless_chromium(report: Path, tmp_path: Path) -> None:
+    shot = tmp_path / "shot.png"
+    subprocess.run(
+        [
+            shutil.which("chromium") or str(CHROMIUM),
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--no-first-run",
+            f"--user-data-dir={tmp_path / 'profile'}",
+            f"--screenshot={shot}",
+            "--window-size=1400,2000",
+            report.resolve().as_uri(),
+        ],
+        check=True,
+        capture_output=True,
+        timeout=120,
+    )
+    data = shot.read_bytes()
+    assert data[:8] == PNG and len(data) > 20_000
