@@ -412,6 +412,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     bd.set_defaults(func=_cmd_build)
 
+    from mapbench.bench.cli_run import add_parsers as add_run_parsers
+    from mapbench.report.page import add_parser as add_report_parser
+
+    add_run_parsers(sub)
+    add_report_parser(sub)
+
     lg = sub.add_parser("log", help="inspect sensor logs")
     lsub = lg.add_subparsers(dest="log_command", required=True, metavar="ACTION")
     info = lsub.add_parser("info", help="steps, duration, sensors, share of reading kinds")

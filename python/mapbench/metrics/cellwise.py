@@ -118,7 +118,9 @@ def _sum_sq(
     d = a.astype(np.float64) - b.astype(np.float64)
     if where is not None:
         d = d[where]
-    return float(np.dot(d.ravel(), d.ravel()))
+    # np.sum's pairwise summation does not depend on the number of BLAS threads (np.dot does),
+    # so scores are bit-identical on any executor.
+    return float(np.sum(d * d))
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,271 @@
+"""Running a suite: simulate (cached per world, seed and simulation settings), build, score,
+record; in a local process pool, or inline with ``jobs=1``.
+
+Workers only compute and write artefact files (under temporary names, then
+:func:`os.replace`, so a file is either whole or absent); the parent alone writes the
+database, one transaction per finished run. Every run builds from the log as read back from
+the cache file and every random draw is seeded, so the rows do not depend on ``jobs``.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import uuid
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
+from functools import lru_cache
+from pathlib import Path
+from time import perf_counter
+from typing import Any
+
+from mapbench.bench.store import Store, make_row, scalar_metrics
+from mapbench.bench.suite import RunSpec, Suite, expand
+from mapbench.errors import InvalidInputError, MapbenchError
+
+__all__ = ["execute", "run_suite"]
+
+_BLAS_THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+
+#: ``progress(done, failed, total)`` over the runs this call executes.
+Progress = Callable[[int, int, int], None]
+
+
+def _stem(world: str) -> str:
+    return Path(world).stem if "/" in world or "." in world else world
+
+
+def _tmp_beside(path: Path) -> Path:
+    # Same folder (os.replace must not cross file systems) and the same ending (the writers
+    # pick the format from it); a unique name per writer.
+    return path.with_name(f".tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}-{path.name}")
+
+
+def _publish(path: Path, write: Callable[[Path], None]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = _tmp_beside(path)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def log_path(folder: Path, spec: RunSpec) -> Path:
+    return folder / "logs" / f"{_stem(spec.world)}-{spec.seed}-{spec.log_key}.log.gz"
+
+
+def ideal_path(folder: Path, world: str, resolution_m: float) -> Path:
+    return folder / "worlds" / f"{_stem(world)}-{resolution_m:g}.npz"
+
+
+@lru_cache(maxsize=8)
+def _ideal(world: str, resolution_m: float) -> Any:
+    from mapbench import worlds
+
+    return worlds.ideal_map(world, resolution_m)
+
+
+def _log(folder: Path, spec: RunSpec) -> Any:
+    from mapbench.logs.carmen import read_carmen, write_carmen
+    from mapbench.sim import OdometryNoise, simulate
+
+    path = log_path(folder, spec)
+    if not path.is_file():
+        cfg = spec.config
+        noise = cfg["sim"]["odometry_noise"]
+        log = simulate(
+            cfg["world"],
+            seed=cfg["seed"],
+            resolution_m=cfg["resolution_m"],
+            duration_s=cfg["sim"]["duration_s"],
+            odometry_noise=None if noise is None else OdometryNoise(*noise),
+        )
+        _publish(path, lambda tmp: write_carmen(log, tmp))
+    return read_carmen(path)
+
+
+def execute(spec: RunSpec, folder: str | os.PathLike[str]) -> dict[str, Any]:
+    """Carry out one run and return its row (not yet recorded); never raises for a failing
+    run: the row then has status ``failed`` and the error message."""
+    from mapbench.builders import build_map
+    from mapbench.metrics import score
+
+    out = Path(folder)
+    cfg = spec.config
+    timings: dict[str, float] = {}
+    metrics = None
+    error = None
+    try:
+        t0 = perf_counter()
+        log = _log(out, spec)
+        timings["simulate"] = perf_counter() - t0
+        ideal = _ideal(cfg["world"], cfg["resolution_m"])
+        ideal_file = ideal_path(out, cfg["world"], cfg["resolution_m"])
+        if not ideal_file.is_file():
+            _publish(ideal_file, ideal.write)
+        t0 = perf_counter()
+        grid = build_map(
+            log,
+            cfg["paradigm"],
+            resolution_m=cfg["resolution_m"],
+            pose=cfg["localisation"],
+            params=cfg["params"],
+        )
+        timings["build"] = perf_counter() - t0
+        _publish(out / "runs" / spec.run_id / "map.npz", grid.write)
+        t0 = perf_counter()
+        result = score(ideal, grid, **cfg["metrics"])
+        timings["score"] = perf_counter() - t0
+        metrics = scalar_metrics(result.to_dict())
+    except Exception as e:
+        error = f"{type(e).__name__}: {e}"
+    return make_row(
+        run_id=spec.run_id,
+        world=spec.world,
+        paradigm=spec.paradigm,
+        seed=spec.seed,
+        localisation=spec.localisation,
+        config_json=spec.config_json,
+        status="failed" if error else "ok",
+        error=error,
+        metrics=metrics,
+        timings=timings,
+    )
+
+
+def run_suite(
+    suite: Suite,
+    *,
+    jobs: int | None = None,
+    output: str | os.PathLike[str] | None = None,
+    progress: Progress | None = None,
+    scheduler: str | None = None,
+    dask_local: int | None = None,
+) -> Path:
+    """Run every run of ``suite`` not yet recorded as ``ok`` in its output folder and return
+    the path of the results database.
+
+    Parameters
+    ----------
+    suite : Suite
+    jobs : int, optional
+        Worker processes (default :func:`os.cpu_count`); 1 runs inline in this process.
+    output : path-like, optional
+        The output folder (default ``suite.output``).
+    progress : callable(done, failed, total), optional
+        Called after each finished run, counting the runs this call executes.
+    scheduler : str, optional
+        Run on an existing Dask cluster, e.g. ``"tcp://host:8786"`` (``jobs`` is then
+        ignored). The workers write the artefacts, so the output folder must be on a file
+        system they share with this process.
+    dask_local : int, optional
+        Run on a Dask ``LocalCluster`` of this many single-threaded worker processes.
+    """
+    if jobs is None:
+        jobs = os.cpu_count() or 1
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise InvalidInputError(f"jobs must be an integer >= 1, got {jobs!r}")
+    if scheduler is not None and dask_local is not None:
+        raise InvalidInputError("give a Dask scheduler address or dask_local, not both")
+    if dask_local is not None and (
+        isinstance(dask_local, bool) or not isinstance(dask_local, int) or dask_local < 1
+    ):
+        raise InvalidInputError(f"dask_local must be an integer >= 1, got {dask_local!r}")
+    # Absolute, so that workers with another working folder write to the same place.
+    folder = Path(suite.output if output is None else output).resolve()
+    with Store(folder) as store:
+        done = store.done_ids()
+        runs = [r for r in expand(suite) if r.run_id not in done]
+        # Runs sharing a log one after the other: the cache is mostly hit, not raced.
+        first = {}
+        for r in runs:
+            first.setdefault(r.log_key, len(first))
+        runs.sort(key=lambda r: first[r.log_key])
+        counts = [0, 0]
+
+        def finished(row: dict[str, Any]) -> None:
+            store.record(row)
+            counts[0] += 1
+            counts[1] += row["status"] == "failed"
+            if progress is not None:
+                progress(counts[0], counts[1], len(runs))
+
+        if progress is not None:
+            progress(0, 0, len(runs))
+        if scheduler is not None or dask_local is not None:
+            _dask(runs, folder, scheduler, dask_local, finished)
+        elif jobs == 1 or len(runs) <= 1:
+            for r in runs:
+                finished(execute(r, folder))
+        else:
+            _pool(runs, folder, jobs, finished)
+        return store.path
+
+
+def _pool(
+    runs: list[RunSpec], folder: Path, jobs: int, finished: Callable[[dict[str, Any]], None]
+) -> None:
+    context = multiprocessing.get_context("spawn")
+    ex = ProcessPoolExecutor(max_workers=min(jobs, len(runs)), mp_context=context)
+    try:
+        futures = [ex.submit(execute, r, folder) for r in runs]
+        for f in as_completed(futures):
+            finished(f.result())
+    except BrokenProcessPool as e:
+        raise MapbenchError(
+            f"a worker process died ({e}); the finished runs are recorded, run again to resume"
+        ) from e
+    finally:
+        ex.shutdown(wait=True, cancel_futures=True)
+
+
+def _dask(
+    runs: list[RunSpec],
+    folder: Path,
+    scheduler: str | None,
+    dask_local: int | None,
+    finished: Callable[[dict[str, Any]], None],
+) -> None:
+    try:
+        from distributed import Client, LocalCluster, as_completed
+    except ImportError:
+        raise MapbenchError(
+            "the Dask executor needs dask.distributed (pip install 'dask[distributed]')"
+        ) from None
+    if not runs:
+        return
+    if scheduler is not None:
+        try:
+            client = Client(scheduler, timeout="30s")
+        except (OSError, TimeoutError) as e:
+            raise MapbenchError(f"cannot reach the Dask scheduler at {scheduler}: {e}") from e
+        cluster = None
+    else:
+        import dask
+
+        # Dask's nanny caps BLAS at one thread per worker; numpy's float64 dot product sums in
+        # an order that depends on the BLAS thread count, so the map score would differ from a
+        # local run in the last bits. Local workers keep this process's BLAS settings instead.
+        environ = {
+            k: v
+            for k, v in dask.config.get("distributed.nanny.pre-spawn-environ", {}).items()
+            if k not in _BLAS_THREAD_VARS
+        }
+        environ.update({k: os.environ[k] for k in _BLAS_THREAD_VARS if k in os.environ})
+        with dask.config.set({"distributed.nanny.pre-spawn-environ": environ}):
+            cluster = LocalCluster(
+                n_workers=dask_local, threads_per_worker=1, processes=True, dashboard_address=None
+            )
+        client = Client(cluster)
+    try:
+        # pure=False: every run is submitted once; its key must not be shared with a
+        # cached result from another client.
+        futures = [client.submit(execute, r, str(folder), pure=False) for r in runs]
+        for f in as_completed(futures):
+            finished(f.result())
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
