@@ -253,7 +253,10 @@ def test_cast_rays_match_a_sampled_reference(seed: int) -> None:
     for (u, v), a, cell, dist in zip(origins, angles, exact.cells, exact.ranges_m, strict=True):
         sampled = _first_occupied_by_sampling(occ, u, v, a, 15.0)
         if sampled is None:
-            assert tuple(cell) == (-1, -1) or dist >= 15.0 - 2e-3
+            if tuple(cell) != (-1, -1) and dist < 15.0 - 2e-3:
+                # A clipped corner the sampler stepped over (see below).
+                t0, t1 = _slab(u, v, a, cell)
+                assert t0 == pytest.approx(dist, abs=1e-9) and t1 - t0 < 2e-3
             continue
         want, t = sampled
         assert tuple(cell) != (-1, -1)
