@@ -294,3 +294,42 @@ def test_page_renders_in_headless_chromium(report: Path, tmp_path: Path) -> None
     )
     data = shot.read_bytes()
     assert data[:8] == PNG and len(data) > 20_000
+
+
+@pytest.mark.skipif(
+    not CHROMIUM.exists(), reason="/usr/bin/chromium not installed (Debian chromium)"
+)
+def test_page_in_chromium_driven_by_playwright(report: Path, tmp_path: Path) -> None:
+    # The page as a browser shows it: one table row per paradigm and localisation, every image
+    # decoded, the paradigm named <script>alert(1)</script> shown as text and never run.
+    sync_api = pytest.importorskip("playwright.sync_api", reason="playwright not installed")
+    dialogs: list[str] = []
+    with sync_api.sync_playwright() as pw:
+        browser = pw.chromium.launch(
+            executable_path=str(CHROMIUM),
+            args=[
+                "--no-sandbox",
+                "--disable-gpu",
+                "--disable-background-networking",
+                "--disable-component-update",
+                "--disable-sync",
+                "--no-first-run",
+            ],
+        )
+        try:
+            page = browser.new_page()
+            page.on("dialog", lambda d: (dialogs.append(d.message), d.dismiss()))
+            page.goto(report.resolve().as_uri())
+            rows = page.locator("#results tbody tr")
+            assert rows.count() == len(GROUPS)
+            images = page.evaluate(
+                "Array.from(document.images).map(i => [i.complete, i.naturalWidth])"
+            )
+            assert images and all(done and width > 0 for done, width in images)
+            assert page.evaluate("document.querySelectorAll('script').length") == 0
+            assert page.get_by_text(SCRIPT).count() >= 1
+            page.screenshot(path=str(tmp_path / "page.png"), full_page=True)
+        finally:
+            browser.close()
+    assert dialogs == []
+    assert (tmp_path / "page.png").read_bytes()[:8] == PNG
