@@ -31,6 +31,7 @@ __all__ = [
     "line_of_sight",
     "seen_from",
     "shortest_path",
+    "traversable",
     "traversable_free",
     "voronoi_graph",
 ]
@@ -296,6 +297,19 @@ def traversable_free(
     unknown ones (``p == 0.5``) too when ``unknown_traversable``."""
     free = grid.free
     return free | grid.unknown_cells if unknown_traversable else free
+
+
+def traversable(
+    grid: OccupancyGrid, *, robot_radius_m: float = 0.26, unknown_traversable: bool = False
+) -> NDArray[np.bool_]:
+    """Cells a robot of ``robot_radius_m`` can stand on: free (and unknown, with
+    ``unknown_traversable``) cells whose distance to the nearest other cell is at least the
+    radius. The one definition the simulator (where the robot may drive) and the path
+    analysis (where a map lets it drive) share."""
+    radius = check_length(robot_radius_m, "robot_radius_m")
+    free = traversable_free(grid, unknown_traversable=unknown_traversable)
+    clearance = distance_transform(~free, resolution_m=grid.resolution_m)
+    return free & (clearance >= radius)
 
 
 @dataclass(frozen=True)

@@ -14,10 +14,9 @@ from mapbench.errors import InvalidInputError
 from mapbench.grid import OccupancyGrid
 from mapbench.kernels import (
     VoronoiGraph,
-    distance_transform,
     grid_distances,
     label,
-    traversable_free,
+    traversable,
     voronoi_graph,
 )
 from mapbench.metrics.common import (
@@ -32,21 +31,6 @@ __all__ = ["DEFAULT_MIN_BRANCH_M", "PathAnalysis", "path_analysis", "traversable
 
 #: Default length below which a Voronoi spur is pruned [m].
 DEFAULT_MIN_BRANCH_M = 0.5
-
-
-def traversable(
-    grid: OccupancyGrid,
-    *,
-    robot_radius_m: float = ROBOT_RADIUS_M,
-    unknown_traversable: bool = False,
-) -> np.ndarray:
-    """Cells a robot of ``robot_radius_m`` can stand on: free (and unknown, with
-    ``unknown_traversable``) cells whose distance to the nearest other cell is at least the
-    radius."""
-    radius = check_length(robot_radius_m, "robot_radius_m")
-    free = traversable_free(grid, unknown_traversable=unknown_traversable)
-    clearance = distance_transform(~free, resolution_m=grid.resolution_m)
-    return free & (clearance >= radius)
 
 
 @dataclass(frozen=True)

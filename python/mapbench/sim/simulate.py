@@ -12,7 +12,7 @@ import numpy as np
 from mapbench import _core
 from mapbench.errors import InvalidInputError, MapbenchError
 from mapbench.grid import OccupancyGrid
-from mapbench.kernels import distance_transform
+from mapbench.kernels import traversable
 from mapbench.logs.sensorlog import PIONEER_3DX, ReadingKind, SensorLog, SensorRig
 from mapbench.sim.robot import OdometryNoise, drive, sample_odometry
 from mapbench.sim.tour import path_between, voronoi_tour
@@ -95,9 +95,12 @@ def _prepare(world: Any, resolution_m: float | None, rig: SensorRig) -> _Run:
         raise InvalidInputError("simulate takes a world (name, World, MapWorld or map file)")
     w = load(world) if isinstance(world, str) else world
     ideal = w.rasterise() if resolution_m is None else w.rasterise(resolution_m)
-    clearance = distance_transform(~ideal.free, resolution_m=ideal.resolution_m)
-    traversable = ideal.free & (clearance >= rig.robot_radius_m)
-    return _Run(ideal, traversable, tuple(float(v) for v in w.start), {"world": w.name})
+    return _Run(
+        ideal,
+        traversable(ideal, robot_radius_m=rig.robot_radius_m),
+        tuple(float(v) for v in w.start),
+        {"world": w.name},
+    )
 
 
 def _cells_to_world(ideal: OccupancyGrid, cells: np.ndarray) -> np.ndarray:
