@@ -25,6 +25,7 @@ __all__ = [
     "RayHits",
     "VoronoiGraph",
     "cast_rays",
+    "clearance",
     "distance_transform",
     "fill_polygons",
     "grid_distances",
@@ -186,11 +187,45 @@ def label_u32(mask: ArrayLike, *, connectivity: int = 8) -> tuple[NDArray[np.uin
 def clear_of_nonfree(
     free: NDArray[np.bool_], *, resolution_m: float, min_m: float
 ) -> NDArray[np.bool_]:
-    """``distance_transform(~free, resolution_m=resolution_m) >= min_m``, the same values,
-    without the 8-byte-a-cell distance map (the kernel keeps 4 bytes a cell and one row of
-    distances)."""
+    """``clearance(free, resolution_m=resolution_m) >= min_m``: the cells at least ``min_m``
+    from every non-free cell and from the grid's border (cells outside the grid are not free),
+    the same values without the 8-byte-a-cell distance map (the kernel keeps 4 bytes a cell and
+    one row of distances)."""
     m = np.ascontiguousarray(free, dtype=np.bool_).view(np.uint8)
     return _core.clear_of_nonfree(m, float(resolution_m), float(min_m)).view(np.bool_)
+
+
+def clearance(free: ArrayLike, *, resolution_m: float = 1.0) -> NDArray[np.float64]:
+    """Distance of every cell to the nearest non-free cell [m], where the cells outside the grid
+    count as non-free: the world ends at the grid's border, so a map cannot claim free space
+    beyond it.
+
+    Parameters
+    ----------
+    free : (M, N) array_like of bool
+        True at free cells.
+    resolution_m : float, optional
+        Cell edge [m].
+
+    Returns
+    -------
+    (M, N) ndarray of float64
+        ``min(distance_transform(~free), d_border) * resolution_m``, with ``d_border`` of cell
+        ``[r, c]`` the distance to the nearest cell outside, ``min(r + 1, M - r, c + 1, N - c)``
+        cells.
+
+    Examples
+    --------
+    >>> clearance([[1, 1, 1, 1], [1, 1, 1, 1], [1, 1, 1, 0]]).round(3).tolist()
+    [[1.0, 1.0, 1.0, 1.0], [1.0, 2.0, 1.414, 1.0], [1.0, 1.0, 1.0, 0.0]]
+    """
+    m = _as_mask(free, "free")
+    d = distance_transform(m == 0, resolution_m=resolution_m)
+    rows, cols = m.shape
+    r, c = np.arange(rows), np.arange(cols)
+    np.minimum(d, (np.minimum(r + 1, rows - r) * float(resolution_m))[:, None], out=d)
+    np.minimum(d, (np.minimum(c + 1, cols - c) * float(resolution_m))[None, :], out=d)
+    return d
 
 
 def grid_distances(
@@ -345,8 +380,9 @@ def traversable(
     grid: OccupancyGrid, *, robot_radius_m: float = 0.26, unknown_traversable: bool = False
 ) -> NDArray[np.bool_]:
     """Cells a robot of ``robot_radius_m`` can stand on: free (and unknown, with
-    ``unknown_traversable``) cells whose distance to the nearest other cell is at least the
-    radius. The one definition the simulator (where the robot may drive) and the path
+    ``unknown_traversable``) cells whose distance to the nearest other cell, and to the grid's
+    border, is at least the radius (cells outside the grid are not free: the world ends at the
+    border). The one definition the simulator (where the robot may drive) and the path
     analysis (where a map lets it drive) share."""
     radius = check_length(robot_radius_m, "robot_radius_m")
     free = traversable_free(grid, unknown_traversable=unknown_traversable)
@@ -366,9 +402,9 @@ class VoronoiGraph:
     skeleton : (rows, cols) ndarray of bool
         The skeleton cells.
     clearance_m : (rows, cols) ndarray of float64
-        Distance of every cell to the nearest non-traversable cell [m] (``inf`` when there is
-        none); computed on first access (the graph keeps the traversable cells, 1 bit each,
-        not this 8-byte-a-cell map).
+        Distance of every cell to the nearest non-traversable cell or to the grid's border [m]
+        (:func:`clearance`); computed on first access (the graph keeps the traversable cells,
+        1 bit each, not this 8-byte-a-cell map).
     node_cells : (N, 2) ndarray of int64
         ``[row, col]`` of each node.
     node_kinds : tuple of str
@@ -404,11 +440,11 @@ class VoronoiGraph:
 
     @cached_property
     def clearance_m(self) -> NDArray[np.float64]:
-        """Distance of every cell to the nearest non-traversable cell [m] (``inf`` when there is
-        none), computed on first access."""
+        """Distance of every cell to the nearest non-traversable cell or to the grid's border
+        [m] (:func:`clearance`), computed on first access."""
         shape = (self.spec.rows, self.spec.cols)
         free = np.unpackbits(self.traversable_bits, count=shape[0] * shape[1]).reshape(shape)
-        return distance_transform(free == 0, resolution_m=self.spec.resolution_m)
+        return clearance(free, resolution_m=self.spec.resolution_m)
 
     @property
     def edge_cells(self) -> tuple[NDArray[np.int64], ...]:
@@ -533,7 +569,9 @@ def voronoi_graph(
 
     Notes
     -----
-    The GVD is the set of points with two or more nearest obstacle points. On the grid it is
+    The GVD is the set of points with two or more nearest obstacle points, where every cell
+    outside the grid is an obstacle: the world ends at the grid's border, so an all-free map has
+    the medial axis of its rectangle, not an empty graph. On the grid it is
     the distance-ordered homotopic thinning (Pudney 1998) of the traversable cells, anchored
     at the cells where the nearest obstacle point jumps by more than the clearance (an
     integer-medial-axis test, Hesselink & Roerdink 2008): a one-cell-wide skeleton with exactly
@@ -564,34 +602,37 @@ def voronoi_graph(
         if resolution_m is not None:
             raise InvalidInputError("resolution_m is taken from the map; do not pass it")
         spec = grid.spec
-        # The bool mask read as the 0/1 bytes the kernel takes (no copy when C-contiguous).
         free = traversable_free(grid, unknown_traversable=unknown_traversable)
-        free_u8 = np.ascontiguousarray(free).view(np.uint8)
-        del free
     else:
         res = (
             1.0
             if resolution_m is None
             else check_length(resolution_m, "resolution_m", positive=True)
         )
-        free_u8 = _as_mask(grid, "traversable mask")
-        spec = GridSpec(res, rows=free_u8.shape[0], cols=free_u8.shape[1])
+        free = _as_mask(grid, "traversable mask").view(np.bool_)
+        spec = GridSpec(res, rows=free.shape[0], cols=free.shape[1])
     res = spec.resolution_m
+    rows, cols = spec.rows, spec.cols
+    bits = np.packbits(free.reshape(-1))
+    # The grid's border is an obstacle: the kernel runs on the mask framed by one non-free cell
+    # on every side (the cells outside, which the world does not extend to), as 0/1 bytes.
+    framed = np.zeros((rows + 2, cols + 2), np.uint8)
+    framed[1:-1, 1:-1] = free
+    del free
     skel, node_cells, kinds, pairs, lengths, min_clear, cells, offsets = _core.voronoi_graph(
-        free_u8, radius / res, branch / res
+        framed, radius / res, branch / res
     )
-    bits = np.packbits(free_u8.reshape(-1))
-    del free_u8
-    cols = spec.cols
+    del framed
+    wide = cols + 2
     return VoronoiGraph(
         spec=spec,
-        skeleton=skel.view(np.bool_),
-        node_cells=np.stack([node_cells // max(cols, 1), node_cells % max(cols, 1)], axis=1),
+        skeleton=np.ascontiguousarray(skel[1:-1, 1:-1]).view(np.bool_),
+        node_cells=np.stack([node_cells // wide - 1, node_cells % wide - 1], axis=1),
         node_kinds=tuple(NODE_KINDS[k] for k in kinds),
         edges=pairs,
         edge_lengths_m=lengths * res,
         edge_min_clearance_m=min_clear * res,
-        edge_cells_flat=np.stack([cells // cols, cells % cols], axis=1).reshape(-1, 2),
+        edge_cells_flat=np.stack([cells // wide - 1, cells % wide - 1], axis=1).reshape(-1, 2),
         edge_offsets=offsets,
         traversable_bits=bits,
     )

@@ -217,10 +217,13 @@ pub fn squared_edt(features: &[u8], rows: usize, cols: usize, want_nearest: bool
     Edt { squared, nearest }
 }
 
-/// Whether each cell's distance to the nearest cell where `free` is 0 is at least `min_m`, for
-/// square cells of `resolution_m`: 1 where `sqrt(d²) * resolution_m >= min_m` (exactly the test
-/// on [`distance`] of the non-free cells, `INFINITY` when there is none), 0 elsewhere. Needs 4
-/// bytes a cell besides its output, not the 8 of a distance map.
+/// Whether each cell's distance to the nearest non-free cell is at least `min_m`, for square
+/// cells of `resolution_m`, where the non-free cells are those where `free` is 0 and every cell
+/// outside the grid (the world ends at the grid's border): 1 where `sqrt(d²) * resolution_m >=
+/// min_m`, with `d²` the smaller of the squared distance to the nearest zero of `free` (exactly
+/// [`distance`] of the non-free cells) and the squared distance to the nearest cell outside,
+/// `min(r + 1, rows - r, c + 1, cols - c)²`; 0 elsewhere. Needs 4 bytes a cell besides its
+/// output, not the 8 of a distance map.
 pub fn clear_of_nonfree(
     free: &[u8],
     rows: usize,
@@ -241,8 +244,14 @@ pub fn clear_of_nonfree(
     for r in 0..rows {
         let br = &best_row[r * cols..(r + 1) * cols];
         pass.run(r, |c| RowStore::get(br, c), &mut line, None);
-        for (o, &d) in out[r * cols..(r + 1) * cols].iter_mut().zip(&line) {
-            *o = (d.sqrt() * resolution_m >= min_m) as u8;
+        let to_row_border = (r + 1).min(rows - r);
+        for (c, (o, &d)) in out[r * cols..(r + 1) * cols]
+            .iter_mut()
+            .zip(&line)
+            .enumerate()
+        {
+            let border = to_row_border.min(c + 1).min(cols - c) as f64;
+            *o = (d.min(border * border).sqrt() * resolution_m >= min_m) as u8;
         }
     }
     out
@@ -331,5 +340,32 @@ mod tests {
                 assert_eq!(d, e.squared[i]);
             }
         }
+    }
+
+    #[test]
+    fn clear_of_nonfree_counts_the_grid_border_as_non_free() {
+        // A 5 x 7 grid all free: the only non-free cells are outside it, so a cell's clearance
+        // is its distance to the nearest outside cell, min(r + 1, 5 - r, c + 1, 7 - c):
+        //   1 1 1 1 1 1 1
+        //   1 2 2 2 2 2 1
+        //   1 2 3 3 3 2 1
+        //   1 2 2 2 2 2 1
+        //   1 1 1 1 1 1 1
+        // so at 0.1 m a cell, a clearance of 0.25 m leaves the 5 cells of value 3 (the middle row,
+        // columns 2 to 4), and 0.15 m the 15 cells of value 2 or 3.
+        let free = [1u8; 35];
+        let clear = clear_of_nonfree(&free, 5, 7, 0.1, 0.25);
+        let want: Vec<u8> = (0..35)
+            .map(|i| (i / 7 == 2 && (2..=4).contains(&(i % 7))) as u8)
+            .collect();
+        assert_eq!(clear, want);
+        let clear = clear_of_nonfree(&free, 5, 7, 0.1, 0.15);
+        assert_eq!(clear.iter().map(|&v| v as usize).sum::<usize>(), 15);
+        // An interior obstacle nearer than the border still counts: a non-free cell at [2, 3]
+        // takes its 3 x 3 block (distances 0, 1 and 1.41 cells, below 1.5) out of those 15.
+        let mut free = free;
+        free[2 * 7 + 3] = 0;
+        let clear = clear_of_nonfree(&free, 5, 7, 0.1, 0.15);
+        assert_eq!(clear.iter().map(|&v| v as usize).sum::<usize>(), 6);
     }
 }

@@ -13,7 +13,7 @@ import numpy as np
 
 from mapbench.errors import InvalidInputError, MapbenchError
 from mapbench.grid import UNKNOWN, GridSpec, OccupancyGrid
-from mapbench.kernels import check_length, clear_of_nonfree, distance_transform, label_u32
+from mapbench.kernels import check_length, clear_of_nonfree, clearance, label_u32
 
 if TYPE_CHECKING:
     from numpy.typing import NDArray
@@ -107,8 +107,8 @@ class Reachable:
 
     @cached_property
     def clearance_m(self) -> NDArray[np.float64]:
-        """Distance of each cell to the nearest non-free ideal cell [m]."""
-        return distance_transform(~self._free(), resolution_m=self.resolution_m)
+        """Distance of each cell to the nearest non-free ideal cell or the grid border [m]."""
+        return clearance(self._free(), resolution_m=self.resolution_m)
 
     def clearance_below(self, radius_m: float) -> NDArray[np.bool_]:
         """``clearance_m < radius_m``, without the distance map."""
@@ -160,10 +160,10 @@ def reachable_space(
     labels, n = label_u32(candidates, connectivity=4)
     del candidates
     if n == 0:
-        clearance = distance_transform(~free, resolution_m=spec.resolution_m)
+        clear_m = clearance(free, resolution_m=spec.resolution_m)
         raise MapbenchError(
             f"no free cell of the ideal map has a clearance of {radius:g} m (the robot radius); "
-            f"the widest clearance is {float(clearance[free].max()):.3g} m"
+            f"the widest clearance is {float(clear_m[free].max()):.3g} m"
         )
     if start is None:
         # Counted a block of rows at a time: np.bincount would copy the labels to int64.
@@ -186,9 +186,9 @@ def reachable_space(
                 f"the start pose ({sx:g}, {sy:g}) lies in a non-free cell [{r}, {c}]"
             )
         if labels[r, c] == 0:
-            clearance = distance_transform(~free, resolution_m=spec.resolution_m)
+            clear_m = clearance(free, resolution_m=spec.resolution_m)
             raise MapbenchError(
-                f"the start pose ({sx:g}, {sy:g}) has a clearance of {clearance[r, c]:.3g} m, "
+                f"the start pose ({sx:g}, {sy:g}) has a clearance of {clear_m[r, c]:.3g} m, "
                 f"less than the robot radius {radius:g} m"
             )
         chosen, start_cell = int(labels[r, c]), (r, c)
