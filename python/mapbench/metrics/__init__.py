@@ -6,6 +6,7 @@ difficulty of the ideal map alone. :func:`score` computes them all.
 """
 
 from mapbench.metrics.align import Alignment, align_to, transform_onto
+from mapbench.metrics.baselines import BASELINES, baselines, trivial_maps
 from mapbench.metrics.cellwise import (
     DETECT_RANGE_M,
     MapScore,
@@ -26,6 +27,7 @@ from mapbench.metrics.paths import DEFAULT_MIN_BRANCH_M, PathAnalysis, path_anal
 from mapbench.metrics.score import ScoreResult, score
 
 __all__ = [
+    "BASELINES",
     "DEFAULT_MIN_BRANCH_M",
     "DETECT_RANGE_M",
     "ROBOT_RADIUS_M",
@@ -37,6 +39,7 @@ __all__ = [
     "Reachable",
     "ScoreResult",
     "align_to",
+    "baselines",
     "cross_correlation",
     "environment_difficulty",
     "free_space_geometry",
@@ -47,6 +50,7 @@ __all__ = [
     "reachable_space",
     "score",
     "transform_onto",
+    "trivial_maps",
     "traversable",
     "worst_map",
 ]

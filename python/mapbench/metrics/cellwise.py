@@ -215,24 +215,65 @@ class MapScore:
     normalised : float
         ``1 - raw / worst``: 1 perfect, 0 as bad as the worst map, negative where worse than
         it in cells the robot cannot see; NaN (with a warning) when ``worst`` is 0.
+    blank : float
+        ``S(I, U)``, the score of the blank map U (every cell unknown, 0.5): what a map that
+        knows nothing scores.
+    skill : float
+        ``1 - raw / blank``, the map-score skill: 1 perfect, 0 no better than knowing nothing,
+        negative worse than that; NaN (with a warning) when ``blank`` is 0.
     worst_map : OccupancyGrid or None
         W itself, when asked for.
+
+    Notes
+    -----
+    The paper's normalisation is against the worst map W, every cell the robot could see made
+    as wrong as it can be. On that scale a map that knows nothing is far from 0: the blank map
+    scores 0.7 on the office, above real maps from a wide sonar cone. The skill score is
+    normalised against the blank map instead, the no-skill reference of forecast verification
+    (a skill score ``1 - S / S_ref``, Murphy 1988), so that 0 means "no better than not mapping
+    at all". Both are kept: the paper's figure for comparison with it, the skill to read.
+
+    References
+    ----------
+    .. [1] A. H. Murphy, "Skill scores based on the mean square error and their relationships
+       to the correlation coefficient", Monthly Weather Review 116 (1988) 2417-2424.
     """
 
     raw: float
     worst: float
     normalised: float
+    blank: float = math.nan
+    skill: float = math.nan
     worst_map: OccupancyGrid | None = field(default=None, repr=False)
 
     def to_dict(self) -> dict[str, Any]:
-        """``raw``, ``worst`` and ``normalised`` as floats."""
-        return {"raw": self.raw, "worst": self.worst, "normalised": self.normalised}
+        """``raw``, ``worst``, ``normalised``, ``blank`` and ``skill`` as floats."""
+        return {
+            "raw": self.raw,
+            "worst": self.worst,
+            "normalised": self.normalised,
+            "blank": self.blank,
+            "skill": self.skill,
+        }
 
 
 def _normalise(raw: float, worst: float, what: str) -> float:
     if worst == 0.0:
         return warn_undefined(f"the normalised {what} is undefined: the worst map equals the ideal")
     return 1.0 - raw / worst
+
+
+def _blank_sum_sq(i: NDArray[np.float32], where: NDArray[np.bool_] | None) -> float:
+    """``S(I, U)`` over the cells of ``where`` (all when None), U the all-0.5 blank map, summed
+    as :func:`_sum_sq` would sum it (without U in memory)."""
+    cells = _Cells((i,), where)
+
+    def sq_diff(lo: int, hi: int) -> NDArray[np.float64]:
+        (x,) = cells.get(lo, hi)
+        d = np.subtract(x, 0.5, out=x)
+        return np.multiply(d, d, out=d)
+
+    return _pairwise_sum(cells.n, sq_diff)
 
 
 def _score(
@@ -259,14 +300,27 @@ def _score(
     if occupied_only:
         raw = _sum_sq(i, gen.data, (i > 0.5) | (gen.data > 0.5))
         worst_s = _sum_sq(i, w.data, (i > 0.5) | (w.data > 0.5))
+        blank = _blank_sum_sq(i, i > 0.5)
         what = "occupied map score"
     else:
         raw = _sum_sq(i, gen.data, None)
         worst_s = _sum_sq(i, w.data, None)
+        blank = _blank_sum_sq(i, None)
         what = "map score"
     if not math.isfinite(raw):
         raise MapbenchError(f"the {what} is not finite")
-    return MapScore(raw, worst_s, _normalise(raw, worst_s, what), w if return_worst else None)
+    if blank == 0.0:
+        skill = warn_undefined(f"the {what} skill is undefined: the ideal map is all unknown")
+    else:
+        skill = 1.0 - raw / blank
+    return MapScore(
+        raw,
+        worst_s,
+        _normalise(raw, worst_s, what),
+        blank=blank,
+        skill=skill,
+        worst_map=w if return_worst else None,
+    )
 
 
 def map_score(
@@ -283,7 +337,8 @@ def map_score(
     """Martin & Moravec's map score and its normalised form.
 
     ``S(M, N) = sum over cells of (m - n)^2``; ``NMS = 1 - S(I, G) / S(I, W)`` with W the
-    :func:`worst_map`.
+    :func:`worst_map`; and the skill ``1 - S(I, G) / S(I, U)`` against the blank map U (all
+    unknown), 0 for a map that knows nothing (see :class:`MapScore`).
 
     Parameters
     ----------
@@ -335,7 +390,8 @@ def occupied_map_score(
     """The map score over occupied cells only, and its normalised form.
 
     ``S_occ(M, N) = sum over cells with m > 0.5 or n > 0.5 of (m - n)^2``;
-    normalised ``1 - S_occ(I, G) / S_occ(I, W)``. Arguments as :func:`map_score`.
+    normalised ``1 - S_occ(I, G) / S_occ(I, W)``, skill ``1 - S_occ(I, G) / S_occ(I, U)``.
+    Arguments as :func:`map_score`.
 
     References
     ----------

@@ -25,6 +25,7 @@ from mapbench.metrics.common import (
     check_length,
     on_ideal_grid,
     reachable_space,
+    warn_undefined,
 )
 
 __all__ = ["DEFAULT_MIN_BRANCH_M", "PathAnalysis", "path_analysis", "traversable"]
@@ -57,6 +58,14 @@ class PathAnalysis:
         ideal clearance below the robot radius.
     colliding_length_m, total_length_m : float
         Length of the colliding edges and of all the generated graph's edges.
+    traversable_cells : int
+        Cells of the generated map a robot can stand on (free, clearance >= the robot radius
+        from every non-free cell and from the grid's border).
+    breaching_cells : int
+        Of those, the cells where the ideal map does not let a robot stand: ideal occupied
+        cells, or cells whose ideal clearance is below the robot radius.
+    wall_cells, crossed_wall_cells : int
+        Occupied ideal cells, and those of them that are traversable in the generated map.
     ideal_graph, generated_graph : VoronoiGraph
         Both graphs, for drawing.
     """
@@ -70,6 +79,10 @@ class PathAnalysis:
     colliding_edges: list[int]
     colliding_length_m: float
     total_length_m: float
+    traversable_cells: int
+    breaching_cells: int
+    wall_cells: int
+    crossed_wall_cells: int
     ideal_graph: VoronoiGraph = field(repr=False)
     generated_graph: VoronoiGraph = field(repr=False)
 
@@ -80,13 +93,31 @@ class PathAnalysis:
 
     @property
     def false_positive_rate(self) -> float:
-        """Colliding edges / edges of the generated graph (0 when it has no edge)."""
-        return len(self.colliding_edges) / self.edges if self.edges else 0.0
+        """Colliding edges / edges of the generated graph; NaN when it has no edge (a map whose
+        graph is empty invents no path, but it has not earned a perfect score either:
+        :func:`path_analysis` warns, and :attr:`breach_rate` still measures it)."""
+        return len(self.colliding_edges) / self.edges if self.edges else math.nan
 
     @property
     def false_positive_length_rate(self) -> float:
-        """Length of the colliding edges / length of all generated edges (0 when none)."""
-        return self.colliding_length_m / self.total_length_m if self.total_length_m else 0.0
+        """Length of the colliding edges / length of all generated edges (NaN when none)."""
+        return self.colliding_length_m / self.total_length_m if self.total_length_m else math.nan
+
+    @property
+    def breach_rate(self) -> float:
+        """Breaching cells / traversable cells of the generated map: the share of the space the
+        map lets a robot stand in where the ideal map does not (NaN when the generated map
+        has no traversable cell)."""
+        if not self.traversable_cells:
+            return math.nan
+        return self.breaching_cells / self.traversable_cells
+
+    @property
+    def wall_crossing_rate(self) -> float:
+        """Crossed wall cells / ideal wall cells: the share of the ideal walls (by area, so by
+        length for walls of even thickness) that the generated map lets a robot's centre pass
+        through (NaN when the ideal map has no occupied cell)."""
+        return self.crossed_wall_cells / self.wall_cells if self.wall_cells else math.nan
 
     @property
     def mean_path_length_ratio(self) -> float:
@@ -95,8 +126,9 @@ class PathAnalysis:
         return float(r.mean()) if r.size else math.nan
 
     def to_dict(self, *, max_listed: int = 1000) -> dict[str, Any]:
-        """The counts, rates and lists as plain JSON values; the lists of failed pairs and
-        colliding edges hold at most ``max_listed`` entries (``*_truncated`` says when cut)."""
+        """The counts, rates and lists as plain JSON values (an undefined rate is ``None``);
+        the lists of failed pairs and colliding edges hold at most ``max_listed`` entries
+        (``*_truncated`` says when cut)."""
         ratios = self.path_length_ratios
         return {
             "endpoints": len(self.endpoints),
@@ -107,8 +139,14 @@ class PathAnalysis:
             "path_length_ratio_max": None if not ratios.size else float(ratios.max()),
             "edges": self.edges,
             "colliding_edges": len(self.colliding_edges),
-            "false_positive_rate": self.false_positive_rate,
-            "false_positive_length_rate": self.false_positive_length_rate,
+            "false_positive_rate": _json_float(self.false_positive_rate),
+            "false_positive_length_rate": _json_float(self.false_positive_length_rate),
+            "traversable_cells": self.traversable_cells,
+            "breaching_cells": self.breaching_cells,
+            "breach_rate": _json_float(self.breach_rate),
+            "wall_cells": self.wall_cells,
+            "crossed_wall_cells": self.crossed_wall_cells,
+            "wall_crossing_rate": _json_float(self.wall_crossing_rate),
             "failed_pair_cells": [
                 [self.endpoints[a].tolist(), self.endpoints[b].tolist()]
                 for a, b in self.failed_pairs[:max_listed].tolist()
@@ -118,6 +156,10 @@ class PathAnalysis:
             "colliding_edge_indices": list(self.colliding_edges[:max_listed]),
             "colliding_edge_indices_truncated": len(self.colliding_edges) > max_listed,
         }
+
+
+def _json_float(x: float) -> float | None:
+    return None if math.isnan(x) else x
 
 
 def _snap(cells: np.ndarray, traversable: np.ndarray, tol_cells: float) -> np.ndarray:
@@ -231,6 +273,16 @@ def path_analysis(
        the ideal map (grid paths as above), from up to ``max_path_sources`` sources.
     3. False positives: an edge of the generated map's Voronoi graph collides when any of its
        cells is occupied in the ideal map or has an ideal clearance below ``robot_radius_m``.
+       A generated map with no Voronoi graph has no false-positive rate (NaN, with a
+       :class:`~mapbench.metrics.MetricWarning`): 0 colliding edges of 0 is no evidence that
+       the map invents no path.
+    4. Breaches (mapbench's addition, a false-positive measure a trivial map cannot game):
+       the share of the generated map's traversable cells that are ideal walls or closer than
+       ``robot_radius_m`` to a non-free ideal cell (:attr:`PathAnalysis.breach_rate`), and the
+       share of ideal wall cells that are traversable in the generated map
+       (:attr:`PathAnalysis.wall_crossing_rate`). An all-free map has the medial axis of its
+       rectangle for a graph (the grid's border is an obstacle) and breaches almost
+       everywhere; a map whose traversable space is the ideal's or inside it has no breach.
 
     Parameters
     ----------
@@ -312,14 +364,28 @@ def path_analysis(
         ok = np.isfinite(di) & (di > 0)
         ratios.append(dg[ok] / di[ok])
 
-    del gen_trav
     bad = reach.clearance_below(radius)
-    np.logical_or(bad, ideal.occupied, out=bad)
+    walls = ideal.occupied
+    np.logical_or(bad, walls, out=bad)
+    n_trav = int(np.count_nonzero(gen_trav))
+    n_walls = int(np.count_nonzero(walls))
+    np.logical_and(walls, gen_trav, out=walls)
+    n_crossed = int(np.count_nonzero(walls))
+    del walls
+    np.logical_and(gen_trav, bad, out=gen_trav)
+    n_breach = int(np.count_nonzero(gen_trav))
+    del gen_trav
+    if not n_trav:
+        warn_undefined("the breach rate is undefined: the generated map has no traversable cell")
     # R is not needed past here: when the caller handed it over (score does), it goes now.
     del reach, reachable
     gg = voronoi_graph(
         gen, robot_radius_m=radius, min_branch_m=branch, unknown_traversable=unknown_traversable
     )
+    if not gg.n_edges:
+        warn_undefined(
+            "the false-positive rate is undefined: the generated map has no Voronoi graph"
+        )
     colliding = np.flatnonzero(gg.edges_touching(bad)).tolist()
     total = float(gg.edge_lengths_m.sum())
     coll_len = float(gg.edge_lengths_m[colliding].sum()) if colliding else 0.0
@@ -333,6 +399,10 @@ def path_analysis(
         colliding_edges=colliding,
         colliding_length_m=coll_len,
         total_length_m=total,
+        traversable_cells=n_trav,
+        breaching_cells=n_breach,
+        wall_cells=n_walls,
+        crossed_wall_cells=n_crossed,
         ideal_graph=ig,
         generated_graph=gg,
     )

@@ -59,9 +59,13 @@ class ScoreResult:
             "map_score": self.map_score.raw,
             "map_score_worst": self.map_score.worst,
             "map_score_normalised": _json_float(self.map_score.normalised),
+            "map_score_blank": self.map_score.blank,
+            "map_score_skill": _json_float(self.map_score.skill),
             "occupied_map_score": self.occupied_map_score.raw,
             "occupied_map_score_worst": self.occupied_map_score.worst,
             "occupied_map_score_normalised": _json_float(self.occupied_map_score.normalised),
+            "occupied_map_score_blank": self.occupied_map_score.blank,
+            "occupied_map_score_skill": _json_float(self.occupied_map_score.skill),
             "path_analysis": self.path_analysis.to_dict(),
             "settings": dict(self.settings),
         }
@@ -118,8 +122,10 @@ def score(
     >>> from mapbench import worlds
     >>> ideal = worlds.ideal_map("corridor", resolution_m=0.1)
     >>> r = score(ideal, ideal)
-    >>> r.cross_correlation, r.map_score.normalised, r.path_analysis.false_negative_rate
-    (1.0, 1.0, 0.0)
+    >>> r.cross_correlation, r.map_score.normalised, r.map_score.skill
+    (1.0, 1.0, 1.0)
+    >>> r.path_analysis.false_negative_rate, r.path_analysis.breach_rate
+    (0.0, 0.0)
     """
     settings = {
         "robot_radius_m": check_length(robot_radius_m, "robot_radius_m"),
