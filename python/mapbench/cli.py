@@ -107,45 +107,17 @@ def _fmt(value: object, digits: int = 4) -> str:
     return str(value)
 
 
-def _cmd_score(args: argparse.Namespace) -> int:
-    import json
-
-    from mapbench.mapfiles import read_map
-    from mapbench.metrics import score
-
-    if args.plot is not None:
-        from matplotlib.backend_bases import FigureCanvasBase
-
-        suffix = args.plot.suffix.lower().lstrip(".")
-        if suffix not in FigureCanvasBase.get_supported_filetypes():
-            raise MapbenchError(
-                f"--plot {args.plot}: unknown figure format {suffix!r}; use .png, .pdf or .svg"
-            )
-    ideal = _load_ideal(args.ideal)
-    generated = read_map(args.generated)
-    result = score(
-        ideal,
-        generated,
-        robot_radius_m=args.robot_radius,
-        detect_range_m=args.detect_range,
-        min_branch_m=args.min_branch,
-        unknown_traversable=args.unknown_traversable,
-        start=tuple(args.start) if args.start else None,
-        align=args.align,
-    )
-    if args.plot is not None:
-        from mapbench.report.figures import save_score_figure
-
-        save_score_figure(ideal, result, args.plot)
-    d = result.to_dict()
-    if args.json:
-        print(json.dumps(d, indent=2, sort_keys=True))
-        return 0
+def _score_rows(d: dict) -> list[tuple[str, str]]:  # type: ignore[type-arg]
+    """The text lines of ``mapbench score`` for one ``ScoreResult.to_dict()``."""
     pa = d["path_analysis"]
-    rows = [
+    return [
         ("cross correlation", _fmt(d["cross_correlation"])),
         ("map score", f"{_fmt(d['map_score'], 2)} (worst map {_fmt(d['map_score_worst'], 2)})"),
         ("map score, normalised", _fmt(d["map_score_normalised"])),
+        (
+            "map score skill",
+            f"{_fmt(d['map_score_skill'])} (blank map {_fmt(d['map_score_blank'], 2)})",
+        ),
         (
             "occupied map score",
             f"{_fmt(d['occupied_map_score'], 2)} "
@@ -164,8 +136,99 @@ def _cmd_score(args: argparse.Namespace) -> int:
             f"(rate {_fmt(pa['false_positive_rate'], 3)}, by length "
             f"{_fmt(pa['false_positive_length_rate'], 3)})",
         ),
+        (
+            "cells breaching (false positives)",
+            f"{pa['breaching_cells']} of {pa['traversable_cells']} traversable "
+            f"(rate {_fmt(pa['breach_rate'], 3)})",
+        ),
+        (
+            "walls crossed",
+            f"{pa['crossed_wall_cells']} of {pa['wall_cells']} cells "
+            f"(rate {_fmt(pa['wall_crossing_rate'], 3)})",
+        ),
     ]
-    if "alignment" in d:
+
+
+#: The columns of ``mapbench score --baselines``: (heading, key of ScoreResult.to_dict(), or
+#: of its path analysis).
+_BASELINE_COLUMNS = (
+    ("CC", "cross_correlation"),
+    ("NMS", "map_score_normalised"),
+    ("skill", "map_score_skill"),
+    ("FN", "false_negative_rate"),
+    ("FP", "false_positive_rate"),
+    ("breach", "breach_rate"),
+    ("walls crossed", "wall_crossing_rate"),
+)
+
+
+def _baseline_table(named: dict) -> list[str]:  # type: ignore[type-arg]
+    """``name -> ScoreResult.to_dict()`` as a text table, one line per map."""
+    head = ["map", *(h for h, _ in _BASELINE_COLUMNS)]
+    lines = []
+    for name, d in named.items():
+        pa = d["path_analysis"]
+        lines.append([name, *(_fmt(d.get(k, pa.get(k)), 3) for _, k in _BASELINE_COLUMNS)])
+    widths = [max(len(x) for x in col) for col in zip(head, *lines, strict=True)]
+    out = ["  ".join(h.ljust(w) for h, w in zip(head, widths, strict=True))]
+    out += ["  ".join(c.ljust(w) for c, w in zip(cells, widths, strict=True)) for cells in lines]
+    return [line.rstrip() for line in out]
+
+
+def _cmd_score(args: argparse.Namespace) -> int:
+    import json
+    import warnings
+
+    from mapbench.mapfiles import read_map
+    from mapbench.metrics import MetricWarning, baselines, score
+
+    if args.plot is not None:
+        if args.generated is None:
+            raise MapbenchError("--plot needs a GENERATED map")
+        from matplotlib.backend_bases import FigureCanvasBase
+
+        suffix = args.plot.suffix.lower().lstrip(".")
+        if suffix not in FigureCanvasBase.get_supported_filetypes():
+            raise MapbenchError(
+                f"--plot {args.plot}: unknown figure format {suffix!r}; use .png, .pdf or .svg"
+            )
+    ideal = _load_ideal(args.ideal)
+    settings = {
+        "robot_radius_m": args.robot_radius,
+        "detect_range_m": args.detect_range,
+        "min_branch_m": args.min_branch,
+        "unknown_traversable": args.unknown_traversable,
+        "start": tuple(args.start) if args.start else None,
+    }
+    d = None
+    notes: list[str] = []
+    if args.generated is not None:
+        generated = read_map(args.generated)
+        # An undefined figure (NaN) is said once, as a note beside the figures, not as a
+        # Python warning with its source line.
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", MetricWarning)
+            result = score(ideal, generated, align=args.align, **settings)
+        notes = list(dict.fromkeys(str(w.message) for w in caught))
+        if args.plot is not None:
+            from mapbench.report.figures import save_score_figure
+
+            save_score_figure(ideal, result, args.plot)
+        d = result.to_dict()
+        d["undefined"] = notes
+    base = None
+    if args.baselines:
+        base = {k: r.to_dict() for k, r in baselines(ideal, **settings).items()}
+    if args.json:
+        out = d if d is not None else {}
+        if base is not None:
+            out["baselines"] = {
+                k: {m: v for m, v in b.items() if m != "settings"} for k, b in base.items()
+            }
+        print(json.dumps(out, indent=2, sort_keys=True, allow_nan=False))
+        return 0
+    rows = [] if d is None else _score_rows(d)
+    if d is not None and "alignment" in d:
         a = d["alignment"]
         rows.append(
             (
@@ -175,11 +238,19 @@ def _cmd_score(args: argparse.Namespace) -> int:
                 f"inliers {a['inlier_fraction']:.0%}",
             )
         )
-    width = max(len(k) for k, _ in rows)
+    rows += [("undefined", note) for note in notes]
+    if args.plot is not None:
+        rows.append(("figure", str(args.plot)))
+    width = max((len(k) for k, _ in rows), default=0)
     for key, value in rows:
         print(f"{key:<{width}}  {value}")
-    if args.plot is not None:
-        print(f"{'figure':<{width}}  {args.plot}")
+    if base is not None:
+        if rows:
+            print()
+        print("what a map that knows nothing scores (mapbench.metrics.baselines):")
+        named = ({"this map": d} if d is not None else {}) | base
+        for line in _baseline_table(named):
+            print(f"  {line}")
     return 0
 
 
@@ -323,8 +394,19 @@ def _parser() -> argparse.ArgumentParser:
 
     sc = sub.add_parser("score", help="score a generated map against the ideal map")
     sc.add_argument("ideal", metavar="IDEAL", help="ideal map file (.yaml/.npz) or world name")
-    sc.add_argument("generated", metavar="GENERATED", type=Path, help="generated map file")
+    sc.add_argument(
+        "generated",
+        metavar="GENERATED",
+        type=Path,
+        nargs="?",
+        help="generated map file (may be left out with --baselines)",
+    )
     sc.add_argument("--align", action="store_true", help="estimate an SE(2) alignment first")
+    sc.add_argument(
+        "--baselines",
+        action="store_true",
+        help="also score the trivial maps (blank, all free, walls only, ...) of the ideal",
+    )
     sc.add_argument(
         "--robot-radius",
         type=float,
@@ -460,7 +542,10 @@ def _stdout_closed() -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the process exit code."""
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if args.func is _cmd_score and args.generated is None and not args.baselines:
+        parser.error("score: the following arguments are required: GENERATED (or --baselines)")
     try:
         code = int(args.func(args))
         sys.stdout.flush()  # a closed pipe shows here, not as a warning at interpreter exit

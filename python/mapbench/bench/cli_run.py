@@ -18,8 +18,10 @@ __all__ = ["TABLE_METRICS", "add_parsers", "cmd_results", "cmd_run", "cmd_suite_
 TABLE_METRICS = (
     "cross_correlation",
     "map_score_normalised",
+    "map_score_skill",
     "false_negative_rate",
     "false_positive_rate",
+    "breach_rate",
 )
 
 
@@ -240,7 +242,11 @@ def _mean_std(values: list[float]) -> tuple[float, float]:
 
 def table(rows: list[dict[str, Any]]) -> str:
     """Mean +- std (sample, over seeds) of :data:`TABLE_METRICS` per world x paradigm x
-    localisation over the ``ok`` runs, sorted by world, paradigm and localisation."""
+    localisation over the ``ok`` runs, sorted by world, paradigm and localisation. A figure
+    that is undefined for some runs (NaN, stored as null: a constant map's cross correlation,
+    the false-positive rate of a map with no Voronoi graph) is averaged over the runs that have
+    it, and the others are counted beside it (``0.512 +- 0.020 (2 n/a)``); "n/a" alone when
+    no run has it."""
     from mapbench.bench.store import flat_metrics
 
     groups: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
@@ -254,9 +260,10 @@ def table(rows: list[dict[str, Any]]) -> str:
         cells = [world, paradigm, loc, str(len(ms))]
         for k in TABLE_METRICS:
             vals = [m[k] for m in ms if m.get(k) is not None]
+            missing = f" ({len(ms) - len(vals)} n/a)" if len(vals) < len(ms) else ""
             if vals:
                 mean, std = _mean_std(vals)
-                cells.append(f"{mean:.3f} +- {std:.3f}")
+                cells.append(f"{mean:.3f} +- {std:.3f}{missing}")
             else:
                 cells.append("n/a")
         lines.append(cells)

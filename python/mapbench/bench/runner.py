@@ -12,6 +12,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import uuid
+import warnings
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
@@ -80,7 +81,7 @@ def execute(spec: RunSpec, folder: str | os.PathLike[str]) -> dict[str, Any]:
     """Carry out one run and return its row (not yet recorded); never raises for a failing
     run: the row then has status ``failed`` and the error message."""
     from mapbench.builders import build_map
-    from mapbench.metrics import score
+    from mapbench.metrics import MetricWarning, score
 
     out = Path(folder)
     cfg = spec.config
@@ -106,7 +107,11 @@ def execute(spec: RunSpec, folder: str | os.PathLike[str]) -> dict[str, Any]:
         timings["build"] = perf_counter() - t0
         _publish(out / "runs" / spec.run_id / "map.npz", grid.write)
         t0 = perf_counter()
-        result = score(ideal, grid, **cfg["metrics"])
+        # A figure undefined for this map is NaN, stored as null and counted apart in the
+        # tables; its warning is the expected answer here, not a failure of the run.
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", MetricWarning)
+            result = score(ideal, grid, **cfg["metrics"])
         timings["score"] = perf_counter() - t0
         metrics = scalar_metrics(result.to_dict())
     except Exception as e:

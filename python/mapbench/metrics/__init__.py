@@ -50,7 +50,7 @@ __all__ = [
     "reachable_space",
     "score",
     "transform_onto",
-    "trivial_maps",
     "traversable",
+    "trivial_maps",
     "worst_map",
 ]

@@ -55,11 +55,13 @@ def trivial_maps(ideal: OccupancyGrid) -> dict[str, OccupancyGrid]:
     Examples
     --------
     >>> from mapbench import GridSpec, OccupancyGrid
-    >>> ideal = OccupancyGrid([[1, 1, 1, 1], [1, 0, 0, 1], [1, 0, 0, 1], [1, 1, 1, 1]],
-    ...                       GridSpec(0.1))
-    >>> maps = trivial_maps(ideal)
-    >>> maps["ideal_dilated"].data.min(), maps["ideal_eroded"].data.sum()
-    (1.0, 4.0)
+    >>> import numpy as np
+    >>> d = np.ones((5, 6), np.float32); d[2, 2:4] = 0     # a 2-cell room in 2-cell-thick walls
+    >>> maps = trivial_maps(OccupancyGrid(d, GridSpec(0.1)))
+    >>> int(maps["ideal_dilated"].occupied.sum())        # the room is filled
+    30
+    >>> int(maps["ideal_eroded"].occupied.sum())         # 30 - 2 free - the 10 walls around
+    18
     """
     d = ideal.data
     spec = ideal.spec
