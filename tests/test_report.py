@@ -15,7 +15,7 @@ import pytest
 from mapbench import worlds
 from mapbench.distort import distort
 from mapbench.errors import MapbenchError
-from mapbench.metrics import score
+from mapbench.metrics import BASELINES, score
 from mapbench.report.page import add_parser, write_report
 
 SCRIPT = "<script>alert(1)</script>"
@@ -55,6 +55,8 @@ def _metrics_json(ideal, generated) -> str:  # type: ignore[no-untyped-def]
             "false_positive_rate",
             "false_positive_length_rate",
             "path_length_ratio_mean",
+            "breach_rate",
+            "wall_crossing_rate",
         )
     }
     return json.dumps(d)
@@ -195,7 +197,56 @@ def test_one_row_per_paradigm_and_localisation(report: Path) -> None:
     assert sorted((r[0][0], r[1][0]) for r in rows) == sorted(GROUPS)
     assert all(int(r[2][0]) == len(WORLDS) * len(SEEDS) for r in rows)
     per_world = _parse(report).tables["results-per-world"]
-    assert len(per_world) == len(WORLDS) * len(GROUPS)
+    real = [r for r in per_world if not r[1][0].startswith("baseline: ")]
+    assert len(real) == len(WORLDS) * len(GROUPS)
+
+
+def test_every_world_table_ends_with_its_baselines_never_marked_best(report: Path) -> None:
+    rows = _parse(report).tables["results-per-world"]
+    for world in WORLDS:
+        mine = [r for r in rows if r[0][0] == world]
+        names = [r[1][0] for r in mine if r[1][0].startswith("baseline: ")]
+        assert names == [f"baseline: {n.replace('_', ' ')}" for n in BASELINES]
+        # The baselines come after the paradigms' rows and carry no best mark.
+        assert [r[1][0].startswith("baseline: ") for r in mine] == [False] * len(GROUPS) + [
+            True
+        ] * len(BASELINES)
+        assert not any("best" in c[1] for r in mine[len(GROUPS) :] for c in r)
+        blank = next(r for r in mine if r[1][0] == "baseline: blank")
+        heads = [text.split()[0] for text, _ in _parse(report).heads["results-per-world"]]
+        # The blank map: C undefined (constant), skill exactly 0, every pair failed.
+        assert blank[heads.index("C")][0] == "n/a"
+        assert blank[heads.index("skill")][0] == "0.000"
+        assert blank[heads.index("FN")][0] == "1.000"
+
+
+def test_an_undefined_figure_is_counted_not_averaged() -> None:
+    from mapbench.report.page import METRICS, Run, _table
+
+    def run(seed: int, cc: float | None) -> Run:
+        return Run(
+            run_id=f"r{seed}",
+            world="w",
+            paradigm="p",
+            seed=seed,
+            localisation="true",
+            config={},
+            status="ok",
+            error="",
+            metrics={"cross_correlation": cc, "map_score_normalised": 0.5},
+            version="",
+            git_rev="",
+            host="",
+            finished_at="",
+        )
+
+    # Two of three runs have C (0.2 and 0.4): their mean 0.300, std 0.141, and one n/a.
+    rows = _table([run(0, 0.2), run(1, None), run(2, 0.4)], [("p", "true")])
+    c = [m.label for m in METRICS].index("C")
+    assert rows[0]["cells"][c]["text"] == "0.300 ± 0.141 (1 n/a)"
+    assert rows[0]["cells"][c]["mean"] == pytest.approx(0.3)
+    nms = [m.label for m in METRICS].index("NMS")
+    assert rows[0]["cells"][nms]["text"] == "0.500 ± 0.000"
 
 
 def test_summary_counts_ok_and_failed_runs(report: Path) -> None:
@@ -243,7 +294,7 @@ def test_best_value_per_metric_is_marked(report: Path) -> None:
     page = _parse(report)
     for table, key in (("results", lambda r: ""), ("results-per-world", lambda r: r[0][0])):
         labels = [text.split()[0] for text, _ in page.heads[table]]
-        rows = page.tables[table]
+        rows = [r for r in page.tables[table] if not r[1][0].startswith("baseline: ")]
         for label, pick in BETTER.items():
             j = labels.index(label)
             for group in {key(r) for r in rows}:

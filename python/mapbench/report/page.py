@@ -54,6 +54,13 @@ METRICS: tuple[Metric, ...] = (
     Metric("cross_correlation", "C", "cellwise", True, "Baron's cross correlation"),
     Metric("map_score_normalised", "NMS", "cellwise", True, "normalised map score"),
     Metric(
+        "map_score_skill",
+        "skill",
+        "cellwise",
+        True,
+        "map-score skill 1 - S(I, G) / S(I, blank): 0 = no better than knowing nothing",
+    ),
+    Metric(
         "occupied_map_score_normalised",
         "NMS occ",
         "cellwise",
@@ -69,12 +76,27 @@ METRICS: tuple[Metric, ...] = (
         False,
         "colliding length / graph length",
     ),
+    Metric(
+        "path_analysis.breach_rate",
+        "breach",
+        "paths",
+        False,
+        "share of the map's traversable cells that are ideal walls or within the robot "
+        "radius of one",
+    ),
+    Metric(
+        "path_analysis.wall_crossing_rate",
+        "walls crossed",
+        "paths",
+        False,
+        "share of the ideal wall cells that the map makes traversable",
+    ),
 )
 
 #: The metrics each family's ranking averages over (DESIGN section 9).
 FAMILIES: dict[str, tuple[str, ...]] = {
     "cellwise": ("C", "NMS"),
-    "paths": ("FN", "FP"),
+    "paths": ("FN", "FP", "breach"),
 }
 
 #: ``score`` keyword arguments that may be recorded in a run's metric settings.
@@ -224,10 +246,41 @@ def _table(runs: list[Run], groups: list[tuple[str, str]]) -> list[dict[str, Any
     for row in rows:
         for cell in row["cells"]:
             stats = cell.pop("stats")
-            cell["text"] = (
-                "n/a" if stats is None else f"{stats[0]:.{_DIGITS}f} ± {stats[1]:.{_DIGITS}f}"
-            )
+            cell["text"] = _cell_text(stats, cell["n"], row["runs"])
             cell["mean"] = None if stats is None else stats[0]
+    return rows
+
+
+def _cell_text(stats: tuple[float, float] | None, n: int, runs: int) -> str:
+    """``mean ± std``, with the runs for which the figure is undefined counted beside it."""
+    if stats is None:
+        return "n/a"
+    text = f"{stats[0]:.{_DIGITS}f} ± {stats[1]:.{_DIGITS}f}"
+    return text if n == runs else f"{text} ({runs - n} n/a)"
+
+
+def _baseline_rows(ideal: Any, run: Run) -> list[dict[str, Any]]:
+    """The trivial maps of :func:`mapbench.metrics.baselines`, scored with ``run``'s settings,
+    as rows of a world's table (never marked best)."""
+    from mapbench.metrics import BASELINES, baselines
+
+    rows = []
+    for name, result in baselines(ideal, **_score_kwargs(run)).items():
+        d = result.to_dict()
+        cells = []
+        for m in METRICS:
+            v = m.value(d)
+            text = "n/a" if v is None else f"{v:.{_DIGITS}f}"
+            cells.append({"text": text, "n": int(v is not None), "best": False, "mean": v})
+        rows.append(
+            {
+                "paradigm": f"baseline: {name.replace('_', ' ')}",
+                "title": BASELINES[name],
+                "localisation": "",
+                "runs": "",
+                "cells": cells,
+            }
+        )
     return rows
 
 
@@ -343,10 +396,24 @@ def _run_figure(ideal: Any, run: Run, generated: Any, path: Path) -> str:
     plot_path_analysis(fig.subplots(), ideal, result)
     _save(fig, path)
     pa = result.path_analysis
+    breach = "n/a" if math.isnan(pa.breach_rate) else f"{pa.breach_rate:.1%}"
     return (
         f"{pa.failed_pair_count} of {pa.pairs} pairs failed, "
-        f"{len(pa.colliding_edges)} of {pa.edges} edges collide"
+        f"{len(pa.colliding_edges)} of {pa.edges} edges collide, "
+        f"{breach} of the traversable cells breach the ideal walls"
     )
+
+
+def _world_baselines(root: Path, runs: list[Run]) -> list[dict[str, Any]]:
+    """The baseline rows of one world's table, scored with the settings of its first run (none
+    when its ideal map cannot be read: the world's section says why)."""
+    from mapbench.mapfiles import read_map
+
+    try:
+        ideal = read_map(_world_map_path(root, runs[0]))
+    except (MapbenchError, OSError):
+        return []
+    return _baseline_rows(ideal, runs[0])
 
 
 def _figure_run(runs: list[Run]) -> Run:
@@ -482,7 +549,9 @@ def write_report(db_path: str | Path, out_dir: str | Path) -> Path:
     per_world = []
     for world in sorted({r.world for r in ok}):
         mine = [r for r in ok if r.world == world]
-        per_world.append({"name": world, "rows": _table(mine, sorted({r.group for r in mine}))})
+        entry = {"name": world, "rows": _table(mine, sorted({r.group for r in mine}))}
+        entry["baselines"] = _world_baselines(db.parent, mine)
+        per_world.append(entry)
     rows = _table(ok, groups)
     page = (
         _environment()
