@@ -243,3 +243,70 @@ def test_suite_table_counts_undefined_runs_and_keeps_the_mean_of_the_rest() -> N
     assert "0.300 +- 0.141 (1 n/a)" in line
     assert "0.500 +- 0.000" in line
     assert table([row(0, None)]).splitlines()[2].split()[4] == "n/a"
+
+
+# --- the star (issue: every paradigm failed it with an ideal narrow sonar) ------------------
+
+
+def _dilated(ideal: OccupancyGrid, cells: int) -> OccupancyGrid:
+    from mapbench.metrics.baselines import _grow
+
+    occ = ideal.occupied
+    for _ in range(cells):
+        occ = _grow(occ)
+    d = ideal.data.copy()
+    d[occ] = 1.0
+    return OccupancyGrid(d, ideal.spec)
+
+
+@pytest.mark.parametrize("cells", [2, 3])
+def test_walls_a_little_too_thick_do_not_fail_the_star(cells: int) -> None:
+    # Every pair of the star has an endpoint at one of its 36-degree points, where the
+    # clearance grows by sin(18 deg) = 0.31 m per metre along the spur: walls 0.1 m (2 cells)
+    # too thick move the reachable end 0.32 m back, beyond the 0.26 m endpoint tolerance in the
+    # plane, and failed every pair (FN 1.0) until the tolerance also walks back along the ideal
+    # edge (clearance within 0.26 m of the endpoint's). A right-angled corner moves 0.14 m.
+    ideal = worlds.ideal_map("star", resolution_m=0.05)
+    pa = score(ideal, _dilated(ideal, cells)).path_analysis
+    assert pa.failed_pair_count == 0 and pa.pairs == 15
+
+
+def test_walls_far_too_thick_still_fail() -> None:
+    # Walls 0.3 m too thick close the office's 0.9 m doors for a 0.26 m robot: the walk back
+    # along the edges does not hide a real blockage.
+    ideal = worlds.ideal_map("office", resolution_m=0.05)
+    assert score(ideal, _dilated(ideal, 6)).path_analysis.false_negative_rate > 0.5
+
+
+def test_the_tour_never_brings_a_sonar_nearer_a_wall_than_it_can_hear() -> None:
+    # The tour used to drive onto the dead ends of the graph, where the robot's clearance is
+    # its radius: at the star's points its sonars were 1-2 cm from the walls, under their 0.1 m
+    # minimum range, so they read no echo and every map builder cleared 5 m wedges through the
+    # walls (FP 0.55-0.82 and breach 0.40 with a perfect sonar). Now it turns where its sonars
+    # are at least their minimum range from every wall: no reading's true axis distance is
+    # under it.
+    from mapbench.logs.sensorlog import PIONEER_3DX
+    from mapbench.sim import simulate
+
+    log = simulate("star", seed=0, rate_hz=2.0)
+    assert np.nanmin(log.true_ranges_m) >= PIONEER_3DX.min_range_m
+
+
+def test_a_perfect_narrow_sonar_maps_the_star_without_breaches() -> None:
+    import dataclasses
+
+    from mapbench.builders import build_map
+    from mapbench.logs.sensorlog import PIONEER_3DX
+    from mapbench.sim import simulate
+    from mapbench.sim.simulate import SonarModel
+
+    rig = dataclasses.replace(PIONEER_3DX, beam_width_rad=math.radians(4))
+    sonar = SonarModel(
+        critical_angle_rad=math.pi / 2, max_bounces=0, noise_base_m=0.0, noise_per_m=0.0
+    )
+    log = simulate("star", rig=rig, seed=0, sonar=sonar, rate_hz=5.0)
+    ideal = worlds.ideal_map("star", resolution_m=0.05)
+    r = score(ideal, build_map(log, "log-odds", resolution_m=0.05, pose="true"))
+    pa = r.path_analysis
+    assert pa.false_negative_rate == 0.0
+    assert pa.false_positive_rate == 0.0 and pa.breach_rate == 0.0

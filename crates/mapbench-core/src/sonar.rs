@@ -48,6 +48,13 @@
 //! the heading (one exact cast, `max_range` when there is none), for the simulated log's ground
 //! truth.
 //!
+//! A transducer inside a surface cell reads `min_range`, a direct echo (`axis_range` 0). The
+//! robot's clearance is tested between cell centres, so a body at its radius from a wall may
+//! overlap the wall's cell by up to half a cell, and a transducer on its rim may then lie in
+//! that cell: the wall is there, as near as the sonar can report. Blanking would discard every
+//! ray's echo (each starts in the cell, at distance 0) and make the reading no echo, which a map
+//! builder takes as free space through the wall, out of the world.
+//!
 //! The model follows R. Kuc and M. W. Siegel, "Physically Based Simulation Model for Acoustic
 //! Sensor Robot Navigation", IEEE TPAMI 9(6) (1987) 766-778 (specular surfaces, echoes only from
 //! surfaces near normal incidence, multiple reflections), traced with rays as in the sonar
@@ -342,6 +349,15 @@ fn reading(
         u.is_finite() && v.is_finite() && heading.is_finite(),
         "pose must be finite, got {pose:?}"
     );
+    if u >= 0.0 && v >= 0.0 && (u as usize) < cols && (v as usize) < rows {
+        if occ[v as usize * cols + u as usize] != 0 {
+            return Echo {
+                range: p.min_range,
+                kind: DIRECT,
+                axis_range: 0.0,
+            };
+        }
+    }
     let (s, c) = raycast::sin_cos(heading);
     let cone = Cone {
         occ,
@@ -554,6 +570,29 @@ mod tests {
                 axis_range: 1.5
             }
         );
+    }
+
+    #[test]
+    fn a_transducer_inside_a_wall_cell_hears_the_wall_at_min_range() {
+        // The wall of cells [*, 100..104]; a transducer at u = 100.3, inside cell 100, facing
+        // away from the wall or into it: the reading is the 2-cell minimum range, direct, not a
+        // no-echo reading that would clear space through the wall.
+        let (rows, cols) = (161, 110);
+        let occ = grid(rows, cols, |_, c| (100..104).contains(&c));
+        for heading in [0.0, std::f64::consts::PI, 1.0] {
+            let e = read(&occ, rows, cols, (100.3, 80.5, heading));
+            assert_eq!(
+                e,
+                Echo {
+                    range: 2.0,
+                    kind: DIRECT,
+                    axis_range: 0.0
+                }
+            );
+        }
+        // Just outside the cell, facing away: the ordinary model (no surface ahead: no echo).
+        let e = read(&occ, rows, cols, (99.9, 80.5, std::f64::consts::PI));
+        assert_eq!(e.kind, NO_ECHO);
     }
 
     /// Wall A of the oblique tests: the vertical face u = 140 (cells [*, 140..144]).

@@ -184,6 +184,60 @@ def _snap(cells: np.ndarray, traversable: np.ndarray, tol_cells: float) -> np.nd
     return out
 
 
+def _clearance_at(free: np.ndarray, cell: tuple[int, int], reach_cells: int) -> float:
+    """Distance [cells] from ``cell`` to the nearest non-free cell of ``free`` or cell outside
+    the grid, when it is at most ``reach_cells``; ``inf`` when it is more."""
+    rows, cols = free.shape
+    r, c = cell
+    k = math.ceil(reach_cells)
+    r0, r1, c0, c1 = r - k, r + k + 1, c - k, c + k + 1
+    window = np.zeros((r1 - r0, c1 - c0), bool)  # cells outside the grid stay non-free
+    window[
+        max(-r0, 0) : (r1 - r0) - max(r1 - rows, 0), max(-c0, 0) : (c1 - c0) - max(c1 - cols, 0)
+    ] = free[max(r0, 0) : min(r1, rows), max(c0, 0) : min(c1, cols)]
+    rr, cc = np.nonzero(~window)
+    if not len(rr):
+        return math.inf
+    d = float(np.sqrt(((rr - k) ** 2 + (cc - k) ** 2).min()))
+    return d if d <= reach_cells else math.inf
+
+
+def _retreat(
+    graph: VoronoiGraph,
+    node: int,
+    ideal_free: np.ndarray,
+    traversable: np.ndarray,
+    tol_cells: float,
+) -> tuple[int, int] | None:
+    """The last cell traversable in the generated map walking from ``node`` along one of the
+    ideal graph's edges while the ideal clearance exceeds the node's by at most ``tol_cells``
+    (of the edges that have one, the walk that goes least far); ``None`` when there is none.
+    The last, not the first: a jagged wall can leave a pocket of traversable cells near a dead
+    end that the rest of the map does not connect to."""
+    start = tuple(int(v) for v in graph.node_cells[node])
+    reach_cells = 16.0
+    while math.isinf(base := _clearance_at(ideal_free, start, reach_cells)):
+        reach_cells *= 2  # the grid's border bounds it: ends by max(rows, cols)
+    limit = base + tol_cells
+    best: tuple[float, tuple[int, int]] | None = None
+    for e in np.flatnonzero((graph.edges[:, 0] == node) | (graph.edges[:, 1] == node)):
+        cells = graph.edge_cells_flat[graph.edge_offsets[e] : graph.edge_offsets[e + 1]]
+        if int(graph.edges[e, 0]) != node:
+            cells = cells[::-1]
+        walked = 0.0
+        found: tuple[float, tuple[int, int]] | None = None
+        for j, (r, c) in enumerate(cells.tolist()):
+            if j:
+                walked += math.hypot(r - cells[j - 1][0], c - cells[j - 1][1])
+            if _clearance_at(ideal_free, (r, c), limit) > limit:
+                break
+            if traversable[r, c]:
+                found = (walked, (r, c))
+        if found is not None and (best is None or found[0] < best[0]):
+            best = found
+    return None if best is None else best[1]
+
+
 class _Groups:
     """Endpoints grouped by (ideal graph component, generated label), for counting and listing
     pairs without enumerating all of them."""
@@ -265,10 +319,18 @@ def path_analysis(
        :func:`mapbench.kernels.grid_distances`, so the components are 4-connected). A labelling
        of the traversable components answers every pair exactly. An endpoint that is not
        traversable in the generated map stands for the nearest traversable generated cell
-       within ``endpoint_tolerance_m`` (default: the robot radius); without one, every pair of
-       that endpoint fails. The tolerance is mapbench's addition: dead ends lie at the very
-       edge of the reachable space, in corners, where a one-cell difference in a wall would
-       otherwise fail every pair of the endpoint although a robot can still get there. For
+       within ``endpoint_tolerance_m`` (default: the robot radius), or failing that, the first
+       traversable generated cell walking back from it along its ideal graph edges, among the
+       cells whose ideal clearance exceeds the endpoint's by at most ``endpoint_tolerance_m``;
+       without one, every pair of that endpoint fails. The tolerance is mapbench's addition:
+       dead ends lie at the very edge of the reachable space, in corners, where a one-cell
+       difference in a wall would otherwise fail every pair of the endpoint although a robot
+       can still get there. Measured in the plane alone it depends on the corner's angle: at
+       an acute point of half-angle a the clearance grows by only sin(a) per metre along the
+       spur, so walls 0.1 m too thick move the reachable end back 0.1 / sin(a) m (0.32 m at
+       the star's 36-degree points, beyond a 0.26 m tolerance; 0.14 m in a right-angled
+       corner); the walk back along the edge makes it a tolerance on the walls' position, the
+       same at any angle. For
        completed pairs, the ratio of the shortest path length in the generated map to that in
        the ideal map (grid paths as above), from up to ``max_path_sources`` sources.
     3. False positives: an edge of the generated map's Voronoi graph collides when any of its
@@ -332,8 +394,17 @@ def path_analysis(
     comps = ig.node_components()[keep]
     gen_trav = traversable(gen, robot_radius_m=radius, unknown_traversable=unknown_traversable)
     labels, _ = label_u32(gen_trav, connectivity=4)  # the components grid_distances moves in
-    # Each endpoint in the generated map: itself, or the nearest traversable cell within tol.
+    # Each endpoint in the generated map: itself, or the nearest traversable cell within tol,
+    # or the first traversable cell back along its ideal edges within tol of its clearance.
     snapped = _snap(endpoints, gen_trav, tol / res)
+    lost = np.flatnonzero(snapped[:, 0] < 0)
+    if len(lost):
+        ideal_free = reach._free()
+        for i in lost:
+            cell = _retreat(ig, int(keep[i]), ideal_free, gen_trav, tol / res)
+            if cell is not None:
+                snapped[i] = cell
+        del ideal_free
     end_labels = np.where(
         snapped[:, 0] >= 0, labels[snapped[:, 0].clip(0), snapped[:, 1].clip(0)], 0
     )

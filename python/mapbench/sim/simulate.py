@@ -103,6 +103,20 @@ def _prepare(world: Any, resolution_m: float | None, rig: SensorRig) -> _Run:
     )
 
 
+def turn_clearance(rig: SensorRig) -> float:
+    """How much more clearance than at a dead end the tour keeps when it turns there [m]:
+    enough that every sensor is at least its minimum range from every wall,
+    ``max(0, min_range_m + farthest sensor from the centre - robot_radius_m)`` (0.096 m for the
+    Pioneer 3-DX: its sonars sit up to 0.256 m from the centre, its radius is 0.26 m and its
+    sonars cannot hear a wall nearer than 0.1 m). A sonar nearer a wall than that reports no
+    echo (the receiver is still blanked when the echo comes back), which every map builder
+    takes as free space to the maximum range: through the wall. At the acute points of the star
+    a robot driven onto the dead ends, where its clearance is its radius, cleared wedges of the
+    outside that way with a perfect sensor."""
+    far = float(np.hypot(rig.poses()[:, 0], rig.poses()[:, 1]).max(initial=0.0))
+    return max(0.0, rig.min_range_m + far - rig.robot_radius_m)
+
+
 def _cells_to_world(ideal: OccupancyGrid, cells: np.ndarray) -> np.ndarray:
     x, y = ideal.spec.cell_to_world(cells[:, 0], cells[:, 1])
     return np.stack([x, y], axis=1)
@@ -179,7 +193,12 @@ def simulate(
     seeds = rng.integers(0, 2**63, size=4)
     if waypoints is None:
         cells = voronoi_tour(
-            ideal, trav, start_cell, seed=int(seeds[0]), robot_radius_m=rig.robot_radius_m
+            ideal,
+            trav,
+            start_cell,
+            seed=int(seeds[0]),
+            robot_radius_m=rig.robot_radius_m,
+            turn_clearance_m=turn_clearance(rig),
         )
         if duration_s is not None:
             loop = cells[1:]

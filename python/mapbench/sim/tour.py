@@ -6,7 +6,13 @@ import numpy as np
 
 from mapbench.errors import MapbenchError
 from mapbench.grid import OccupancyGrid
-from mapbench.kernels import VoronoiGraph, line_of_sight, shortest_path, voronoi_graph
+from mapbench.kernels import (
+    VoronoiGraph,
+    clearance,
+    line_of_sight,
+    shortest_path,
+    voronoi_graph,
+)
 
 __all__ = ["path_between", "simplify_path", "voronoi_tour"]
 
@@ -44,6 +50,7 @@ def voronoi_tour(
     seed: int,
     graph: VoronoiGraph | None = None,
     robot_radius_m: float = 0.26,
+    turn_clearance_m: float = 0.0,
 ) -> np.ndarray:
     """A tour that drives along every edge of the ideal map's Voronoi graph in the component of
     the start: a depth-first walk from the node nearest the start, children in a seeded random
@@ -51,6 +58,12 @@ def voronoi_tour(
     spur into a corner is traversed, each twice). Edges are followed along their cells, string
     pulled (:func:`simplify_path`) so the robot drives straight wherever it keeps its clearance
     instead of turning at every step of the cell chain.
+
+    Into a dead end the robot drives until its clearance (distance to the nearest non-free cell)
+    is ``turn_clearance_m`` more than at the dead end itself, or the spur's widest clearance if
+    that is less, and turns there: a dead end's node lies where the clearance has shrunk to the
+    robot's radius, so a robot driven onto it touches the walls, and its sensors are nearer them
+    than they can measure (see :func:`mapbench.sim.simulate`).
 
     Returns
     -------
@@ -82,11 +95,28 @@ def voronoi_tour(
     used_edges: set[int] = set()
     visited = {root}
 
-    simplified = [simplify_path(c, traversable) for c in g.edge_cells]
+    raw = g.edge_cells
+    clearance_m = (
+        clearance(ideal.free, resolution_m=ideal.resolution_m) if turn_clearance_m else None
+    )
+    pulled: dict[tuple[int, int], np.ndarray] = {}
 
     def edge_cells(i: int, frm: int) -> np.ndarray:
-        cells = simplified[i]
-        return cells if int(g.edges[i][0]) == frm else cells[::-1]
+        """Edge ``i``'s cells from node ``frm`` on, string pulled, its tail cut short of a dead
+        end."""
+        if (i, frm) in pulled:
+            return pulled[(i, frm)]
+        a, b = (int(v) for v in g.edges[i])
+        cells = raw[i] if a == frm else raw[i][::-1]
+        to = b if a == frm else a
+        if clearance_m is not None and g.node_kinds[to] == "dead_end" and len(cells) > 1:
+            along = clearance_m[cells[:, 0], cells[:, 1]]
+            target = min(float(along[-1]) + turn_clearance_m, float(along.max()))
+            # The first cell from the dead end back whose clearance reaches the target.
+            last = len(cells) - 1 - int(np.argmax(along[::-1] >= target))
+            cells = cells[: max(last, 0) + 1]
+        pulled[(i, frm)] = simplify_path(cells, traversable)
+        return pulled[(i, frm)]
 
     # Depth-first, with an explicit stack (real maps have graphs deeper than Python's
     # recursion limit): each frame is a node, its neighbours in seeded order, the next index
