@@ -349,14 +349,13 @@ fn reading(
         u.is_finite() && v.is_finite() && heading.is_finite(),
         "pose must be finite, got {pose:?}"
     );
-    if u >= 0.0 && v >= 0.0 && (u as usize) < cols && (v as usize) < rows {
-        if occ[v as usize * cols + u as usize] != 0 {
-            return Echo {
-                range: p.min_range,
-                kind: DIRECT,
-                axis_range: 0.0,
-            };
-        }
+    let inside = u >= 0.0 && v >= 0.0 && (u as usize) < cols && (v as usize) < rows;
+    if inside && occ[v as usize * cols + u as usize] != 0 {
+        return Echo {
+            range: p.min_range,
+            kind: DIRECT,
+            axis_range: 0.0,
+        };
     }
     let (s, c) = raycast::sin_cos(heading);
     let cone = Cone {
