@@ -290,24 +290,75 @@ def test_settings_of_the_runs_are_listed(report: Path) -> None:
     }
 
 
-def test_best_value_per_metric_is_marked(report: Path) -> None:
+def test_no_best_is_marked_when_the_seeds_are_too_few(report: Path) -> None:
+    # 2 seeds x 2 worlds: at most 4 paired runs, whose smallest Wilcoxon p-value (2 / 2**4)
+    # is far above 0.05; no mark survives, every top is "tied (underpowered)", and the page
+    # says how many seeds it would take.
     page = _parse(report)
-    for table, key in (("results", lambda r: ""), ("results-per-world", lambda r: r[0][0])):
-        labels = [text.split()[0] for text, _ in page.heads[table]]
-        rows = [r for r in page.tables[table] if not r[1][0].startswith("baseline: ")]
-        for label, pick in BETTER.items():
-            j = labels.index(label)
-            for group in {key(r) for r in rows}:
-                mine = [r for r in rows if key(r) == group]
-                means = [float(r[j][0].split()[0]) for r in mine]
-                marked = [m for r, m in zip(mine, means, strict=True) if "best" in r[j][1]]
-                assert marked and all(m == pick(means) for m in marked), (table, group, label)
-                assert len(marked) == means.count(pick(means))
-    # The cleanest map (lowest severity) has the best C overall.
-    rows = page.tables["results"]
-    c = [text.split()[0] for text, _ in page.heads["results"]].index("C")
-    best = [(r[0][0], r[1][0]) for r in rows if "best" in r[c][1]]
-    assert best == [("moravec-elfes", "true")]
+    for table in ("results", "results-per-world"):
+        assert not any("best" in c[1] for r in page.tables[table] for c in r), table
+    sig = page.tables["significance"]
+    assert {r[0][0] for r in sig} == {"true", "odometry"}
+    assert all(c[0] in ("tied (underpowered)", "n/a") for r in sig for c in r[2:])
+    text = "".join(page.text)
+    assert "are too few for any difference to be significant" in text
+    assert "beats-paths-true" in {a.get("id") for _, a in page.tags}
+
+
+def _runs(severities: dict[str, float], seeds: int) -> list:  # type: ignore[type-arg]
+    """Synthetic runs: per paradigm, C = 1 - severity plus seeded noise of sd 0.01."""
+    import numpy as np
+
+    from mapbench.report.page import Run
+
+    rng = np.random.default_rng(5)
+    out = []
+    for paradigm, sev in severities.items():
+        for seed in range(seeds):
+            c = 1.0 - sev + float(rng.normal(0, 0.01))
+            out.append(
+                Run(
+                    run_id=f"{paradigm}{seed}",
+                    world="w",
+                    paradigm=paradigm,
+                    seed=seed,
+                    localisation="true",
+                    config={},
+                    status="ok",
+                    error="",
+                    metrics={"cross_correlation": c},
+                    version="",
+                    git_rev="",
+                    host="",
+                    finished_at="",
+                )
+            )
+    return out
+
+
+def test_best_is_marked_only_when_significantly_better_than_every_other() -> None:
+    from mapbench.report.page import METRICS, _significance, _table
+
+    c = [m.label for m in METRICS].index("C")
+    # 12 seeds: "good" is 0.1 better than both others on every seed (p = 2 / 2**12 before
+    # Holm); "mid" and "low" differ by 0.05.
+    runs = _runs({"good": 0.0, "mid": 0.1, "low": 0.15}, 12)
+    rows = _table(runs, [(p, "true") for p in ("good", "low", "mid")])
+    sig = _significance(runs, rows)
+    marked = [row["paradigm"] for row in rows if row["cells"][c]["best"]]
+    assert marked == ["good"]
+    assert sig["summary"][0]["cells"][c] == "good"
+    cellwise = next(m for m in sig["matrices"] if m["family"] == "cellwise")
+    names = cellwise["names"]
+    # good beats both on C (1 of the family's 2 metrics: NMS is absent here).
+    assert cellwise["grid"][names.index("good")][names.index("low")] == "1/2"
+    assert cellwise["grid"][names.index("low")][names.index("good")] == "0/2"
+    # Two equal paradigms on top: neither is significantly better than the other, so no mark.
+    runs = _runs({"a": 0.0, "b": 0.0, "low": 0.2}, 12)
+    rows = _table(runs, [(p, "true") for p in ("a", "b", "low")])
+    sig = _significance(runs, rows)
+    assert not any(row["cells"][c]["best"] for row in rows)
+    assert sig["summary"][0]["cells"][c] == "tied"
 
 
 def test_rankings_cover_both_families(report: Path) -> None:

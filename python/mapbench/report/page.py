@@ -224,7 +224,8 @@ _DIGITS = 3
 
 
 def _table(runs: list[Run], groups: list[tuple[str, str]]) -> list[dict[str, Any]]:
-    """One row per (paradigm, localisation): the cells with mean, std, n and the best mark."""
+    """One row per (paradigm, localisation): the cells with mean, std, n; the best marks are
+    set by :func:`_significance`."""
     rows = []
     for paradigm, loc in groups:
         mine = [r for r in runs if r.group == (paradigm, loc)]
@@ -233,22 +234,86 @@ def _table(runs: list[Run], groups: list[tuple[str, str]]) -> list[dict[str, Any
             vals = [v for r in mine if (v := m.value(r.metrics)) is not None]
             cells.append({"stats": _mean_std(vals), "n": len(vals), "best": False})
         rows.append({"paradigm": paradigm, "localisation": loc, "runs": len(mine), "cells": cells})
-    # The best is judged on the means as shown, so equal-looking values are all marked.
-    for j, m in enumerate(METRICS):
-        shown = [round(c["stats"][0], _DIGITS) for row in rows if (c := row["cells"][j])["stats"]]
-        if not shown:
-            continue
-        best = max(shown) if m.higher_is_better else min(shown)
-        for row in rows:
-            stats = row["cells"][j]["stats"]
-            if stats is not None and round(stats[0], _DIGITS) == best:
-                row["cells"][j]["best"] = True
     for row in rows:
         for cell in row["cells"]:
             stats = cell.pop("stats")
             cell["text"] = _cell_text(stats, cell["n"], row["runs"])
             cell["mean"] = None if stats is None else stats[0]
     return rows
+
+
+def _comparisons(runs: list[Run], localisation: str) -> dict[str, Any]:
+    """Per metric label, the paired comparison of the paradigms run with ``localisation``
+    (:func:`mapbench.stats.compare_groups`); runs pair by world and seed, so two paradigms'
+    runs on the same log are compared."""
+    from mapbench.stats import compare_groups
+
+    mine = [r for r in runs if r.localisation == localisation]
+    out = {}
+    for m in METRICS:
+        values: dict[str, dict[tuple[str, int], float | None]] = {}
+        for r in mine:
+            values.setdefault(r.paradigm, {})[(r.world, r.seed)] = m.value(r.metrics)
+        out[m.label] = compare_groups(values, higher_is_better=m.higher_is_better)
+    return out
+
+
+def _significance(runs: list[Run], rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Marks a cell best only where its paradigm is significantly better than every other of
+    the same localisation (Wilcoxon signed-rank over the paired runs, Holm over the pairs);
+    returns what the page says of it: per localisation and metric the best or "tied", and the
+    who-beats-whom matrices per metric family."""
+    from mapbench.stats import ALPHA, min_seeds
+
+    summary = []
+    matrices = []
+    for loc in sorted({row["localisation"] for row in rows}):
+        comps = _comparisons(runs, loc)
+        cells = []
+        for j, m in enumerate(METRICS):
+            comp = comps[m.label]
+            for row in rows:
+                if row["localisation"] == loc and row["paradigm"] == comp.best:
+                    row["cells"][j]["best"] = True
+            if comp.best is not None:
+                text = comp.best
+            elif not comp.tests:
+                text = "n/a"
+            else:
+                text = "tied (underpowered)" if comp.underpowered else "tied"
+            cells.append(text)
+        pairs = max((len(c.tests) for c in comps.values()), default=0)
+        n = min((t.n for c in comps.values() for t in c.tests), default=0)
+        summary.append(
+            {
+                "localisation": loc,
+                "cells": cells,
+                "pairs": pairs,
+                "n": n,
+                "needed": min_seeds(pairs) if pairs else 0,
+            }
+        )
+        names = sorted({row["paradigm"] for row in rows if row["localisation"] == loc})
+        for family, labels in FAMILIES.items():
+            grid = [
+                [
+                    ""
+                    if a == b
+                    else f"{sum(comps[label].beats(a, b) for label in labels)}/{len(labels)}"
+                    for b in names
+                ]
+                for a in names
+            ]
+            matrices.append(
+                {
+                    "family": family,
+                    "localisation": loc,
+                    "metrics": list(labels),
+                    "names": names,
+                    "grid": grid,
+                }
+            )
+    return {"alpha": ALPHA, "summary": summary, "matrices": matrices}
 
 
 def _cell_text(stats: tuple[float, float] | None, n: int, runs: int) -> str:
@@ -550,9 +615,11 @@ def write_report(db_path: str | Path, out_dir: str | Path) -> Path:
     for world in sorted({r.world for r in ok}):
         mine = [r for r in ok if r.world == world]
         entry = {"name": world, "rows": _table(mine, sorted({r.group for r in mine}))}
+        entry["significance"] = _significance(mine, entry["rows"])
         entry["baselines"] = _world_baselines(db.parent, mine)
         per_world.append(entry)
     rows = _table(ok, groups)
+    significance = _significance(ok, rows)
     page = (
         _environment()
         .get_template("report.html.j2")
@@ -568,6 +635,7 @@ def write_report(db_path: str | Path, out_dir: str | Path) -> Path:
             seeds=sorted({r.seed for r in runs}),
             metrics=METRICS,
             rows=rows,
+            significance=significance,
             per_world=per_world,
             rankings=_rankings(rows),
             worlds=_worlds(db.parent, out, runs),
