@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from mapbench import GridSpec, MapbenchError, OccupancyGrid
+from mapbench.errors import InvalidInputError
 from mapbench.logs import PIONEER_3DX, ReadingKind, SensorRig, Transducer
 from mapbench.logs.carmen import read_carmen, write_carmen
 from mapbench.sim import SonarModel, simulate
@@ -112,3 +113,31 @@ def test_start_in_a_wall_is_refused() -> None:
 def test_crosstalk_marks_its_readings() -> None:
     log = simulate("office", seed=1, duration_s=30.0, sonar=SonarModel(crosstalk_probability=0.3))
     assert (log.kinds == ReadingKind.CROSSTALK).any()
+
+
+def test_a_mirror_surface_is_the_model_without_roughness() -> None:
+    # The default surface is the perfect mirror; naming it or giving p0 = 0 changes nothing,
+    # bit for bit (no diffuse draw is made, so the range noise stream is the same too).
+    a = simulate("office", seed=1, duration_s=20)
+    for surface in ("mirror", 0.0):
+        b = simulate("office", seed=1, duration_s=20, sonar=SonarModel(surface=surface))
+        assert np.array_equal(a.ranges_m, b.ranges_m) and np.array_equal(a.kinds, b.kinds)
+
+
+def test_rough_surfaces_echo_more_and_seeds_reproduce() -> None:
+    from mapbench.logs.sensorlog import ReadingKind
+
+    shares = {}
+    for surface in ("mirror", "smooth", "default", "rough"):
+        log = simulate("corridor", seed=2, duration_s=30, sonar=SonarModel(surface=surface))
+        shares[surface] = float(np.mean(log.kinds == ReadingKind.DIRECT))
+    assert shares["mirror"] < shares["smooth"] < shares["default"] <= shares["rough"]
+    again = simulate("corridor", seed=2, duration_s=30, sonar=SonarModel(surface="rough"))
+    log = simulate("corridor", seed=2, duration_s=30, sonar=SonarModel(surface="rough"))
+    assert np.array_equal(again.ranges_m, log.ranges_m)
+
+
+@pytest.mark.parametrize("surface", ["glass", -0.1, 1.5, True])
+def test_bad_surfaces_are_refused(surface: object) -> None:
+    with pytest.raises(InvalidInputError, match="surface"):
+        SonarModel(surface=surface)  # type: ignore[arg-type]

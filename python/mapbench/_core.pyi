@@ -85,4 +85,6 @@ def sonar_scan(
     min_range: float,
     max_range: float,
     normal_radius: int,
+    diffuse: float,
+    salts: NDArray[np.uint64] | None,
 ) -> tuple[NDArray[np.float64], NDArray[np.uint8], NDArray[np.float64]]: ...

@@ -40,6 +40,18 @@
 //!   mirrorings send a ray back parallel to itself, close to the transducer when the corner is
 //!   in the cone.
 //!
+//! Rough surfaces also scatter: a first hit beyond the critical angle, at incidence `phi`,
+//! returns a *diffuse* echo (kind direct) with probability `p0 ^ (1 / cos^2 phi)`, drawn per ray,
+//! where `p0` ([`SonarParams::diffuse`], the surface's material) is that probability at normal
+//! incidence; otherwise the mirror law above takes the ray on. The law is reconstructed from
+//! two standard ingredients of acoustic scattering: the intensity a rough surface scatters back
+//! falls as `cos^2 phi` (Lambert's law, H. Medwin and C. S. Clay, "Fundamentals of Acoustical
+//! Oceanography", Academic Press 1998, section 10; K. V. Mackenzie, JASA 33 (1961) 1498-1504),
+//! and the amplitude of an echo from many random facets is Rayleigh distributed, so that it
+//! exceeds a fixed detection threshold (the Polaroid's) with probability `exp(-k / cos^2 phi)`,
+//! which is `p0 ^ (1 / cos^2 phi)` with `p0 = exp(-k)`. `p0 = 0` is the perfect mirror of the
+//! rules above. Sound scattered at later bounces is not traced.
+//!
 //! The reading is the nearest echo of all rays, direct before multipath at equal range; echoes
 //! nearer than `min_range` are *discarded* (the receiver is blanked while the transducer rings
 //! down, so a real sonar does not hear them; the ray they came from ends there, and the reading
@@ -98,6 +110,9 @@ pub struct SonarParams {
     /// Radius (Chebyshev) of the window of [`surface_normal`] [cells], in
     /// `1..=MAX_NORMAL_RADIUS` (3 by default).
     pub normal_radius: i64,
+    /// Probability of a diffuse echo from a surface met at normal incidence, in [0, 1] (the
+    /// surface's roughness; 0, the default, a perfect mirror): see the module documentation.
+    pub diffuse: f64,
 }
 
 impl SonarParams {
@@ -113,6 +128,7 @@ impl SonarParams {
             min_range: 0.1 / resolution_m,
             max_range: 5.0 / resolution_m,
             normal_radius: 3,
+            diffuse: 0.0,
         }
     }
 
@@ -156,6 +172,9 @@ impl SonarParams {
                 "ranges must satisfy 0 <= min_range < max_range < inf, got {} and {}",
                 self.min_range, self.max_range
             ));
+        }
+        if !(0.0..=1.0).contains(&self.diffuse) {
+            return bad(format!("diffuse must be in [0, 1], got {}", self.diffuse));
         }
         if !(1..=MAX_NORMAL_RADIUS).contains(&self.normal_radius) {
             return bad(format!(
@@ -214,7 +233,13 @@ impl Cone<'_> {
     /// The echo of the ray leaving along `dir` whose first hit is `first`, with a range of at
     /// most `limit` (the caller's best so far), as `(range, kind)`; see the module
     /// documentation.
-    fn trace(&self, dir: (f64, f64), first: raycast::Hit, limit: f64) -> Option<(f64, u8)> {
+    fn trace(
+        &self,
+        dir: (f64, f64),
+        first: raycast::Hit,
+        limit: f64,
+        uniform: f64,
+    ) -> Option<(f64, u8)> {
         let accept = |range: f64, kind: u8| (range >= self.p.min_range).then_some((range, kind));
         let (mut d, mut from, mut hit, mut path) = (dir, self.pos, first, 0.0);
         for bounce in 0..=self.p.max_bounces {
@@ -235,7 +260,7 @@ impl Cone<'_> {
                 at.1 + OFF_SURFACE * hit.normal.1,
             );
             if bounce == 0 {
-                if -dn >= self.cos_crit {
+                if -dn >= self.cos_crit || uniform < diffuse_probability(self.p.diffuse, -dn) {
                     return accept(path, DIRECT);
                 }
             } else {
@@ -287,6 +312,26 @@ impl Cone<'_> {
     }
 }
 
+/// Probability of a diffuse echo at an incidence whose cosine is `cos_phi`, for a surface with
+/// probability `p0` at normal incidence: `p0 ^ (1 / cos^2 phi)` (0 at or beyond grazing).
+pub fn diffuse_probability(p0: f64, cos_phi: f64) -> f64 {
+    if p0 <= 0.0 || cos_phi <= 0.0 {
+        0.0
+    } else {
+        p0.powf(1.0 / (cos_phi * cos_phi))
+    }
+}
+
+/// A uniform number in [0, 1) for ray `k` of the reading salted `salt` (SplitMix64, S. Vigna):
+/// the rays' draws are independent of each other and of the order readings are computed in.
+fn ray_uniform(salt: u64, k: usize) -> f64 {
+    let mut z = salt ^ (k as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    (z >> 11) as f64 / (1u64 << 53) as f64
+}
+
 /// Whether echo `a` is better than `b`: nearer, or as near and direct.
 fn better(a: (f64, u8), b: (f64, u8)) -> bool {
     a.0 < b.0 || (a.0 == b.0 && a.1 < b.1)
@@ -314,7 +359,7 @@ pub fn sonar_reading(
     p: &SonarParams,
 ) -> Echo {
     check(occ, dist_cells, rows, cols, p);
-    reading(occ, dist_cells, rows, cols, pose, p, &p.ray_offsets())
+    reading(occ, dist_cells, rows, cols, pose, p, &p.ray_offsets(), 0)
 }
 
 fn check(occ: &[u8], dist_cells: Option<&[f64]>, rows: usize, cols: usize, p: &SonarParams) {
@@ -343,6 +388,7 @@ fn reading(
     pose: (f64, f64, f64),
     p: &SonarParams,
     offsets: &[f64],
+    salt: u64,
 ) -> Echo {
     let (u, v, heading) = pose;
     assert!(
@@ -388,11 +434,16 @@ fn reading(
     let axis_range = firsts[offsets.len() / 2].0;
     firsts.retain(|f| f.3.cell.is_some());
     firsts.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-    for &(distance, _, dir, first) in &firsts {
+    for &(distance, k, dir, first) in &firsts {
         if distance > best.0 || (distance == best.0 && best.1 == DIRECT) {
             break;
         }
-        if let Some(echo) = cone.trace(dir, first, best.0) {
+        let uniform = if p.diffuse > 0.0 {
+            ray_uniform(salt, k)
+        } else {
+            1.0
+        };
+        if let Some(echo) = cone.trace(dir, first, best.0, uniform) {
             if better(echo, best) {
                 best = echo;
             }
@@ -405,7 +456,8 @@ fn reading(
     }
 }
 
-/// Readings of [`sonar_reading`] for every pose, in order. Large batches are spread over all
+/// Readings of [`sonar_reading`] for every pose, in order, reading `i` salted `salts[i]` (the
+/// draws of rough surfaces' diffuse echoes; 0 for every reading without salts). Large batches are spread over all
 /// cores (`std::thread::scope`, contiguous chunks); the output does not depend on the number of
 /// threads.
 ///
@@ -419,11 +471,16 @@ pub fn sonar_scan(
     cols: usize,
     poses: &[(f64, f64, f64)],
     p: &SonarParams,
+    salts: Option<&[u64]>,
 ) -> Vec<Echo> {
     check(occ, dist_cells, rows, cols, p);
+    if let Some(s) = salts {
+        assert_eq!(s.len(), poses.len(), "one salt per pose");
+    }
     let offsets = p.ray_offsets();
     par_map(poses.len(), READINGS_PER_THREAD, |i| {
-        reading(occ, dist_cells, rows, cols, poses[i], p, &offsets)
+        let salt = salts.map_or(0, |s| s[i]);
+        reading(occ, dist_cells, rows, cols, poses[i], p, &offsets, salt)
     })
 }
 
@@ -594,6 +651,48 @@ mod tests {
         assert_eq!(e.kind, NO_ECHO);
     }
 
+    #[test]
+    fn diffuse_echoes_follow_the_model() {
+        // The law by hand: p0 = 0.5 at 60 degrees (cos^2 = 1/4) gives 0.5^4 = 0.0625; normal
+        // incidence gives p0; grazing 0; a mirror 0 everywhere.
+        assert!((diffuse_probability(0.5, 0.5) - 0.0625).abs() < 1e-12);
+        assert_eq!(diffuse_probability(0.5, 1.0), 0.5);
+        assert_eq!(diffuse_probability(0.5, 0.0), 0.0);
+        assert_eq!(diffuse_probability(0.0, 0.9), 0.0);
+        // One ray (beam 0) at 60 degrees to a straight wall, beyond the 22.5-degree critical
+        // angle, no bounce: a mirror never echoes, a rough wall with the law's probability,
+        // within 4.5 binomial standard deviations over 4000 salted readings.
+        let (rows, cols) = (201, 160);
+        let occ = grid(rows, cols, |_, c| (140..144).contains(&c));
+        let p = |diffuse: f64| SonarParams {
+            beam_width: 0.0,
+            max_bounces: 0,
+            diffuse,
+            ..params()
+        };
+        let poses = vec![(100.5, 100.5, deg(60.0)); 4000];
+        let salts: Vec<u64> = (0..4000u64).map(|i| i * 7919 + 1).collect();
+        let mirror = sonar_scan(&occ, None, rows, cols, &poses, &p(0.0), Some(&salts));
+        assert!(mirror.iter().all(|e| e.kind == NO_ECHO));
+        for p0 in [0.5, 0.9] {
+            let scan = sonar_scan(&occ, None, rows, cols, &poses, &p(p0), Some(&salts));
+            let hits = scan.iter().filter(|e| e.kind == DIRECT).count() as f64;
+            let q = diffuse_probability(p0, deg(60.0).cos());
+            let sd = (4000.0 * q * (1.0 - q)).sqrt();
+            assert!(
+                (hits - 4000.0 * q).abs() < 4.5 * sd,
+                "p0 {p0}: {hits} hits, q {q}"
+            );
+            // A diffuse echo is at the wall: 39.5 cells along the axis / cos 60 = 79 cells.
+            let e = scan.iter().find(|e| e.kind == DIRECT).unwrap();
+            assert!((e.range - 79.0).abs() < 0.5, "{}", e.range);
+        }
+        // A head-on wall echoes whatever the surface.
+        let head_on = vec![(100.5, 100.5, 0.0); 10];
+        let scan = sonar_scan(&occ, None, rows, cols, &head_on, &p(0.0), None);
+        assert!(scan.iter().all(|e| e.kind == DIRECT));
+    }
+
     /// Wall A of the oblique tests: the vertical face u = 140 (cells [*, 140..144]).
     fn wall_a(c: usize) -> bool {
         (140..144).contains(&c)
@@ -689,7 +788,7 @@ mod tests {
         let p2 = (140.0 - t2 * a.cos(), 140.0);
         let back = (p2.0 - u0).hypot(p2.1 - v0);
         let first = cone.cast(cone.pos, dir, 100.0);
-        let (range, kind) = cone.trace(dir, first, 100.0).expect("an echo");
+        let (range, kind) = cone.trace(dir, first, 100.0, 1.0).expect("an echo");
         assert_eq!(kind, MULTIPATH);
         // (Reflected rays start 1e-7 cells off the surface.)
         assert!((range - (t1 + t2 + back) / 2.0).abs() < 1e-6, "{range}");
@@ -784,10 +883,10 @@ mod tests {
             }
         }
         let p = params();
-        let a = sonar_scan(&occ, None, side, side, &poses, &p);
-        let b = sonar_scan(&occ, Some(&d), side, side, &poses, &p);
+        let a = sonar_scan(&occ, None, side, side, &poses, &p, None);
+        let b = sonar_scan(&occ, Some(&d), side, side, &poses, &p, None);
         assert_eq!(a, b);
-        assert_eq!(a, sonar_scan(&occ, None, side, side, &poses, &p));
+        assert_eq!(a, sonar_scan(&occ, None, side, side, &poses, &p, None));
         for (i, &pose) in poses.iter().enumerate().step_by(37) {
             assert_eq!(a[i], sonar_reading(&occ, None, side, side, pose, &p));
         }
@@ -878,7 +977,7 @@ mod tests {
             .collect();
         let field_secs = t.elapsed().as_secs_f64();
         let t = std::time::Instant::now();
-        let scan = sonar_scan(&occ, None, side, side, &poses, &p);
+        let scan = sonar_scan(&occ, None, side, side, &poses, &p, None);
         let scan_secs = t.elapsed().as_secs_f64();
         assert_eq!(single, scan);
         assert_eq!(single, with_field);

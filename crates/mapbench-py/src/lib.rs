@@ -429,9 +429,11 @@ fn cast_rays<'py>(
 }
 
 /// Noiseless sonar readings, one per pose row (u, v, heading; grid-local cells and radians):
-/// (range [cells], kind code 1 direct / 2 multipath / 4 none, true axis range [cells]).
+/// (range [cells], kind code 1 direct / 2 multipath / 4 none, true axis range [cells]);
+/// `diffuse` the surfaces' probability of a diffuse echo at normal incidence, `salts` one
+/// draw seed per pose (None: 0 for all).
 #[pyfunction]
-#[pyo3(signature = (occ, dist, poses, beam_width, ray_step, critical_angle, max_bounces, min_range, max_range, normal_radius))]
+#[pyo3(signature = (occ, dist, poses, beam_width, ray_step, critical_angle, max_bounces, min_range, max_range, normal_radius, diffuse, salts))]
 #[allow(clippy::too_many_arguments, clippy::type_complexity)]
 fn sonar_scan<'py>(
     py: Python<'py>,
@@ -445,6 +447,8 @@ fn sonar_scan<'py>(
     min_range: f64,
     max_range: f64,
     normal_radius: i64,
+    diffuse: f64,
+    salts: Option<PyReadonlyArray1<'py, u64>>,
 ) -> PyResult<(
     Bound<'py, PyArray1<f64>>,
     Bound<'py, PyArray1<u8>>,
@@ -459,6 +463,7 @@ fn sonar_scan<'py>(
         min_range,
         max_range,
         normal_radius,
+        diffuse,
     };
     params.check().map_err(to_py_err)?;
     let (rows, cols) = (occ.shape()[0], occ.shape()[1]);
@@ -475,7 +480,19 @@ fn sonar_scan<'py>(
     {
         return Err(PyValueError::new_err("poses must be finite"));
     }
-    let echoes = py.detach(|| sonar::sonar_scan(o, d, rows, cols, &pts, &params));
+    let salts = match &salts {
+        Some(s) => {
+            let s = s
+                .as_slice()
+                .map_err(|_| PyValueError::new_err("salts must be contiguous"))?;
+            if s.len() != pts.len() {
+                return Err(PyValueError::new_err("salts must have one value per pose"));
+            }
+            Some(s)
+        }
+        None => None,
+    };
+    let echoes = py.detach(|| sonar::sonar_scan(o, d, rows, cols, &pts, &params, salts));
     Ok((
         PyArray1::from_vec(py, echoes.iter().map(|e| e.range).collect()),
         PyArray1::from_vec(py, echoes.iter().map(|e| e.kind).collect()),

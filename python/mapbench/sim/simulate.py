@@ -17,7 +17,16 @@ from mapbench.logs.sensorlog import PIONEER_3DX, ReadingKind, SensorLog, SensorR
 from mapbench.sim.robot import OdometryNoise, drive, sample_odometry
 from mapbench.sim.tour import path_between, voronoi_tour
 
-__all__ = ["SonarModel", "simulate", "transducer_poses"]
+__all__ = ["SURFACES", "SonarModel", "simulate", "transducer_poses"]
+
+#: Named surfaces: the probability of a diffuse echo at normal incidence, ``p0``, of the sonar's
+#: rough-surface law ``p0 ** (1 / cos(phi) ** 2)`` (see :class:`SonarModel`). ``"mirror"`` is the
+#: perfect specular reflector (no diffuse echo at all), the simulator's model before surfaces
+#: had a roughness. The other values are settings chosen to span the range from glossy to
+#: rough, not measurements: ``"smooth"`` for glass, metal and gloss paint, ``"default"`` for
+#: ordinary indoor walls (matt paint on plaster, doors, furniture), ``"rough"`` for brick,
+#: concrete block, fabric and cluttered shelves.
+SURFACES: dict[str, float] = {"mirror": 0.0, "smooth": 0.2, "default": 0.6, "rough": 0.95}
 
 
 @dataclass(frozen=True)
@@ -41,6 +50,16 @@ class SonarModel:
         (default 0: off).
     normal_radius_cells : int
         Half width of the window used to estimate a wall's normal from the grid (default 3).
+    surface : str or float
+        The surfaces' roughness: a name of :data:`SURFACES` or the probability ``p0`` in
+        [0, 1] of a diffuse echo at normal incidence (default ``"mirror"``, no diffuse echo).
+        A first hit beyond the critical angle, at incidence ``phi``, echoes diffusely (a
+        reading of kind direct, at the hit's range) with probability ``p0 ** (1 / cos(phi)**2)``,
+        drawn per ray of the cone; otherwise the mirror law goes on. The law comes from
+        Lambert's law of rough-surface backscatter (intensity falling as ``cos(phi)**2``) and
+        Rayleigh-distributed echo amplitudes against a fixed detection threshold (see
+        ``crates/mapbench-core/src/sonar.rs`` for the derivation and sources). One surface for
+        the whole world.
     """
 
     ray_step_rad: float = math.radians(1.0)
@@ -50,6 +69,12 @@ class SonarModel:
     noise_per_m: float = 0.015
     crosstalk_probability: float = 0.0
     normal_radius_cells: int = 3
+    surface: str | float = "mirror"
+
+    @property
+    def diffuse_probability(self) -> float:
+        """``p0``: the probability of a diffuse echo at normal incidence."""
+        return SURFACES[self.surface] if isinstance(self.surface, str) else float(self.surface)
 
     def __post_init__(self) -> None:
         if not (0 < self.ray_step_rad <= math.pi):
@@ -66,6 +91,16 @@ class SonarModel:
             raise InvalidInputError("crosstalk_probability must lie in [0, 1]")
         if not (isinstance(self.normal_radius_cells, int) and self.normal_radius_cells >= 1):
             raise InvalidInputError("normal_radius_cells must be an integer >= 1")
+        if isinstance(self.surface, str):
+            if self.surface not in SURFACES:
+                raise InvalidInputError(
+                    f"surface must be one of {', '.join(SURFACES)} or a number in [0, 1], "
+                    f"got {self.surface[:40]!r}"
+                )
+        elif isinstance(self.surface, bool) or not isinstance(self.surface, (int, float)):
+            raise InvalidInputError("surface must be a name or a number in [0, 1]")
+        elif not (0.0 <= self.surface <= 1.0):
+            raise InvalidInputError(f"surface must lie in [0, 1], got {self.surface}")
 
 
 def transducer_poses(poses: np.ndarray, rig: SensorRig) -> np.ndarray:
@@ -230,7 +265,7 @@ def simulate(
         duration_s=duration_s,
     )
     ranges, kinds, axis = _read_sensors(
-        ideal, rig, model, poses, np.random.default_rng(seeds[1]), progress
+        ideal, rig, model, poses, np.random.default_rng(seeds[1]), progress, int(seeds[3])
     )
     odom = sample_odometry(poses, odo, np.random.default_rng(seeds[2]))
     meta = {
@@ -262,6 +297,7 @@ def _read_sensors(
     poses: np.ndarray,
     rng: np.random.Generator,
     progress: Callable[[int, int], None] | None,
+    diffuse_seed: int = 0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     spec = ideal.spec
     res = spec.resolution_m
@@ -275,6 +311,14 @@ def _read_sensors(
     heading = (world[..., 2].ravel() - spec.origin_yaw_rad).astype(np.float64)
     local = np.ascontiguousarray(np.stack([u, v, heading], axis=1))
     chunk = max(1, 4096 // n) * n
+    p0 = model.diffuse_probability
+    # The diffuse draws have a stream of their own, drawn only for a rough surface: a mirror's
+    # readings and noise are those of the model without surfaces, bit for bit.
+    salts = (
+        np.random.default_rng(diffuse_seed).integers(0, 2**63, size=len(local), dtype=np.uint64)
+        if p0 > 0 and rig.kind == "sonar"
+        else None
+    )
     rng_cells = np.empty(len(local))
     kinds = np.empty(len(local), np.uint8)
     axis = np.empty(len(local))
@@ -284,7 +328,8 @@ def _read_sensors(
             r, k, a = _core.sonar_scan(
                 occ, dist, local[lo:hi], rig.beam_width_rad, model.ray_step_rad,
                 model.critical_angle_rad, model.max_bounces, rig.min_range_m / res,
-                rig.max_range_m / res, model.normal_radius_cells,
+                rig.max_range_m / res, model.normal_radius_cells, p0,
+                None if salts is None else salts[lo:hi],
             )  # fmt: skip
         else:
             r, cell, _ = _core.cast_rays(occ, dist, local[lo:hi], rig.max_range_m / res)
