@@ -380,6 +380,7 @@ fn check(occ: &[u8], dist_cells: Option<&[f64]>, rows: usize, cols: usize, p: &S
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 fn reading(
     occ: &[u8],
     dist: Option<&[f64]>,
