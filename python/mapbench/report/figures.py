@@ -132,7 +132,7 @@ def metric_response_figure(
     :func:`mapbench.report.validation.metric_response`)."""
     from mapbench.report.validation import METRICS
 
-    fig = Figure(figsize=(15, 3.6), layout="constrained")
+    fig = Figure(figsize=(2.6 * len(METRICS), 3.6), layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(1, len(METRICS))
     for ax, (key, label) in zip(axes, METRICS.items(), strict=True):

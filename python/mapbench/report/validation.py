@@ -15,9 +15,11 @@ __all__ = ["METRICS", "metric_response"]
 METRICS = {
     "cross_correlation": "cross correlation",
     "map_score_normalised": "normalised map score",
+    "map_score_skill": "map-score skill",
     "occupied_map_score_normalised": "normalised occupied map score",
     "false_negative_rate": "path false negative rate",
     "false_positive_rate": "path false positive rate",
+    "breach_rate": "breach rate",
 }
 
 
@@ -39,14 +41,7 @@ def metric_response(
             d = score(ideal, distort(ideal, kind, s, seed=seed), **settings).to_dict()
             pa = d["path_analysis"]
             rows.append(
-                {
-                    "severity": float(s),
-                    "cross_correlation": d["cross_correlation"],
-                    "map_score_normalised": d["map_score_normalised"],
-                    "occupied_map_score_normalised": d["occupied_map_score_normalised"],
-                    "false_negative_rate": pa["false_negative_rate"],
-                    "false_positive_rate": pa["false_positive_rate"],
-                }
+                {"severity": float(s)} | {k: pa[k] if k in pa else d[k] for k in METRICS}
             )
         out[kind] = rows
     return out
