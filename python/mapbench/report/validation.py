@@ -40,8 +40,6 @@ def metric_response(
         for s in severities:
             d = score(ideal, distort(ideal, kind, s, seed=seed), **settings).to_dict()
             pa = d["path_analysis"]
-            rows.append(
-                {"severity": float(s)} | {k: pa[k] if k in pa else d[k] for k in METRICS}
-            )
+            rows.append({"severity": float(s)} | {k: pa[k] if k in pa else d[k] for k in METRICS})
         out[kind] = rows
     return out
