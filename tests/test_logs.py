@@ -257,7 +257,7 @@ def test_strict_raises_at_the_malformed_line(tmp_path: Path) -> None:
     ("line", "reason"),
     [
         ("FLASER 2 1 2 nan 0 0 0 0 0 1.0 h 1.0", "FLASER: pose is not finite"),
-        ("FLASER 2 1 -2 0 0 0 0 0 0 1.0 h 1.0", "FLASER: negative range"),
+        ("FLASER 2 1 -2 0 0 0 0 0 0 1.0 h 1.0", "FLASER: a range is not finite or outside"),
         ("FLASER 2 1 x 0 0 0 0 0 0 1.0 h 1.0", "FLASER: 'x' is not a number"),
         ("FLASER two 1 2 0 0 0 0 0 0 1.0 h 1.0", "FLASER: field 2 must be the number"),
         ("FLASER 2 1 2 0 0 0 0 0 0 inf h 1.0", "FLASER: timestamp is not finite"),
@@ -284,17 +284,27 @@ FLASER 2 2 2 0 0 0 0 0 0 2.0 h 2.0
 
 def test_backwards_timestamps_are_refused_naming_the_line(tmp_path: Path) -> None:
     path = write(tmp_path, OUT_OF_ORDER)
-    with pytest.raises(FileFormatError, match=r"line 3: timestamp 2\.0 is earlier .* sort=True"):
-        read_carmen(path)
-    with pytest.raises(FileFormatError, match="line 3"):
-        read_carmen(path, strict=True)
+    with pytest.raises(FileFormatError, match=r"line 3: timestamp 2\.0 is earlier .* order="):
+        read_carmen(path, order="refuse")
+    with pytest.raises(InvalidInputError, match="order must be one of"):
+        read_carmen(path, order="sorted")
+
+
+def test_backwards_timestamps_keep_the_file_order_by_default(tmp_path: Path) -> None:
+    # The third line's 2.0 follows 3.0: kept third, its time raised to 3.0.
+    log = read_carmen(write(tmp_path, OUT_OF_ORDER))
+    np.testing.assert_array_equal(log.times_s, [1.0, 3.0, 3.0])
+    np.testing.assert_array_equal(log.ranges_m[:, 0], [1.0, 3.0, 2.0])
+    assert log.meta["out_of_order"] == 1 and log.meta["order"] == "file"
+    assert log.meta["raised_timestamps"] == 1 and log.meta["largest_backward_s"] == 1.0
 
 
 def test_sort_orders_the_steps_by_time_and_reports_it(tmp_path: Path) -> None:
-    log = read_carmen(write(tmp_path, OUT_OF_ORDER), sort=True)
+    log = read_carmen(write(tmp_path, OUT_OF_ORDER), order="time")
     np.testing.assert_array_equal(log.times_s, [1.0, 2.0, 3.0])
     np.testing.assert_array_equal(log.ranges_m[:, 0], [1.0, 2.0, 3.0])
-    assert log.meta["out_of_order"] == 1 and log.meta["sorted"]
+    assert log.meta["out_of_order"] == 1 and log.meta["order"] == "time"
+    assert log.meta["raised_timestamps"] == 0
 
 
 # CARMEN's own SONAR lines (no poses): odometry from ODOM lines (one out of order, sorted
@@ -357,7 +367,7 @@ def test_a_log_with_sonar_and_laser_needs_a_choice(tmp_path: Path) -> None:
     with pytest.raises(FileFormatError, match="sensor='sonar' or sensor='laser'"):
         read_carmen(path)
     assert read_carmen(path, sensor="sonar").steps == 2
-    assert read_carmen(path, sensor="laser", sort=True).steps == 3
+    assert read_carmen(path, sensor="laser", order="time").steps == 3
 
 
 def test_rig_and_max_range_arguments_override_the_log(tmp_path: Path) -> None:
@@ -410,7 +420,9 @@ _FUZZ_TOKENS = ["nan", "inf", "-1", "x", "", "0", "3", "1e309", "FLASER", "SONAR
         min_size=1,
         max_size=4,
     ),
-    options=st.sampled_from([{}, {"sort": True}, {"strict": True}, {"pose": "line", "sort": True}]),
+    options=st.sampled_from(
+        [{}, {"order": "time"}, {"strict": True}, {"pose": "line", "order": "refuse"}]
+    ),
 )
 def test_mangled_logs_read_or_fail_cleanly(tmp_path: Path, base, edits, options) -> None:
     # Token replacements anywhere: the reader returns a valid log or raises a MapbenchError
@@ -533,9 +545,9 @@ def test_intel_odometry_is_rebuilt_from_the_odom_lines(shared_data: Path) -> Non
 
 
 @pytest.mark.shared_data
-def test_intel_log_read_plainly_refuses_its_backwards_scan(shared_data: Path) -> None:
+def test_intel_log_with_order_refuse_names_its_first_backwards_scan(shared_data: Path) -> None:
     with pytest.raises(FileFormatError, match=r"line 5647: timestamp 940\.54"):
-        read_carmen(shared_data / "logs" / "intel-corrected.log.gz")
+        read_carmen(shared_data / "logs" / "intel-corrected.log.gz", order="refuse")
 
 
 @pytest.mark.shared_data

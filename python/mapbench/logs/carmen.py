@@ -50,11 +50,11 @@ from __future__ import annotations
 
 import dataclasses
 import gzip
+import io
 import json
 import math
 import os
 import re
-import zlib
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -64,9 +64,39 @@ from typing import Any
 import numpy as np
 
 from mapbench.errors import FileFormatError, InvalidInputError
+from mapbench.logs.core import (
+    BEAM_WIDTH_LIMIT_RAD,
+    MAX_LOG_BYTES,
+    MOUNT_LIMIT,
+    POSE_LIMIT,
+    RANGE_LIMIT_M,
+    TIME_LIMIT_S,
+    between,
+    check_limit,
+    compose,
+    count_token,
+    finite_in,
+    interpolate,
+    is_number,
+    numbers,
+    plain_text,
+    poses_ok,
+    read_text,
+    remove_mount,
+    shown,
+)
 from mapbench.logs.sensorlog import ReadingKind, SensorLog, SensorRig, Transducer
 
-__all__ = ["POSE_SOURCES", "READING_TYPES", "TRUTH_LINE", "read_carmen", "write_carmen"]
+__all__ = [
+    "ORDERS",
+    "POSE_SOURCES",
+    "READING_TYPES",
+    "TRUTH_LINE",
+    "CarmenFile",
+    "assemble",
+    "read_carmen",
+    "write_carmen",
+]
 
 #: Line types that become SensorLog steps, one step per line.
 READING_TYPES = ("SONAR", "FLASER", "ROBOTLASER1")
@@ -74,6 +104,8 @@ READING_TYPES = ("SONAR", "FLASER", "ROBOTLASER1")
 TRUTH_LINE = "MAPBENCH_TRUTH"
 #: Values of ``read_carmen(pose=...)``.
 POSE_SOURCES = ("auto", "truepos", "line", "none")
+#: Values of ``read_carmen(order=...)``.
+ORDERS = ("file", "time", "refuse")
 
 _SENSORS = ("auto", "sonar", "laser")
 _PARSED = frozenset({*READING_TYPES, "ODOM", "TRUEPOS", TRUTH_LINE})
@@ -90,6 +122,12 @@ _KNOWN_UNUSED = frozenset(
 )  # fmt: skip
 _REMEMBERED = 10  # malformed lines quoted in meta["malformed"]
 _META_COMMENT = "# MAPBENCH_META "
+_META_CHARS = 64 * 1024
+_META_DEPTH = 8
+_TYPE_CHARS = 40  # longer (unknown) message names are counted cut to this length
+_SKIPPED_TYPES_SHOWN = 20
+_OUTSIDE = "is not finite or outside"
+_POSE_OUTSIDE = f"{_OUTSIDE} +-{POSE_LIMIT:g}"
 _HOST = "mapbench"
 _OTHER_WHITESPACE = re.compile(r"[^\S ]")  # what str.split() splits on, but a space
 # Sonar poses [m, rad] on a SONAR line that differ from the first line's by more than this
@@ -106,10 +144,11 @@ def read_carmen(
     *,
     sensor: str = "auto",
     strict: bool = False,
-    sort: bool = False,
+    order: str = "file",
     pose: str = "auto",
     rig: SensorRig | None = None,
     max_range_m: float | None = None,
+    max_bytes: int = MAX_LOG_BYTES,
 ) -> SensorLog:
     """Read a CARMEN log (``.gz`` by suffix) into a :class:`~mapbench.logs.SensorLog`.
 
@@ -124,9 +163,11 @@ def read_carmen(
     strict : bool
         Raise :class:`~mapbench.errors.FileFormatError` at the first malformed line instead
         of skipping it.
-    sort : bool
-        Sort the steps by time (a stable sort) when reading timestamps go backwards; without
-        it such a log is refused, naming the first offending line.
+    order : {"file", "time", "refuse"}
+        What to do when reading timestamps go backwards (see Notes): ``"file"`` keeps the
+        steps in file order and raises each backward timestamp to the latest one before it;
+        ``"time"`` sorts the steps by timestamp (a stable sort); ``"refuse"`` raises,
+        naming the first offending line.
     pose : {"auto", "truepos", "line", "none"}
         Where the true poses come from: ``"truepos"``, the TRUEPOS lines, interpolated
         linearly in time at each reading (held constant before the first and after the
@@ -142,6 +183,9 @@ def read_carmen(
         Maximum range [m], overriding the header's, the ``robot_front_laser_max`` parameter
         and the default, the largest reading in the log (for a SICK laser log, its no-return
         value: 81.83 m in the Intel log).
+    max_bytes : int
+        Most bytes of text read (decompressed, for a ``.gz`` log; checked while reading):
+        :data:`~mapbench.logs.core.MAX_LOG_BYTES` by default.
 
     Returns
     -------
@@ -158,21 +202,26 @@ def read_carmen(
         - ``skipped_lines`` and ``skipped_types``: lines of unknown types, skipped;
         - ``malformed_lines`` and ``malformed`` (the first ten as ``"file:line: reason"``):
           lines of the types used that were skipped as malformed (wrong field count, not
-          numbers, non-finite poses or timestamps, negative or non-finite ranges, a rig that
-          changes). Lines of reading types not used (FLASER when ROBOTLASER1 is read) are not
-          checked;
+          ASCII numbers, poses, timestamps or ranges outside the ranges of
+          :mod:`mapbench.logs.core`, a rig that changes). Lines of reading types not used
+          (FLASER when ROBOTLASER1 is read) are not checked;
         - ``out_of_order``: reading lines whose timestamp is earlier than the previous
-          one's, ``sorted`` whether the steps were sorted; ``odom_out_of_order`` and
+          one's, ``largest_backward_s`` the largest such step back, ``order`` how the steps
+          were ordered (``"file"`` or ``"time"``) and ``raised_timestamps`` how many
+          timestamps ``order="file"`` raised; ``odom_out_of_order`` and
           ``truepos_out_of_order``: the same for ODOM and TRUEPOS lines (always sorted
           before interpolating);
-        - whatever the writer's ``# MAPBENCH_META`` comment held.
+        - the entries of the writer's ``# MAPBENCH_META`` comment (a JSON object of at most
+          64 KiB, nested at most 8 deep) whose names the reader does not use itself: the
+          reader's own entries are never overridden.
 
     Raises
     ------
     FileFormatError
-        An unreadable file, no reading lines, both sonar and laser lines with
-        ``sensor="auto"``, backwards timestamps without ``sort``, a bad mapbench header, or
-        with ``strict`` any malformed line; the message names the file and line.
+        An unreadable file (not a regular file, or above ``max_bytes``), no reading lines,
+        both sonar and laser lines with ``sensor="auto"``, backwards timestamps with
+        ``order="refuse"``, a bad mapbench header, or with ``strict`` any malformed line; the
+        message names the file and line.
     InvalidInputError
         For a bad argument.
 
@@ -185,9 +234,17 @@ def read_carmen(
     ``robot_frontlaser_*offset`` parameters. A SONAR log gets its sonar poses and cone width
     from the first SONAR line. Such rigs have minimum range 0 and the maximum range above.
 
+    Backward timestamps. Readings of one sensor reach the logger, and the file, in the order
+    they were taken; a timestamp that goes backwards is the clock's error, not the order's.
+    In the Radish Intel log the four scans whose timestamps go back (by 0.05 to 0.86 s) sit
+    in the middle of turns whose heading runs monotonically in file order (scan 296: heading
+    -1.17, -0.64, -0.08, -0.02 rad in file order; sorted by time it would go back and forth),
+    so ``order="file"`` is the default: the order of the file, and timestamps made
+    non-decreasing, which the SensorLog requires.
+
     Examples
     --------
-    ``read_carmen("intel-corrected.log.gz", sort=True, pose="line")`` gives 910 laser steps
+    ``read_carmen("intel-corrected.log.gz", pose="line")`` gives 910 laser steps
     of 180 beams with the corrected poses as true poses
     (:func:`~mapbench.logs.real.read_radish` also rebuilds that log's raw odometry).
     """
@@ -197,16 +254,28 @@ def read_carmen(
         raise InvalidInputError(f"pose must be one of {POSE_SOURCES}, got {pose!r}")
     if rig is not None and not isinstance(rig, SensorRig):
         raise InvalidInputError(f"rig must be a SensorRig, got {type(rig).__name__}")
-    if max_range_m is not None and not (math.isfinite(max_range_m) and max_range_m > 0):
-        raise InvalidInputError(f"max_range_m must be finite and > 0, got {max_range_m}")
-    return _build(
-        _CarmenFile(path), sensor=sensor, strict=strict, sort=sort, pose=pose, rig=rig,
+    check_max_range(max_range_m)
+    if order not in ORDERS:
+        raise InvalidInputError(f"order must be one of {ORDERS}, got {shown(order)}")
+    text = read_text(path, max_bytes=check_limit(max_bytes, "max_bytes"))
+    return assemble(
+        CarmenFile(path, text), sensor=sensor, strict=strict, order=order, pose=pose, rig=rig,
         max_range_m=max_range_m,
     )  # fmt: skip
 
 
+def check_max_range(max_range_m: float | None) -> None:
+    """A ``max_range_m`` argument: None or in (0, :data:`~mapbench.logs.core.RANGE_LIMIT_M`]."""
+    if max_range_m is None:
+        return
+    if not (isinstance(max_range_m, (int, float)) and 0 < max_range_m <= RANGE_LIMIT_M):
+        raise InvalidInputError(
+            f"max_range_m must be in (0, {RANGE_LIMIT_M:g}] m, got {shown(max_range_m)}"
+        )
+
+
 @dataclass
-class _Table:
+class Table:
     """The valid lines of one type, in file order: line numbers, positions among the lines of
     their type, ``ipc_timestamp`` and decoded columns."""
 
@@ -215,8 +284,8 @@ class _Table:
     t: np.ndarray
     data: dict[str, np.ndarray]
 
-    def take(self, keep: np.ndarray) -> _Table:
-        return _Table(
+    def take(self, keep: np.ndarray) -> Table:
+        return Table(
             self.lines[keep], self.index[keep], self.t[keep],
             {k: v[keep] for k, v in self.data.items()},
         )  # fmt: skip
@@ -225,11 +294,11 @@ class _Table:
         return len(self.lines)
 
 
-class _CarmenFile:
+class CarmenFile:
     """A CARMEN log split into lines by type; decoding (vectorised per type) is on demand,
     and every malformed line found is remembered with its line number."""
 
-    def __init__(self, path: str | os.PathLike[str]) -> None:
+    def __init__(self, path: str | os.PathLike[str], text: str) -> None:
         self.path = os.fspath(path)
         # Per type, (line number, the line's text without surrounding whitespace).
         self.records: dict[str, list[tuple[int, str]]] = {t: [] for t in _PARSED}
@@ -240,16 +309,18 @@ class _CarmenFile:
         # For each MAPBENCH_TRUTH line, the (type, position) of the line just before it.
         self.truth_after: list[tuple[str, int] | None] = []
         self.problems: list[tuple[int, str]] = []
-        self._decoded: dict[tuple, _Table] = {}
+        self._decoded: dict[tuple, Table] = {}
         records = self.records
         kinds: list[str] = []
         previous: str | None = None  # the type of the line before, for MAPBENCH_TRUTH
-        for number, raw in enumerate(_read_text(self.path).splitlines(), 1):
+        # Lines end at "\n" only, as awk and sed count them (str.splitlines also splits at
+        # form feeds and Unicode separators, which would shift the line numbers).
+        for number, raw in enumerate(io.StringIO(text, newline="\n"), 1):
             # Only the type is split off here: most lines are split once, when decoded.
             head = raw.split(None, 1)
             if not head:
                 continue
-            kind = head[0]
+            kind = head[0] if len(head[0]) <= _TYPE_CHARS else head[0][:_TYPE_CHARS] + "..."
             if kind[0] == "#":
                 text = raw.strip()
                 if text.startswith(_META_COMMENT):
@@ -274,14 +345,21 @@ class _CarmenFile:
         self.counts.update(kinds)
 
     def _read_meta(self, number: int, text: str) -> None:
+        name = _META_COMMENT.strip()
+        if len(text) > _META_CHARS:
+            self.bad(number, f"{name} is longer than {_META_CHARS} characters")
+            return
+        if _json_depth(text) > _META_DEPTH:
+            self.bad(number, f"{name} is nested deeper than {_META_DEPTH} levels")
+            return
         try:
             value = json.loads(text)
-        except ValueError:
+        except ValueError:  # also the digit limit of int(): a 5000-digit integer
             value = None
         if isinstance(value, dict):
             self.written_meta.update(value)
         else:
-            self.problems.append((number, f"{_META_COMMENT.strip()} must be a JSON object"))
+            self.bad(number, f"{name} must be a JSON object")
 
     def bad(self, line: int, reason: str) -> None:
         self.problems.append((int(line), reason))
@@ -303,17 +381,17 @@ class _CarmenFile:
         if not rows:
             return np.empty((0, width)), np.empty(0, bool)
         try:
-            return np.array(rows, dtype=np.float64), np.ones(len(rows), bool)
+            return numbers(rows, width), np.ones(len(rows), bool)
         except ValueError:
             pass  # find the rows at fault, one by one
         out = np.full((len(rows), width), np.nan)
         ok = np.ones(len(rows), bool)
         for i, row in enumerate(rows):
             try:
-                out[i] = np.array(row, dtype=np.float64)
+                out[i] = numbers([row], width)[0]
             except ValueError:
-                token = next(t for t in row if not _is_number(t))
-                self.bad(lines[i], f"{kind}: {token!r} is not a number")
+                token = next(t for t in row if not is_number(t))
+                self.bad(lines[i], f"{kind}: {shown(token)} is not a number")
                 ok[i] = False
         return out, ok
 
@@ -324,51 +402,51 @@ class _CarmenFile:
                 self.bad(lines[i], reason)
             ok &= ~failed
 
-    def _table(self, kind, rows, lines, index, width, decode, checks, fixed=()) -> _Table:
+    def _table(self, kind, rows, lines, index, width, decode, checks, fixed=()) -> Table:
         """Convert ``rows`` of number tokens, decode columns, drop rows failing ``checks``
         and rows whose ``fixed`` columns (``(key, tolerance, what)``) differ from the first
         valid row's: the rig must not change within a log."""
         values, ok = self._numbers(rows, lines, width, kind)
         return self._checked(kind, values, ok, lines, index, decode, checks, fixed)
 
-    def _checked(self, kind, values, ok, lines, index, decode, checks, fixed=()) -> _Table:
+    def _checked(self, kind, values, ok, lines, index, decode, checks, fixed=()) -> Table:
         line_arr = np.asarray(lines, np.int64)
         data, t = decode(values)
-        self._reject(ok, line_arr, [(~np.isfinite(t), f"{kind}: timestamp is not finite")])
+        in_range = finite_in(t, -TIME_LIMIT_S, TIME_LIMIT_S)
+        reason = f"{kind}: timestamp {_OUTSIDE} +-{TIME_LIMIT_S:g} s"
+        self._reject(ok, line_arr, [(~in_range, reason)])
         self._reject(ok, line_arr, checks(data))
         for key, tolerance, what in fixed:
             if ok.any():
                 column = data[key].reshape(len(t), -1)
                 differs = (np.abs(column - column[np.flatnonzero(ok)[0]]) > tolerance).any(axis=1)
                 self._reject(ok, line_arr, [(differs, f"{kind}: {what} the first line's")])
-        table = _Table(line_arr, np.asarray(index, np.int64), t, data)
+        table = Table(line_arr, np.asarray(index, np.int64), t, data)
         return table.take(ok)
 
     # -- the line types ---------------------------------------------------------------------
 
-    def _cached(self, key: tuple, decode: Callable[[], _Table]) -> _Table:
+    def _cached(self, key: tuple, decode: Callable[[], Table]) -> Table:
         # Decoding twice would report each malformed line twice.
         if key not in self._decoded:
             self._decoded[key] = decode()
         return self._decoded[key]
 
-    def poses(self, kind: str) -> _Table:
+    def poses(self, kind: str) -> Table:
         """ODOM (``pose``) or TRUEPOS (``pose``, ``odom``) lines."""
         return self._cached((kind,), lambda: self._poses(kind))
 
     def _split(self, kind: str) -> list[tuple[int, list[str]]]:
         return [(line, text.split()) for line, text in self.records[kind]]
 
-    def _poses(self, kind: str) -> _Table:
+    def _poses(self, kind: str) -> Table:
         def decode(v):
             if kind == "ODOM":
                 return {"pose": v[:, 0:3]}, v[:, 6]
             return {"pose": v[:, 0:3], "odom": v[:, 3:6]}, v[:, 6]
 
         def checks(d):
-            return [
-                (~np.isfinite(a).all(axis=1), f"{kind}: pose is not finite") for a in d.values()
-            ]
+            return [(~poses_ok(a), f"{kind}: pose {_POSE_OUTSIDE}") for a in d.values()]
 
         records = self.records[kind]
         values = _uniform_numbers([text for _, text in records], 10, range(1, 8))
@@ -386,7 +464,7 @@ class _CarmenFile:
             index.append(i)
         return self._table(kind, rows, lines, index, 7, decode, checks)
 
-    def readings(self, kind: str, n: int | None) -> _Table:
+    def readings(self, kind: str, n: int | None) -> Table:
         """The reading lines of ``kind`` with ``ranges`` (m, n), ``world`` and ``odom``
         poses (m, 3; NaN when the line has none) and the per-type settings."""
         decode = {"SONAR": self._sonar, "FLASER": self._flaser, "ROBOTLASER1": self._robotlaser}
@@ -394,14 +472,16 @@ class _CarmenFile:
 
     def _range_checks(self, kind: str, ranges: np.ndarray) -> list:
         return [
-            (~np.isfinite(ranges).all(axis=1), f"{kind}: a range is not finite"),
-            ((ranges < 0).any(axis=1), f"{kind}: negative range"),
+            (
+                ~finite_in(ranges, 0.0, RANGE_LIMIT_M),
+                f"{kind}: a range {_OUTSIDE} [0, {RANGE_LIMIT_M:g}] m",
+            )
         ]
 
     def _pose_checks(self, kind: str, d: dict[str, np.ndarray], names=("world", "odom")) -> list:
-        return [(~np.isfinite(d[k]).all(axis=1), f"{kind}: pose is not finite") for k in names]
+        return [(~poses_ok(d[k]), f"{kind}: pose {_POSE_OUTSIDE}") for k in names]
 
-    def _flaser(self, n: int | None) -> _Table:
+    def _flaser(self, n: int | None) -> Table:
         rows, lines, index = [], [], []
         for i, (line, tokens) in enumerate(self._split("FLASER")):
             count = _count(tokens, 1)
@@ -431,7 +511,7 @@ class _CarmenFile:
 
         return self._table("FLASER", rows, lines, index, m + 7, decode, checks)
 
-    def _robotlaser(self, n: int | None) -> _Table:
+    def _robotlaser(self, n: int | None) -> Table:
         kind = "ROBOTLASER1"
         rows, lines, index = [], [], []
         for i, (line, tokens) in enumerate(self._split(kind)):
@@ -471,7 +551,11 @@ class _CarmenFile:
 
         def checks(d):
             return [
-                (~np.isfinite(d["settings"]).all(axis=1), f"{kind}: laser settings are not finite"),
+                (
+                    ~finite_in(d["settings"][:, :3], -MOUNT_LIMIT, MOUNT_LIMIT)
+                    | ~finite_in(d["settings"][:, 3], -RANGE_LIMIT_M, RANGE_LIMIT_M),
+                    f"{kind}: laser settings {_OUTSIDE} their ranges",
+                ),
                 *self._range_checks(kind, d["ranges"]),
                 *self._pose_checks(kind, d),
             ]
@@ -479,7 +563,7 @@ class _CarmenFile:
         fixed = [("settings", 0.0, "laser settings differ from")]
         return self._table(kind, rows, lines, index, m + 11, decode, checks, fixed)
 
-    def _sonar(self, n: int | None) -> _Table:
+    def _sonar(self, n: int | None) -> Table:
         groups: dict[bool, tuple[list, list, list]] = {False: ([], [], []), True: ([], [], [])}
         for i, (line, tokens) in enumerate(self._split("SONAR")):
             count = _count(tokens, 2)
@@ -518,11 +602,14 @@ class _CarmenFile:
 
             def checks(d, with_poses=with_poses):
                 found = [
-                    (~(np.isfinite(d["cone"]) & (d["cone"] >= 0)), "SONAR: bad cone angle"),
+                    (
+                        ~finite_in(d["cone"], 0.0, BEAM_WIDTH_LIMIT_RAD),
+                        f"SONAR: cone angle {_OUTSIDE} [0, 2 pi]",
+                    ),
                     *self._range_checks("SONAR", d["ranges"]),
                     (
-                        ~np.isfinite(d["offsets"]).all(axis=(1, 2)),
-                        "SONAR: a sonar pose is not finite",
+                        ~finite_in(d["offsets"], -MOUNT_LIMIT, MOUNT_LIMIT),
+                        f"SONAR: a sonar pose {_OUTSIDE} +-{MOUNT_LIMIT:g}",
                     ),
                 ]
                 return found + (self._pose_checks("SONAR", d) if with_poses else [])
@@ -534,7 +621,7 @@ class _CarmenFile:
             ]
             tables.append(self._table("SONAR", rows, lines, index, width, decode, checks, fixed))
         a, b = tables
-        merged = _Table(
+        merged = Table(
             np.concatenate([a.lines, b.lines]),
             np.concatenate([a.index, b.index]),
             np.concatenate([a.t, b.t]),
@@ -542,7 +629,7 @@ class _CarmenFile:
         )
         return merged.take(np.argsort(merged.index, kind="stable"))
 
-    def truth(self, kind: str, table: _Table, n: int) -> dict[str, np.ndarray]:
+    def truth(self, kind: str, table: Table, n: int) -> dict[str, np.ndarray]:
         """Kinds, no-echo flags and true ranges for the rows of ``table`` from the
         MAPBENCH_TRUTH lines that follow them; ``attached`` marks the rows that have one."""
         steps = len(table)
@@ -591,23 +678,36 @@ class _CarmenFile:
 
     # -- parameters -------------------------------------------------------------------------
 
-    def param_float(self, name: str, default: float | None = None) -> float | None:
+    def param_float(
+        self,
+        name: str,
+        default: float | None = None,
+        *,
+        low: float = -RANGE_LIMIT_M,
+        high: float = RANGE_LIMIT_M,
+    ) -> float | None:
+        """PARAM ``name`` as a number in ``[low, high]``, or ``default`` when absent."""
         if name not in self.params:
             return default
-        try:
-            value = float(self.params[name])
-        except ValueError:
-            value = math.nan
-        if not math.isfinite(value):
+        text = self.params[name]
+        value = float(text) if is_number(text) else math.nan
+        if not low <= value <= high:  # also NaN
             raise FileFormatError(
-                self.path, f"expected a number, got {self.params[name]!r}", field=f"PARAM {name}"
+                self.path,
+                f"expected a number in [{low:g}, {high:g}], got {shown(text)}",
+                field=f"PARAM {name}",
             )
         return value
 
     def flaser_mount(self) -> np.ndarray:
         """The front laser's ``(x, y, yaw)`` on the robot from CARMEN's parameters."""
         names = ("offset", "side_offset", "angular_offset")
-        return np.array([self.param_float(f"robot_frontlaser_{k}", 0.0) for k in names])
+        return np.array(
+            [
+                self.param_float(f"robot_frontlaser_{k}", 0.0, low=-MOUNT_LIMIT, high=MOUNT_LIMIT)
+                for k in names
+            ]
+        )
 
     def header_rig(self) -> SensorRig | None:
         """The rig that :func:`write_carmen` wrote as ``mapbench_*`` parameters, if any."""
@@ -616,7 +716,7 @@ class _CarmenFile:
             return None
         try:
             transducers = tuple(
-                Transducer(*(float(v) for v in item.split(",", 2)))
+                Transducer(*(_header_number(v) for v in item.split(",", 2)))
                 for item in p.get("mapbench_transducers", "").split(";")
             )
             return SensorRig(
@@ -634,19 +734,20 @@ class _CarmenFile:
             ) from e
 
 
-def _build(
-    cf: _CarmenFile,
+def assemble(
+    cf: CarmenFile,
     *,
     sensor: str,
     strict: bool,
-    sort: bool,
+    order: str,
     pose: str,
     rig: SensorRig | None,
     max_range_m: float | None,
-    odometry: Callable[[_Table], np.ndarray] | None = None,
+    odometry: Callable[[Table], np.ndarray] | None = None,
 ) -> SensorLog:
-    """Assemble a SensorLog from a parsed file (the steps of :func:`read_carmen`).
-    ``odometry``, given the valid reading rows in file order, replaces their odometry."""
+    """Assemble a SensorLog from a parsed file (the steps of :func:`read_carmen`, whose
+    arguments these are). ``odometry``, given the valid reading rows in file order, replaces
+    their odometry (the Radish reader rebuilds it so)."""
     header_rig = cf.header_rig()
     kind = _choose_kind(cf, sensor, rig, header_rig)
     laser_type = "ROBOTLASER1" if cf.counts["ROBOTLASER1"] else "FLASER"
@@ -668,16 +769,19 @@ def _build(
     truepos_lines = cf.poses("TRUEPOS")
     malformed_count, malformed = cf.check_problems(strict)
 
-    backwards = np.flatnonzero(np.diff(table.t) < 0)
-    if len(backwards) and not sort:
+    steps_back = np.diff(table.t)
+    backwards = np.flatnonzero(steps_back < 0)
+    if len(backwards) and order == "refuse":
         i = backwards[0] + 1
         raise FileFormatError(
             cf.path,
             f"timestamp {float(table.t[i])!r} is earlier than the previous {reading_type} "
-            f"line's {float(table.t[i - 1])!r} (line {table.lines[i - 1]}); pass sort=True to "
-            "sort the steps by time",
+            f"line's {float(table.t[i - 1])!r} (line {table.lines[i - 1]}); read with "
+            "order='file' (keep the file's order) or order='time' (sort by time)",
             line=int(table.lines[i]),
         )
+    # The steps' times: in file order made non-decreasing, or sorted (see read_carmen).
+    times = np.maximum.accumulate(table.t) if order == "file" and len(table) else table.t
 
     mount = np.zeros(3)
     if given_rig is not None:
@@ -699,7 +803,7 @@ def _build(
     elif needs.any():
         if not len(odom_lines):
             raise FileFormatError(cf.path, f"{reading_type} lines without poses need ODOM lines")
-        odom[needs] = _interpolate(table.t[needs], odom_lines.t, odom_lines.data["pose"])
+        odom[needs] = interpolate(times[needs], odom_lines.t, odom_lines.data["pose"])
         odom_source = "ODOM" if needs.all() else "line+ODOM"
 
     # True poses.
@@ -713,12 +817,12 @@ def _build(
     if pose == "truepos":
         if not len(truepos_lines):
             raise FileFormatError(cf.path, "pose='truepos' but the log has no valid TRUEPOS lines")
-        true_poses = _interpolate(table.t, truepos_lines.t, truepos_lines.data["pose"])
+        true_poses = interpolate(times, truepos_lines.t, truepos_lines.data["pose"])
     elif pose == "line":
         world = table.data["world"]
         if not np.isfinite(world).all():
             raise FileFormatError(cf.path, "pose='line' but some SONAR lines carry no pose")
-        true_poses = _remove_mount(world, mount)
+        true_poses = remove_mount(world, mount)
 
     # Ranges: beyond the maximum is no echo, unless a truth line says otherwise.
     ranges = table.data["ranges"].copy()
@@ -728,39 +832,50 @@ def _build(
     ranges[plain] = np.minimum(ranges[plain], max_range)
     with_true_ranges = truth["attached"].any() and cf.params.get("mapbench_true_ranges") != "no"
 
-    order = np.argsort(table.t, kind="stable") if len(backwards) else np.arange(len(table))
+    sort = order == "time" and len(backwards)
+    rows = np.argsort(table.t, kind="stable") if sort else np.arange(len(table))
+    skipped = cf.skipped.most_common(_SKIPPED_TYPES_SHOWN)
+    shown_types = {k for k, _ in skipped}
     meta = {
-        **cf.written_meta,
         "source": cf.path,
         "format": "carmen",
         "reading_type": reading_type,
         "true_pose_source": pose,
         "odom_source": odom_source,
-        "line_counts": dict(sorted(cf.counts.items())),
+        # Known types, and the most frequent unknown ones (a file could hold millions).
+        "line_counts": {
+            k: v for k, v in sorted(cf.counts.items()) if k not in cf.skipped or k in shown_types
+        },
         "skipped_lines": sum(cf.skipped.values()),
-        "skipped_types": dict(sorted(cf.skipped.items())),
+        "skipped_types": dict(sorted(skipped)),
+        "skipped_type_count": len(cf.skipped),
         "malformed_lines": malformed_count,
         "malformed": malformed,
         "out_of_order": len(backwards),
-        "sorted": bool(len(backwards)),
+        "largest_backward_s": float(-steps_back.min()) if len(backwards) else 0.0,
+        "order": "time" if order == "time" else "file",
+        "raised_timestamps": int((times != table.t).sum()),
         "odom_out_of_order": int((np.diff(odom_lines.t) < 0).sum()),
         "truepos_out_of_order": int((np.diff(truepos_lines.t) < 0).sum()),
     }
+    # The writer's entries come second to the reader's: a file cannot override its own
+    # description (a "steps" entry there must not change the steps counted).
+    meta.update({k: v for k, v in cf.written_meta.items() if k not in meta})
     return SensorLog(
         rig=final_rig,
-        times_s=table.t[order],
-        odom_poses=odom[order],
-        ranges_m=ranges[order],
-        true_poses=None if true_poses is None else true_poses[order],
-        no_echo=no_echo[order],
-        kinds=truth["kinds"][order],
-        true_ranges_m=truth["true_ranges"][order] if with_true_ranges else None,
+        times_s=times[rows],
+        odom_poses=odom[rows],
+        ranges_m=ranges[rows],
+        true_poses=None if true_poses is None else true_poses[rows],
+        no_echo=no_echo[rows],
+        kinds=truth["kinds"][rows],
+        true_ranges_m=truth["true_ranges"][rows] if with_true_ranges else None,
         meta=meta,
     )
 
 
 def _choose_kind(
-    cf: _CarmenFile, sensor: str, rig: SensorRig | None, header_rig: SensorRig | None
+    cf: CarmenFile, sensor: str, rig: SensorRig | None, header_rig: SensorRig | None
 ) -> str:
     if sensor != "auto":
         if rig is not None and rig.kind != sensor:
@@ -786,7 +901,7 @@ def _fits(rig: SensorRig | None, kind: str) -> bool:
 
 
 def _derive_rig(
-    cf: _CarmenFile, reading_type: str, table: _Table, max_range_m: float | None
+    cf: CarmenFile, reading_type: str, table: Table, max_range_m: float | None
 ) -> tuple[SensorRig, np.ndarray]:
     """A rig from the lines and parameters, and the mounting ``(x, y, yaw)`` on the robot of
     the sensor whose world pose FLASER lines carry (zero for SONAR and ROBOTLASER1, whose
@@ -802,7 +917,7 @@ def _derive_rig(
         name, kind, default_max = "carmen-sonar", "sonar", largest
     elif reading_type == "FLASER":
         mount = cf.flaser_mount()
-        resolution_deg = cf.param_float("laser_front_laser_resolution")
+        resolution_deg = cf.param_float("laser_front_laser_resolution", low=0.0, high=360.0)
         if resolution_deg is not None:
             angles = (np.arange(n) - (n - 1) / 2) * math.radians(resolution_deg)
         else:
@@ -812,21 +927,24 @@ def _derive_rig(
         default_max = cf.param_float("robot_front_laser_max", largest)
     else:
         start, _fov, resolution, laser_max = table.data["settings"][0]
-        laser_on_robot = _between(table.data["odom"][:1], table.data["world"][:1])[0]
+        laser_on_robot = between(table.data["odom"][:1], table.data["world"][:1])[0]
         transducers = _fan(laser_on_robot, start + resolution * np.arange(n))
         beam_width, name, kind = 0.0, "carmen-robotlaser1", "laser"
         default_max = laser_max if laser_max > 0 else largest
     max_range = max_range_m if max_range_m is not None else default_max
     if not max_range > 0:
         raise FileFormatError(cf.path, "cannot tell the maximum range; pass max_range_m")
-    rig = SensorRig(
-        name=name,
-        kind=kind,
-        transducers=transducers,
-        beam_width_rad=beam_width,
-        min_range_m=0.0,
-        max_range_m=float(max_range),
-    )
+    try:
+        rig = SensorRig(
+            name=name,
+            kind=kind,
+            transducers=transducers,
+            beam_width_rad=beam_width,
+            min_range_m=0.0,
+            max_range_m=float(max_range),
+        )
+    except InvalidInputError as e:
+        raise FileFormatError(cf.path, f"the {reading_type} lines make no sensor rig: {e}") from e
     return rig, mount
 
 
@@ -900,7 +1018,7 @@ def write_carmen(log: SensorLog, path: str | os.PathLike[str]) -> None:
         raise InvalidInputError("true poses with NaN rows cannot be written to a CARMEN log")
     world = np.asarray(log.true_poses if true_known else log.odom_poses)
     if mount.any():
-        world = _compose(world, np.broadcast_to(mount, world.shape))
+        world = compose(world, np.broadcast_to(mount, world.shape))
     ranges = np.asarray(log.ranges_m)
     kinds = np.asarray(log.kinds)
     no_echo = np.asarray(log.no_echo)
@@ -1028,21 +1146,6 @@ def _write_text(path: Path, text: str) -> None:
 # Shared helpers
 
 
-def _read_text(path: str) -> str:
-    try:
-        if path.endswith(".gz"):
-            with gzip.open(path, "rb") as f:
-                data = f.read()
-        else:
-            with open(path, "rb") as f:
-                data = f.read()
-    except (gzip.BadGzipFile, EOFError, zlib.error) as e:
-        raise FileFormatError(path, f"not a readable gzip file: {e}") from e
-    except OSError as e:
-        raise FileFormatError(path, f"cannot read: {e.strerror or e}") from e
-    return data.decode("utf-8", errors="replace")
-
-
 def _uniform_numbers(texts: list[str], width: int, columns: range) -> np.ndarray | None:
     """The ``columns`` of lines that all hold ``width`` fields separated by single spaces,
     as floats, in one pass; None when some line does not (or a field is not a number), for
@@ -1055,77 +1158,45 @@ def _uniform_numbers(texts: list[str], width: int, columns: range) -> np.ndarray
     tokens = joined.split(" ")
     if "" in tokens:  # two spaces in a row: a field is missing
         return None
+    picked = [tokens[c::width] for c in columns]
+    if not all(plain_text(" ".join(column)) for column in picked):
+        return None
     try:
-        values = np.array([tokens[c::width] for c in columns], dtype=np.float64)
+        values = np.array(picked, dtype=np.float64)
     except ValueError:
         return None
     return np.ascontiguousarray(values.T)
 
 
+def _json_depth(text: str) -> int:
+    """The deepest nesting of ``[`` and ``{`` in JSON text, outside strings (so that
+    ``json.loads`` is never asked to recurse beyond a small depth)."""
+    depth = deepest = 0
+    in_string = escaped = False
+    for char in text:
+        if in_string:
+            if escaped:
+                escaped = False
+            elif char == "\\":
+                escaped = True
+            elif char == '"':
+                in_string = False
+        elif char == '"':
+            in_string = True
+        elif char in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif char in "]}":
+            depth -= 1
+    return deepest
+
+
+def _header_number(token: str) -> float:
+    if not is_number(token):
+        raise InvalidInputError(f"{shown(token)} is not a number")
+    return float(token)
+
+
 def _count(tokens: list[str], i: int) -> int | None:
-    """``tokens[i]`` as a count (a non-negative integer), or None."""
-    if i >= len(tokens) or not tokens[i].isdigit():
-        return None
-    return int(tokens[i])
-
-
-def _is_number(token: str) -> bool:
-    try:
-        float(token)
-    except ValueError:
-        return False
-    return True
-
-
-def _wrap(theta: np.ndarray) -> np.ndarray:
-    """Angles into [-pi, pi); those already there are kept bit for bit."""
-    theta = np.asarray(theta, np.float64)
-    inside = (theta >= -math.pi) & (theta < math.pi)
-    return np.where(inside, theta, (theta + math.pi) % (2 * math.pi) - math.pi)
-
-
-def _compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``a * b`` for rows of 2D poses ``(x, y, theta)``: pose ``b`` given in frame ``a``."""
-    c, s = np.cos(a[:, 2]), np.sin(a[:, 2])
-    return np.stack(
-        [
-            a[:, 0] + c * b[:, 0] - s * b[:, 1],
-            a[:, 1] + s * b[:, 0] + c * b[:, 1],
-            a[:, 2] + b[:, 2],
-        ],
-        axis=1,
-    )
-
-
-def _between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``inverse(a) * b``: pose ``b`` in frame ``a``, row by row."""
-    c, s = np.cos(a[:, 2]), np.sin(a[:, 2])
-    dx, dy = b[:, 0] - a[:, 0], b[:, 1] - a[:, 1]
-    return np.stack([c * dx + s * dy, -s * dx + c * dy, _wrap(b[:, 2] - a[:, 2])], axis=1)
-
-
-def _remove_mount(sensor_poses: np.ndarray, mount: np.ndarray) -> np.ndarray:
-    """Robot poses from the world poses of a sensor mounted at ``mount`` on the robot."""
-    if not mount.any():
-        return sensor_poses.copy()
-    theta = sensor_poses[:, 2] - mount[2]
-    c, s = np.cos(theta), np.sin(theta)
-    x = sensor_poses[:, 0] - (c * mount[0] - s * mount[1])
-    y = sensor_poses[:, 1] - (s * mount[0] + c * mount[1])
-    return np.stack([x, y, theta], axis=1)
-
-
-def _interpolate(t: np.ndarray, times: np.ndarray, poses: np.ndarray) -> np.ndarray:
-    """Poses at times ``t``, linear between the samples ``(times, poses)`` (sorted here by
-    time, stably), the heading along the shorter way round; held beyond the ends."""
-    order = np.argsort(times, kind="stable")
-    times, poses = times[order], poses[order]
-    heading = np.unwrap(poses[:, 2])
-    return np.stack(
-        [
-            np.interp(t, times, poses[:, 0]),
-            np.interp(t, times, poses[:, 1]),
-            _wrap(np.interp(t, times, heading)),
-        ],
-        axis=1,
-    )
+    """``tokens[i]`` as a count (1 to 9 ASCII digits), or None."""
+    return count_token(tokens[i]) if i < len(tokens) else None

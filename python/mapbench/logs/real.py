@@ -9,14 +9,37 @@ import os
 import numpy as np
 
 from mapbench.errors import FileFormatError
-from mapbench.logs.carmen import _between, _build, _CarmenFile, _remove_mount, _Table, _wrap
+from mapbench.logs.carmen import CarmenFile, Table, assemble, check_max_range
+from mapbench.logs.core import (
+    MAX_LOG_BYTES,
+    POSE_LIMIT,
+    TIME_LIMIT_S,
+    between,
+    check_limit,
+    finite_in,
+    numbers,
+    read_text,
+    remove_mount,
+    wrap,
+)
 from mapbench.logs.sensorlog import SensorLog, SensorRig, Transducer
 
-__all__ = ["UDACITY_SONAR", "read_radish", "read_udacity_sonar"]
+__all__ = [
+    "UDACITY_SONAR",
+    "odometry_is_corrected",
+    "radish_from",
+    "read_radish",
+    "read_udacity_sonar",
+]
 
 
 def read_radish(
-    path: str | os.PathLike[str], *, max_range_m: float | None = None, strict: bool = False
+    path: str | os.PathLike[str],
+    *,
+    max_range_m: float | None = None,
+    strict: bool = False,
+    order: str = "file",
+    max_bytes: int = MAX_LOG_BYTES,
 ) -> SensorLog:
     """Read a Radish "corrected" CARMEN laser log (the Intel and ACES logs).
 
@@ -29,12 +52,17 @@ def read_radish(
         the no-return value (81.83 m in the Intel log, 50 m in the ACES log).
     strict : bool
         Raise at the first malformed line instead of skipping it.
+    order : {"file", "time", "refuse"}
+        What to do with backward timestamps, as in :func:`~mapbench.logs.carmen.read_carmen`
+        (by default the file's order, which is the scans' order in the Intel log).
+    max_bytes : int
+        Most bytes of text read, decompressed.
 
     Returns
     -------
     SensorLog
-        One step per FLASER line, sorted by time (``meta["out_of_order"]`` counts the lines
-        that were not): a 180-beam laser rig over -90..+90 degrees, the corrected poses (the
+        One step per FLASER line (``meta["out_of_order"]`` counts the lines whose timestamp
+        goes backwards): a 180-beam laser rig over -90..+90 degrees, the corrected poses (the
         FLASER ``x y theta``) as true poses, and the robot's odometry as ``odom_poses``.
         ``meta["odom_source"]`` says how the odometry was found (below) and
         ``meta["odom_copies"]`` counts the ODOM lines left out as copies of corrected poses.
@@ -58,7 +86,33 @@ def read_radish(
     .. [1] A. Howard and N. Roy, The Robotics Data Set Repository (Radish), 2003,
        http://radish.sourceforge.net/ (the Intel Research Lab and ACES building logs).
     """
-    cf = _CarmenFile(path)
+    check_max_range(max_range_m)
+    text = read_text(path, max_bytes=check_limit(max_bytes, "max_bytes"))
+    return radish_from(
+        CarmenFile(path, text), max_range_m=max_range_m, strict=strict, order=order
+    )
+
+
+def odometry_is_corrected(cf: CarmenFile) -> bool:
+    """Whether a parsed CARMEN log is a Radish "corrected" log whose FLASER odometry was
+    replaced by the corrected poses: FLASER lines (and no other readings, no TRUEPOS lines,
+    no mapbench header) whose two pose triplets are equal on every line, and ODOM lines."""
+    if cf.counts["SONAR"] or cf.counts["ROBOTLASER1"] or cf.counts["TRUEPOS"]:
+        return False
+    if "mapbench_rig_kind" in cf.params or not cf.counts["FLASER"]:
+        return False
+    table = cf.readings("FLASER", None)
+    return (
+        len(table) > 0
+        and len(cf.poses("ODOM")) > 0
+        and np.array_equal(table.data["world"], table.data["odom"])
+    )
+
+
+def radish_from(
+    cf: CarmenFile, *, max_range_m: float | None, strict: bool, order: str
+) -> SensorLog:
+    """:func:`read_radish` of a parsed file."""
     table = cf.readings("FLASER", None)
     odom_lines = cf.poses("ODOM")
     odometry = None
@@ -71,12 +125,12 @@ def read_radish(
         mount = cf.flaser_mount()
         copies = _corrected_copies(table, odom_lines)
 
-        def odometry(rows: _Table) -> np.ndarray:
-            corrected = _remove_mount(rows.data["world"], mount)
+        def odometry(rows: Table) -> np.ndarray:
+            corrected = remove_mount(rows.data["world"], mount)
             return _chain_odometry(rows.lines, corrected, odom_lines.take(~copies))
 
-    log = _build(
-        cf, sensor="laser", strict=strict, sort=True, pose="line", rig=None,
+    log = assemble(
+        cf, sensor="laser", strict=strict, order=order, pose="line", rig=None,
         max_range_m=max_range_m, odometry=odometry,
     )  # fmt: skip
     log.meta["format"] = "radish-corrected"
@@ -84,7 +138,7 @@ def read_radish(
     return log
 
 
-def _corrected_copies(flaser: _Table, odom: _Table) -> np.ndarray:
+def _corrected_copies(flaser: Table, odom: Table) -> np.ndarray:
     """ODOM lines that directly follow a FLASER line and repeat its pose."""
     if not len(flaser):
         return np.zeros(len(odom), bool)
@@ -93,7 +147,7 @@ def _corrected_copies(flaser: _Table, odom: _Table) -> np.ndarray:
     return follows & (odom.data["pose"] == flaser.data["world"][k]).all(axis=1)
 
 
-def _chain_odometry(scan_lines: np.ndarray, corrected: np.ndarray, odom: _Table) -> np.ndarray:
+def _chain_odometry(scan_lines: np.ndarray, corrected: np.ndarray, odom: Table) -> np.ndarray:
     """Raw odometry at each scan from ODOM segments that restart at the corrected poses."""
     poses = odom.data["pose"]
     last = np.searchsorted(odom.lines, scan_lines) - 1  # last ODOM line before each scan
@@ -101,7 +155,7 @@ def _chain_odometry(scan_lines: np.ndarray, corrected: np.ndarray, odom: _Table)
     has[1:] &= odom.lines[np.maximum(last[1:], 0)] > scan_lines[:-1]
     steps = np.zeros_like(corrected)
     later = np.flatnonzero(has[1:]) + 1
-    steps[later] = _between(corrected[later - 1], poses[last[later]])
+    steps[later] = between(corrected[later - 1], poses[last[later]])
     start = poses[last[0]] if has[0] else corrected[0]
     theta = start[2] + np.concatenate([[0.0], np.cumsum(steps[1:, 2])])
     c, s = np.cos(theta[:-1]), np.sin(theta[:-1])
@@ -109,7 +163,7 @@ def _chain_odometry(scan_lines: np.ndarray, corrected: np.ndarray, odom: _Table)
     dy = s * steps[1:, 0] + c * steps[1:, 1]
     x = start[0] + np.concatenate([[0.0], np.cumsum(dx)])
     y = start[1] + np.concatenate([[0.0], np.cumsum(dy)])
-    return np.stack([x, y, _wrap(theta)], axis=1)
+    return np.stack([x, y, wrap(theta)], axis=1)
 
 
 #: The Udacity 8-sonar ring: bearings -90, -37.5, -22.5, -7.5, 7.5, 22.5, 37.5 and 90 degrees,
@@ -129,6 +183,9 @@ UDACITY_SONAR = SensorRig(
 )
 
 _UDACITY_NO_ECHO_MM = 5110.0
+# Every value of the Udacity files [mm, ms, tenths of a degree] is at most this in size:
+# 1e9 m and 1e9 s once converted (the limits of mapbench.logs.core).
+_UDACITY_LIMIT = min(POSE_LIMIT, TIME_LIMIT_S) * 1000
 _UDACITY_MAX_MM = 5000.0
 
 
@@ -171,7 +228,7 @@ def read_udacity_sonar(
     .. [1] Udacity, RoboND-OccupancyGridMappingAlgorithm (MIT licence),
        https://github.com/udacity/RoboND-OccupancyGridMappingAlgorithm
     """
-    mt, measurements = _read_rows(measurement_path, 9)
+    mt, measurements = _read_rows(measurement_path, 9, nonnegative=slice(1, 9))
     pt, poses = _read_rows(poses_path, 4)
     common, mi, pi = np.intersect1d(mt, pt, assume_unique=True, return_indices=True)
     raw = measurements[mi, 1:]
@@ -202,15 +259,16 @@ def read_udacity_sonar(
     )
 
 
-def _read_rows(path: str | os.PathLike[str], width: int) -> tuple[np.ndarray, np.ndarray]:
-    """The rows of a whitespace-separated table of ``width`` finite numbers, and column 0."""
-    try:
-        with open(path, encoding="utf-8", errors="replace") as f:
-            text = f.read()
-    except OSError as e:
-        raise FileFormatError(path, f"cannot read: {e.strerror or e}") from e
+def _read_rows(
+    path: str | os.PathLike[str], width: int, *, nonnegative: slice = slice(0, 0)
+) -> tuple[np.ndarray, np.ndarray]:
+    """The rows of a whitespace-separated table of ``width`` numbers, and column 0. Every
+    value is finite and at most :data:`_UDACITY_LIMIT` in size (so that, in metres and
+    seconds, poses and times are inside the limits of :mod:`mapbench.logs.core`), the
+    columns ``nonnegative`` are >= 0, and column 0 does not repeat."""
+    text = read_text(path)
     rows, lines = [], []
-    for number, line in enumerate(text.splitlines(), 1):
+    for number, line in enumerate(text.split("\n"), 1):
         tokens = line.split()
         if not tokens:
             continue
@@ -221,11 +279,15 @@ def _read_rows(path: str | os.PathLike[str], width: int) -> tuple[np.ndarray, np
     values = np.empty((len(rows), width))
     for i, tokens in enumerate(rows):
         try:
-            values[i] = np.array(tokens, dtype=np.float64)
+            values[i] = numbers([tokens], width)[0]
         except ValueError:
             values[i] = np.nan
-        if not np.isfinite(values[i]).all():
-            raise FileFormatError(path, f"expected {width} finite numbers", line=lines[i])
+        if not finite_in(values[i : i + 1], -_UDACITY_LIMIT, _UDACITY_LIMIT)[0]:
+            raise FileFormatError(
+                path, f"expected {width} finite numbers within +-{_UDACITY_LIMIT:g}", line=lines[i]
+            )
+        if (values[i, nonnegative] < 0).any():
+            raise FileFormatError(path, "a range is negative", line=lines[i])
     t = values[:, 0]
     unique, counts = np.unique(t, return_counts=True)
     if (counts > 1).any():

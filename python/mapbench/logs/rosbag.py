@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import os
+import stat
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -30,10 +31,10 @@ from typing import Any
 import numpy as np
 
 from mapbench.errors import FileFormatError, InvalidInputError
-from mapbench.logs.carmen import _interpolate
+from mapbench.logs.core import TIME_LIMIT_S, finite_in, interpolate, poses_ok, shown
 from mapbench.logs.sensorlog import SensorLog, SensorRig, Transducer
 
-__all__ = ["read_rosbag"]
+__all__ = ["check_bag_path", "read_rosbag", "topic_list"]
 
 _SCAN = "sensor_msgs/msg/LaserScan"
 _RANGE = "sensor_msgs/msg/Range"
@@ -119,6 +120,7 @@ def read_rosbag(
     if not (math.isfinite(robot_radius_m) and robot_radius_m >= 0):
         raise InvalidInputError(f"robot_radius_m must be finite and >= 0, got {robot_radius_m}")
     path = Path(path)
+    check_bag_path(path)
     try:
         with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
             topics = {name: info.msgtype for name, info in reader.topics.items()}
@@ -164,7 +166,7 @@ def read_rosbag(
     return SensorLog(
         rig=rig,
         times_s=steps_t,
-        odom_poses=_interpolate(steps_t, odom_t, odom_poses).reshape(-1, 3),
+        odom_poses=interpolate(steps_t, odom_t, odom_poses).reshape(-1, 3),
         ranges_m=ranges[inside],
         no_echo=no_echo[inside],
         meta=meta,
@@ -210,9 +212,28 @@ def _only(path: Path, topics: dict[str, str | None], msgtype: str, argument: str
 
 def _check_type(path: Path, topics: dict[str, str | None], topic: str, msgtype: str) -> None:
     if topic not in topics:
-        raise FileFormatError(path, f"no topic {topic!r}; the bag has {sorted(topics)}")
+        raise FileFormatError(path, f"no topic {shown(topic)}; the bag has {topic_list(topics)}")
     if topics[topic] != msgtype:
-        raise FileFormatError(path, f"topic {topic!r} holds {topics[topic]}, not {msgtype}")
+        raise FileFormatError(path, f"topic {shown(topic)} holds {topics[topic]}, not {msgtype}")
+
+
+def topic_list(topics: dict[str, str | None], shown_topics: int = 20) -> str:
+    """``/a (type), /b (type)``, sorted, the first ``shown_topics`` of them."""
+    names = sorted(topics)
+    text = ", ".join(f"{shown(t)} ({topics[t]})" for t in names[:shown_topics])
+    more = len(names) - shown_topics
+    return (text + (f" and {more} more" if more > 0 else "")) if names else "no topics"
+
+
+def check_bag_path(path: Path) -> None:
+    """A bag is a regular file or a folder (ROS 2); devices and FIFOs are refused by ``stat``
+    before rosbags opens them."""
+    try:
+        mode = path.stat().st_mode
+    except OSError as e:
+        raise FileFormatError(path, f"cannot read the bag: {e.strerror or e}") from e
+    if not (stat.S_ISREG(mode) or stat.S_ISDIR(mode)):
+        raise FileFormatError(path, "is not a regular file or a folder")
 
 
 def _read(reader: Any, wanted: list[str]) -> dict[str, list[tuple[int, Any]]]:
@@ -250,8 +271,10 @@ def _odometry(path: Path, messages: list[tuple[int, Any]], topic: str):
         ],
         np.float64,
     ).reshape(-1, 3)
-    if not (np.isfinite(t).all() and np.isfinite(poses).all()):
-        raise FileFormatError(path, f"odometry on {topic!r} is not finite")
+    if not (finite_in(t, -TIME_LIMIT_S, TIME_LIMIT_S).all() and poses_ok(poses).all()):
+        raise FileFormatError(
+            path, f"odometry on {shown(topic)} is not finite or outside the pose limits"
+        )
     return t, poses
 
 

@@ -16,6 +16,15 @@ from typing import Any
 import numpy as np
 
 from mapbench.errors import InvalidInputError
+from mapbench.logs.core import (
+    BEAM_WIDTH_LIMIT_RAD,
+    MOUNT_LIMIT,
+    POSE_LIMIT,
+    RANGE_LIMIT_M,
+    TIME_LIMIT_S,
+    finite_in,
+    shown,
+)
 
 __all__ = ["PIONEER_3DX", "ReadingKind", "SensorLog", "SensorRig", "Transducer"]
 
@@ -75,17 +84,41 @@ class SensorRig:
     robot_radius_m: float = 0.26
 
     def __post_init__(self) -> None:
+        name = shown(self.name)
         if self.kind not in ("sonar", "laser"):
-            raise InvalidInputError(f"SensorRig.kind must be 'sonar' or 'laser', got {self.kind!r}")
+            raise InvalidInputError(
+                f"SensorRig.kind must be 'sonar' or 'laser', got {shown(self.kind)}"
+            )
         if not self.transducers:
             raise InvalidInputError("SensorRig needs at least one transducer")
+        if not all(isinstance(t, Transducer) for t in self.transducers):
+            raise InvalidInputError(f"SensorRig {name}: transducers must be Transducer objects")
+        mounts = [(t.x_m, t.y_m, t.yaw_rad) for t in self.transducers]
+        if not all(isinstance(v, (int, float)) for m in mounts for v in m):
+            raise InvalidInputError(f"SensorRig {name}: transducer poses must be numbers")
+        if not finite_in(np.array(mounts, np.float64), -MOUNT_LIMIT, MOUNT_LIMIT).all():
+            raise InvalidInputError(
+                f"SensorRig {name}: transducer poses must be finite and within "
+                f"+-{MOUNT_LIMIT:g} m or rad"
+            )
         values = [self.beam_width_rad, self.min_range_m, self.max_range_m, self.robot_radius_m]
+        if not all(isinstance(v, (int, float)) for v in values):
+            raise InvalidInputError(f"SensorRig {name}: widths and ranges must be numbers")
         if not all(math.isfinite(v) and v >= 0 for v in values):
-            raise InvalidInputError(f"SensorRig {self.name!r}: widths and ranges must be >= 0")
+            raise InvalidInputError(f"SensorRig {name}: widths and ranges must be >= 0")
+        if self.beam_width_rad > BEAM_WIDTH_LIMIT_RAD:
+            raise InvalidInputError(
+                f"SensorRig {name}: beam_width_rad {self.beam_width_rad:g} is above 2 pi"
+            )
+        if self.max_range_m > RANGE_LIMIT_M or self.robot_radius_m > MOUNT_LIMIT:
+            raise InvalidInputError(
+                f"SensorRig {name}: max_range_m must be <= {RANGE_LIMIT_M:g} m and "
+                f"robot_radius_m <= {MOUNT_LIMIT:g} m"
+            )
         if not self.min_range_m < self.max_range_m:
             raise InvalidInputError(
-                f"SensorRig {self.name!r}: min_range_m {self.min_range_m} must be below "
-                f"max_range_m {self.max_range_m}"
+                f"SensorRig {name}: min_range_m {self.min_range_m:g} must be below "
+                f"max_range_m {self.max_range_m:g}"
             )
 
     @property
@@ -186,16 +219,27 @@ class SensorLog:
         set_(self, "times_s", _as_array(t, (steps,), np.float64, "times_s"))
         set_(self, "odom_poses", _as_array(self.odom_poses, (steps, 3), np.float64, "odom_poses"))
         set_(self, "ranges_m", _as_array(self.ranges_m, (steps, n), np.float32, "ranges_m"))
-        if not np.isfinite(self.times_s).all() or (np.diff(self.times_s) < 0).any():
-            raise InvalidInputError("SensorLog.times_s must be finite and non-decreasing")
-        if not np.isfinite(self.odom_poses).all():
-            raise InvalidInputError("SensorLog.odom_poses must be finite")
-        if not np.isfinite(self.ranges_m).all() or (self.ranges_m < 0).any():
-            raise InvalidInputError("SensorLog.ranges_m must be finite and >= 0")
-        if self.true_poses is not None:
-            set_(
-                self, "true_poses", _as_array(self.true_poses, (steps, 3), np.float64, "true_poses")
+        if not finite_in(self.times_s, -TIME_LIMIT_S, TIME_LIMIT_S).all():
+            raise InvalidInputError(
+                f"SensorLog.times_s must be finite and within +-{TIME_LIMIT_S:g} s"
             )
+        if (np.diff(self.times_s) < 0).any():
+            raise InvalidInputError("SensorLog.times_s must be non-decreasing")
+        if not finite_in(self.odom_poses, -POSE_LIMIT, POSE_LIMIT).all():
+            raise InvalidInputError(
+                f"SensorLog.odom_poses must be finite and within +-{POSE_LIMIT:g} (m, rad)"
+            )
+        if not finite_in(self.ranges_m, 0.0, RANGE_LIMIT_M).all():
+            raise InvalidInputError(f"SensorLog.ranges_m must be in [0, {RANGE_LIMIT_M:g}] m")
+        if self.true_poses is not None:
+            true = _as_array(self.true_poses, (steps, 3), np.float64, "true_poses")
+            known = ~np.isnan(true).all(axis=1)
+            if not finite_in(true[known], -POSE_LIMIT, POSE_LIMIT).all():
+                raise InvalidInputError(
+                    "SensorLog.true_poses must be NaN rows (unknown) or finite and within "
+                    f"+-{POSE_LIMIT:g} (m, rad)"
+                )
+            set_(self, "true_poses", true)
         no_echo = self.ranges_m >= self.rig.max_range_m if self.no_echo is None else self.no_echo
         set_(self, "no_echo", _as_array(no_echo, (steps, n), np.bool_, "no_echo"))
         kinds = np.zeros((steps, n), np.uint8) if self.kinds is None else self.kinds
@@ -224,7 +268,7 @@ class SensorLog:
         shares = {
             k.name.lower(): float((kinds == k).sum()) / total if total else 0.0 for k in ReadingKind
         }
-        return {
+        out: dict[str, Any] = {
             "steps": self.steps,
             "duration_s": self.duration_s,
             "rig": self.rig.name,
@@ -233,5 +277,9 @@ class SensorLog:
             "has_true_poses": self.true_poses is not None,
             "no_echo_share": float(np.asarray(self.no_echo).mean()) if total else 0.0,
             "kind_shares": shares,
-            **{k: v for k, v in self.meta.items() if isinstance(v, (int, float, str))},
         }
+        # The log's own figures above win over same-named entries of its meta.
+        for key, value in self.meta.items():
+            if key not in out and isinstance(value, (int, float, str)):
+                out[key] = value
+        return out
