@@ -231,32 +231,63 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _read_log_args(args: argparse.Namespace, *, strict: bool = False):  # type: ignore[no-untyped-def]
+    """The log of ``log info`` and ``build`` with their common options; with ``strict``,
+    backward timestamps are refused (unless sorted) and malformed lines raise."""
+    from mapbench.logs import read_log
+
+    order = "time" if args.sort else "refuse" if strict else "file"
+    return read_log(
+        args.log,
+        format=args.format,
+        strict=strict,
+        order=order,
+        max_bytes=args.max_bytes,
+        poses_path=args.udacity_poses,
+    )
+
+
+_FORMAT_NOTES = {
+    "radish-corrected": "true poses: the corrected poses; odometry: rebuilt from ODOM",
+    "carmen": "",
+    "udacity-sonar": "true poses and odometry: the poses file",
+}
+
+
 def _cmd_log(args: argparse.Namespace) -> int:
     import json
 
-    from mapbench.logs.carmen import read_carmen
+    from mapbench.logs import findings
 
-    log = read_carmen(args.log, sort=args.sort, strict=args.strict)
+    log = _read_log_args(args, strict=args.strict)
+    found = findings(log)
+    if args.strict and found:
+        listed = "; ".join(f.text for f in found)
+        raise MapbenchError(f"{args.log}: {len(found)} findings (--strict): {listed}")
     s = log.summary()
+    fmt = str(log.meta.get("format", "unknown"))
     if args.json:
+        s["findings"] = [{"key": f.key, "count": f.count, "text": f.text} for f in found]
         print(json.dumps(s, indent=2, sort_keys=True))
         return 0
     shares = ", ".join(f"{k} {v:.1%}" for k, v in s["kind_shares"].items() if v)
+    note = _FORMAT_NOTES.get(fmt, "")
     rows = [
         ("log", str(args.log)),
+        ("format", f"{fmt} ({note})" if note else fmt),
         ("steps", str(s["steps"])),
         ("duration", f"{s['duration_s']:.1f} s"),
         ("sensors", f"{s['transducers']} x {s['sensor_kind']} ({s['rig']})"),
         ("true poses", "yes" if s["has_true_poses"] else "no"),
         ("no echo", f"{s['no_echo_share']:.1%} of readings"),
         ("reading kinds", shares or "unknown"),
+        ("findings", str(len(found)) if found else "none"),
     ]
-    for key in ("skipped_lines", "out_of_order"):
-        if key in s:
-            rows.append((key.replace("_", " "), str(s[key])))
     width = max(len(k) for k, _ in rows)
     for key, value in rows:
         print(f"{key:<{width}}  {value}")
+    for f in found:
+        print(f"  - {f.text}")
     return 0
 
 
@@ -269,10 +300,19 @@ def _cmd_paradigms(args: argparse.Namespace) -> int:
 
 def _cmd_build(args: argparse.Namespace) -> int:
     from mapbench.builders.build import build_map, parse_params
-    from mapbench.logs.carmen import read_carmen
+    from mapbench.logs import findings
 
     params = parse_params(args.param or [])
-    log = read_carmen(args.log, sort=args.sort)
+    log = _read_log_args(args)
+    if args.pose == "true" and log.true_poses is None:
+        hint = (
+            " (a Radish corrected log whose FLASER lines keep the raw odometry: --format radish)"
+            if log.meta.get("reading_type") == "FLASER"
+            else ""
+        )
+        raise MapbenchError(
+            f"{args.log}: the log has no true poses{hint}; build with --pose odometry"
+        )
     with _progress(f"building {args.paradigm}") as bar:
         task = bar.add_task("build", total=log.steps)
 
@@ -288,11 +328,50 @@ def _cmd_build(args: argparse.Namespace) -> int:
             progress=report,
         )
     grid.write(args.output)
+    what = {"true": "true", "odometry": "odometry"}[args.pose]
+    if log.meta.get("format") == "radish-corrected":
+        what = "corrected" if args.pose == "true" else "raw odometry"
     print(
         f"wrote {args.output}: {grid.spec.rows} x {grid.spec.cols} cells of "
-        f"{grid.resolution_m:g} m, {args.paradigm} on {log.steps} steps ({args.pose} poses)"
+        f"{grid.resolution_m:g} m, {args.paradigm} on {log.steps} steps ({what} poses)"
     )
+    for f in findings(log):
+        print(f"  note: {f.text}", file=sys.stderr)
     return 0
+
+
+def _add_log_reading_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``log info`` and ``build`` that say how to read the log."""
+    from mapbench.logs import FORMATS
+    from mapbench.logs.core import MAX_LOG_BYTES
+
+    p.add_argument(
+        "--format",
+        choices=FORMATS,
+        default="auto",
+        help="the log's format (default auto: bags by name, Udacity rows by content, "
+        "Radish corrected logs by their FLASER lines, else CARMEN)",
+    )
+    p.add_argument(
+        "--sort",
+        action="store_true",
+        help="sort readings whose timestamps run backwards by time (default: keep the "
+        "file's order, raising each backward timestamp to the one before)",
+    )
+    p.add_argument(
+        "--max-bytes",
+        type=int,
+        default=MAX_LOG_BYTES,
+        metavar="N",
+        help=f"most bytes of log text to read, decompressed (default {MAX_LOG_BYTES})",
+    )
+    p.add_argument(
+        "--udacity-poses",
+        type=Path,
+        metavar="FILE",
+        help="the poses file of a Udacity measurement file (default: the name with "
+        "'poses' for 'measurement')",
+    )
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -392,13 +471,19 @@ def _parser() -> argparse.ArgumentParser:
     bd.add_argument(
         "paradigm", metavar="PARADIGM", help="a preset (see `mapbench paradigms`) or module:Class"
     )
-    bd.add_argument("log", type=Path, metavar="LOG", help="CARMEN log (.log[.gz])")
+    bd.add_argument(
+        "log",
+        type=Path,
+        metavar="LOG",
+        help="sensor log: CARMEN or Radish (.log[.gz]), Udacity measurements, ROS bag",
+    )
     bd.add_argument("-o", "--output", type=Path, required=True, help="map file (.yaml or .npz)")
     bd.add_argument(
         "--pose",
         choices=("true", "odometry"),
         default="true",
-        help="which poses to build with (default true)",
+        help="which poses to build with (default true: the ground truth, or a Radish log's "
+        "corrected poses; odometry: the odometry, a Radish log's raw odometry)",
     )
     bd.add_argument(
         "--resolution", type=float, default=0.05, metavar="M", help="cell size [m] (default 0.05)"
@@ -406,11 +491,7 @@ def _parser() -> argparse.ArgumentParser:
     bd.add_argument(
         "--param", action="append", metavar="KEY=VALUE", help="a paradigm parameter (repeatable)"
     )
-    bd.add_argument(
-        "--sort",
-        action="store_true",
-        help="sort readings whose timestamps run backwards instead of refusing",
-    )
+    _add_log_reading_arguments(bd)
     bd.set_defaults(func=_cmd_build)
 
     from mapbench.bench.cli_run import add_parsers as add_run_parsers
@@ -421,19 +502,18 @@ def _parser() -> argparse.ArgumentParser:
 
     lg = sub.add_parser("log", help="inspect sensor logs")
     lsub = lg.add_subparsers(dest="log_command", required=True, metavar="ACTION")
-    info = lsub.add_parser("info", help="steps, duration, sensors, share of reading kinds")
+    info = lsub.add_parser(
+        "info", help="format, steps, duration, sensors, reading kinds, findings (with counts)"
+    )
     info.add_argument("log", type=Path, metavar="LOG")
     info.add_argument("--json", action="store_true", help="print one JSON object")
     info.add_argument(
-        "--sort",
-        action="store_true",
-        help="sort readings whose timestamps run backwards instead of refusing",
-    )
-    info.add_argument(
         "--strict",
         action="store_true",
-        help="refuse malformed lines instead of skipping and counting them",
+        help="make findings fatal: malformed lines, backward timestamps (unless --sort), "
+        "anything skipped",
     )
+    _add_log_reading_arguments(info)
     info.set_defaults(func=_cmd_log)
     return p
 

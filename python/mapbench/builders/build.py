@@ -56,15 +56,19 @@ def grid_for(log: SensorLog, poses: np.ndarray, resolution_m: float) -> GridSpec
     echo = ~np.asarray(log.no_echo)[ok]
     xs = np.concatenate([sx.ravel(), (sx + r * np.cos(heading))[echo]])
     ys = np.concatenate([sy.ravel(), (sy + r * np.sin(heading))[echo]])
-    x0 = math.floor(xs.min() / resolution_m) - 1
-    y0 = math.floor(ys.min() / resolution_m) - 1
-    cols = math.floor(xs.max() / resolution_m) + 2 - x0
-    rows = math.floor(ys.max() / resolution_m) + 2 - y0
-    if rows * cols > DEFAULT_MAX_CELLS:
+    # In cells, as floats first: a tiny resolution or a far pose must not overflow floor().
+    with np.errstate(over="ignore", invalid="ignore"):
+        ends = np.array([xs.min(), ys.min(), xs.max(), ys.max()]) / resolution_m
+        spans = ends[2:] - ends[:2] + 3
+    if not (np.isfinite(ends).all() and spans[0] * spans[1] <= DEFAULT_MAX_CELLS):
         raise InvalidInputError(
-            f"a grid of {rows} x {cols} cells at {resolution_m:g} m is too large; "
+            f"the grid of the log at {resolution_m:g} m would exceed {DEFAULT_MAX_CELLS} cells; "
             "use a coarser resolution or give the grid"
         )
+    x0 = math.floor(ends[0]) - 1
+    y0 = math.floor(ends[1]) - 1
+    cols = math.floor(ends[2]) + 2 - x0
+    rows = math.floor(ends[3]) + 2 - y0
     return GridSpec(resolution_m, x0 * resolution_m, y0 * resolution_m, 0.0, rows=rows, cols=cols)
 
 

@@ -776,8 +776,8 @@ def assemble(
         raise FileFormatError(
             cf.path,
             f"timestamp {float(table.t[i])!r} is earlier than the previous {reading_type} "
-            f"line's {float(table.t[i - 1])!r} (line {table.lines[i - 1]}); read with "
-            "order='file' (keep the file's order) or order='time' (sort by time)",
+            f"line's {float(table.t[i - 1])!r} (line {table.lines[i - 1]}); keep the file's "
+            "order (order='file', the CLI's default) or sort by time (order='time', --sort)",
             line=int(table.lines[i]),
         )
     # The steps' times: in file order made non-decreasing, or sorted (see read_carmen).

@@ -88,9 +88,7 @@ def read_radish(
     """
     check_max_range(max_range_m)
     text = read_text(path, max_bytes=check_limit(max_bytes, "max_bytes"))
-    return radish_from(
-        CarmenFile(path, text), max_range_m=max_range_m, strict=strict, order=order
-    )
+    return radish_from(CarmenFile(path, text), max_range_m=max_range_m, strict=strict, order=order)
 
 
 def odometry_is_corrected(cf: CarmenFile) -> bool:

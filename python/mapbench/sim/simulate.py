@@ -161,6 +161,8 @@ def simulate(
     """
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise InvalidInputError(f"seed must be an integer >= 0, got {seed!r}")
+    if duration_s is not None and not (math.isfinite(duration_s) and duration_s > 0):
+        raise InvalidInputError(f"duration_s must be finite and > 0, got {duration_s}")
     model = sonar or SonarModel()
     odo = odometry_noise or OdometryNoise()
     run = _prepare(world, resolution_m, rig)
