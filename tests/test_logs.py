@@ -284,7 +284,7 @@ FLASER 2 2 2 0 0 0 0 0 0 2.0 h 2.0
 
 def test_backwards_timestamps_are_refused_naming_the_line(tmp_path: Path) -> None:
     path = write(tmp_path, OUT_OF_ORDER)
-    with pytest.raises(FileFormatError, match=r"line 3: timestamp 2\.0 is earlier .* order="):
+    with pytest.raises(FileFormatError, match=r"line 3: timestamp 2\.0 is earlier .*order='time'"):
         read_carmen(path, order="refuse")
     with pytest.raises(InvalidInputError, match="order must be one of"):
         read_carmen(path, order="sorted")
