@@ -107,6 +107,36 @@ def _fmt(value: object, digits: int = 4) -> str:
     return str(value)
 
 
+def _read_generated_map(args: argparse.Namespace, read_map):  # type: ignore[no-untyped-def]
+    """The generated map of ``score``: a map file (``read_map``), or the OccupancyGrid of a
+    ROS bag (``--topic``, ``--at``)."""
+    from mapbench.logs.bagmap import read_bag_map
+    from mapbench.logs.formats import is_bag
+
+    if is_bag(args.generated):
+        return read_bag_map(args.generated, topic=args.topic, at_s=args.at)
+    if args.topic is not None or args.at is not None:
+        raise MapbenchError(
+            f"--topic and --at are for ROS bags (.bag, .mcap, .db3, a bag folder), "
+            f"not {args.generated}"
+        )
+    return read_map(args.generated)
+
+
+def _add_bag_map_arguments(sc: argparse.ArgumentParser) -> None:
+    sc.add_argument(
+        "--topic",
+        metavar="TOPIC",
+        help="a bag's nav_msgs/OccupancyGrid topic (default: its only one, or /map)",
+    )
+    sc.add_argument(
+        "--at",
+        type=float,
+        metavar="TIME",
+        help="score the bag's last map stamped at or before TIME [s] (default: its last map)",
+    )
+
+
 def _cmd_score(args: argparse.Namespace) -> int:
     import json
 
@@ -122,7 +152,7 @@ def _cmd_score(args: argparse.Namespace) -> int:
                 f"--plot {args.plot}: unknown figure format {suffix!r}; use .png, .pdf or .svg"
             )
     ideal = _load_ideal(args.ideal)
-    generated = read_map(args.generated)
+    generated = _read_generated_map(args, read_map)
     result = score(
         ideal,
         generated,
@@ -402,7 +432,12 @@ def _parser() -> argparse.ArgumentParser:
 
     sc = sub.add_parser("score", help="score a generated map against the ideal map")
     sc.add_argument("ideal", metavar="IDEAL", help="ideal map file (.yaml/.npz) or world name")
-    sc.add_argument("generated", metavar="GENERATED", type=Path, help="generated map file")
+    sc.add_argument(
+        "generated",
+        metavar="GENERATED",
+        type=Path,
+        help="generated map file (.yaml/.npz) or a ROS 1/2 bag with a nav_msgs/OccupancyGrid",
+    )
     sc.add_argument("--align", action="store_true", help="estimate an SE(2) alignment first")
     sc.add_argument(
         "--robot-radius",
@@ -439,6 +474,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     sc.add_argument("--json", action="store_true", help="print one JSON object")
     sc.add_argument("--plot", type=Path, metavar="OUT.png", help="write a figure")
+    _add_bag_map_arguments(sc)
     sc.set_defaults(func=_cmd_score)
 
     sim = sub.add_parser("simulate", help="simulate a sonar robot run in a world")

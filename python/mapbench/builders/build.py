@@ -60,7 +60,8 @@ def grid_for(log: SensorLog, poses: np.ndarray, resolution_m: float) -> GridSpec
     with np.errstate(over="ignore", invalid="ignore"):
         ends = np.array([xs.min(), ys.min(), xs.max(), ys.max()]) / resolution_m
         spans = ends[2:] - ends[:2] + 3
-    if not (np.isfinite(ends).all() and spans[0] * spans[1] <= DEFAULT_MAX_CELLS):
+        cells = spans[0] * spans[1]
+    if not (np.isfinite(ends).all() and cells <= DEFAULT_MAX_CELLS):
         raise InvalidInputError(
             f"the grid of the log at {resolution_m:g} m would exceed {DEFAULT_MAX_CELLS} cells; "
             "use a coarser resolution or give the grid"

@@ -72,7 +72,7 @@ __all__ = [
 #: Default limit of a log's text [bytes], decompressed (``max_bytes=`` raises it).
 MAX_LOG_BYTES = 256 * 2**20
 #: Limit of a log's lines (each costs about 150 bytes of bookkeeping besides its text).
-MAX_LOG_LINES = 4_000_000
+MAX_LOG_LINES = 2_000_000
 #: Limit of a pose coordinate: ``|x|, |y|`` [m] and ``|theta|`` [rad].
 POSE_LIMIT = 1e9
 #: Limit of a timestamp's magnitude [s].
@@ -94,29 +94,36 @@ _COUNT = re.compile(r"[0-9]{1,9}")
 
 
 def shown(value: Any, limit: int = _SHOWN_CHARS) -> str:
-    """``repr(value)`` cut to ``limit`` characters (a value in a message is never unbounded).
+    """``repr(value)`` cut to about ``limit`` characters: a value in a message is never
+    unbounded.
 
     Only strings and numbers are formatted; anything else is named by its type, since the
-    ``repr`` of a container can be as large as the file it came from.
+    ``repr`` of a container can be as large as the file it came from (or, with YAML aliases,
+    far larger), and a huge integer by its size.
 
     Examples
     --------
     >>> shown("x" * 100, 10)
-    "'xxxxxx...(102 chars)"
-    >>> shown([1, 2])
-    'a list'
+    "'xxxxxxxxx...(100 chars)"
+    >>> shown(10**5000), shown([1, 2]), shown(0.5)
+    ('an integer of 16610 bits', 'a list', '0.5')
     """
-    if isinstance(value, (str, bytes, int, float)) and not isinstance(value, bool):
-        text = repr(value[: limit + 1] if isinstance(value, (str, bytes)) else value)
-        if isinstance(value, int) and len(text) > limit:  # a huge integer: its size
-            return f"an integer of {value.bit_length()} bits"
-        if len(text) <= limit:
-            return text
-        size = len(repr(value)) if not isinstance(value, (str, bytes)) else len(value) + 2
-        return f"{text[: limit - 4]}...({size} chars)"
+    if isinstance(value, np.generic):
+        value = value.item()
     if isinstance(value, bool) or value is None:
         return repr(value)
-    return f"a {type(value).__name__}"
+    if isinstance(value, (str, bytes)):
+        text = repr(value[:limit])
+        return f"{text[:limit]}...({len(value)} chars)" if len(value) > limit else text
+    if isinstance(value, int):
+        if value.bit_length() > 128:
+            return f"an integer of {value.bit_length()} bits"
+        text = repr(value)
+    elif isinstance(value, float):
+        text = repr(value)
+    else:
+        return f"a {type(value).__name__}"
+    return text if len(text) <= limit else text[:limit] + "..."
 
 
 # --------------------------------------------------------------------------------------------
@@ -141,8 +148,9 @@ def read_bytes(
     *,
     max_bytes: int = MAX_LOG_BYTES,
     max_lines: int = MAX_LOG_LINES,
-) -> bytes:
-    """The contents of a regular file, gunzipped when its name ends in ``.gz``, within limits.
+) -> bytearray:
+    """The contents of a regular file, gunzipped when its name ends in ``.gz``, within limits
+    (a bytearray: no second copy is made).
 
     Parameters
     ----------
@@ -166,12 +174,13 @@ def read_bytes(
         fd = os.open(name, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
     except OSError as e:
         raise FileFormatError(name, f"cannot read: {e.strerror or e}") from e
-    with open(fd, "rb", closefd=True) as f:
-        mode = os.fstat(fd)
+    mode = os.fstat(fd)
+    if not stat.S_ISREG(mode.st_mode) or (not gz and mode.st_size > max_bytes):
+        os.close(fd)
         if not stat.S_ISREG(mode.st_mode):
             raise FileFormatError(name, f"is {_kind(mode.st_mode)}, not a regular file")
-        if not gz and mode.st_size > max_bytes:
-            raise FileFormatError(name, _too_large(mode.st_size, max_bytes, "is"))
+        raise FileFormatError(name, _too_large(mode.st_size, max_bytes, "is"))
+    with open(fd, "rb", closefd=True) as f:
         data = bytearray()
         lines = 0
         try:
@@ -190,7 +199,7 @@ def read_bytes(
             raise FileFormatError(name, f"not a readable gzip file: {e}") from e
         except OSError as e:
             raise FileFormatError(name, f"cannot read: {e.strerror or e}") from e
-    return bytes(data)
+    return data
 
 
 def _too_large(size: int | None, limit: int, what: str) -> str:
