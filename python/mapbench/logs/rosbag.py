@@ -220,9 +220,13 @@ def _check_type(path: Path, topics: dict[str, str | None], topic: str, msgtype: 
 def topic_list(topics: dict[str, str | None], shown_topics: int = 20) -> str:
     """``/a (type), /b (type)``, sorted, the first ``shown_topics`` of them."""
     names = sorted(topics)
-    text = ", ".join(f"{shown(t)} ({topics[t]})" for t in names[:shown_topics])
+    text = ", ".join(f"{_cut(t)} ({_cut(str(topics[t]))})" for t in names[:shown_topics])
     more = len(names) - shown_topics
     return (text + (f" and {more} more" if more > 0 else "")) if names else "no topics"
+
+
+def _cut(name: str, limit: int = 60) -> str:
+    return name if len(name) <= limit else name[:limit] + "..."
 
 
 def check_bag_path(path: Path) -> None:
