@@ -195,3 +195,20 @@ def test_score_of_a_bag_without_the_topic_names_its_topics(
         )
     assert main(["score", str(ideal), str(ideal), "--topic", "/map"]) == 1
     assert "--topic and --at are for ROS bags" in capsys.readouterr().err
+
+
+def test_log_info_reads_a_sensor_bag(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "run"
+    with BagWriter(path, ros1=False) as bag:
+        bag.static(("base_link", "laser", 0.2, 0.0, 0.0))
+        for k in range(3):
+            bag.odom(float(k), x=float(k), yaw=0.0)
+            bag.scan(k + 0.5, [1.0, 2.0, 3.0])
+    capsys.readouterr()
+    assert main(["log", "info", str(path)]) == 0
+    out = capsys.readouterr().out
+    # Scans at 0.5, 1.5 and 2.5 s; the last is after the last odometry (2 s) and dropped.
+    assert "format         rosbag2" in out and "steps          2\n" in out
+    assert "  - 1 steps outside the odometry's time span dropped" in out
+    assert main(["log", "info", str(path), "--strict"]) == 1
+    assert "1 findings (--strict)" in capsys.readouterr().err

@@ -93,6 +93,7 @@ __all__ = [
     "READING_TYPES",
     "TRUTH_LINE",
     "CarmenFile",
+    "Table",
     "assemble",
     "read_carmen",
     "write_carmen",

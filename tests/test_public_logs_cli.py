@@ -1,4 +1,5 @@
-"""The Radish Intel and ACES logs through the CLI as a new user runs them (issue 17, part 1):
+"""The public logs through the CLI as a new user runs them (issue 17, part 1): the Radish Intel
+and ACES logs (and the Udacity sonar log at the end):
 ``mapbench log info`` reports findings and exits 0, ``--strict`` makes them fatal; ``build
 --pose true`` builds from the corrected poses and ``--pose odometry`` from the raw odometry
 rebuilt from the ODOM lines, and the odometry map scores clearly worse against the corrected
@@ -149,3 +150,23 @@ def test_the_odometry_map_drifts_the_corrected_one_does_not(
     assert drifted["cross_correlation"] < 0.3
     assert drifted["map_score_normalised"] < itself["map_score_normalised"] - 0.05
     assert pa_odom["false_negative_rate"] > 0.5 and pa_odom["false_positive_rate"] > 0.5
+
+
+def test_udacity_log_info_and_build(
+    shared_data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # The measurement file is recognised by its rows of numbers; the poses file is found by
+    # its name. 23 readings lie beyond the 5000 mm limit (the awk count of test_logs.py).
+    log = shared_data / "logs" / "udacity-sonar-measurement.txt"
+    capsys.readouterr()
+    assert main(["log", "info", str(log)]) == 0
+    out = capsys.readouterr().out
+    assert "format         udacity-sonar" in out and "steps          413\n" in out
+    assert "  - 23 readings beyond the sensor limit taken as no echo" in out
+    argv = ["build", "log-odds", str(log), "-o", str(tmp_path / "u.npz"), "--resolution", "0.1"]
+    assert main(argv) == 0
+    lone = tmp_path / "rows.txt"
+    lone.write_text(log.read_text())
+    assert main(["log", "info", str(lone)]) == 1
+    assert "needs its poses file" in capsys.readouterr().err
+    assert main(["log", "info", str(lone), "--udacity-poses", str(log.with_name("x"))]) == 1
