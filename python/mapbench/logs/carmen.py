@@ -50,7 +50,6 @@ from __future__ import annotations
 
 import dataclasses
 import gzip
-import io
 import json
 import math
 import os
@@ -78,6 +77,7 @@ from mapbench.logs.core import (
     finite_in,
     interpolate,
     is_number,
+    lines_of,
     numbers,
     plain_text,
     poses_ok,
@@ -314,18 +314,16 @@ class CarmenFile:
         records = self.records
         kinds: list[str] = []
         previous: str | None = None  # the type of the line before, for MAPBENCH_TRUTH
-        # Lines end at "\n" only, as awk and sed count them (str.splitlines also splits at
-        # form feeds and Unicode separators, which would shift the line numbers).
-        for number, raw in enumerate(io.StringIO(text, newline="\n"), 1):
+        for number, raw in enumerate(lines_of(text), 1):
             # Only the type is split off here: most lines are split once, when decoded.
             head = raw.split(None, 1)
             if not head:
                 continue
             kind = head[0] if len(head[0]) <= _TYPE_CHARS else head[0][:_TYPE_CHARS] + "..."
             if kind[0] == "#":
-                text = raw.strip()
-                if text.startswith(_META_COMMENT):
-                    self._read_meta(number, text[len(_META_COMMENT) :])
+                comment = raw.strip()
+                if comment.startswith(_META_COMMENT):
+                    self._read_meta(number, comment[len(_META_COMMENT) :])
                 continue
             kinds.append(kind)
             if kind in records:

@@ -38,6 +38,7 @@ import os
 import re
 import stat
 import zlib
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -59,6 +60,7 @@ __all__ = [
     "finite_in",
     "interpolate",
     "is_number",
+    "lines_of",
     "numbers",
     "plain_text",
     "poses_ok",
@@ -218,6 +220,18 @@ def read_text(
     return read_bytes(path, max_bytes=max_bytes, max_lines=max_lines).decode(
         "utf-8", errors="replace"
     )
+
+
+def lines_of(text: str) -> Iterator[str]:
+    """The lines of ``text``, ending at ``"\\n"`` only, as awk and sed count them
+    (``str.splitlines`` also splits at form feeds and Unicode separators, which would shift
+    the line numbers), one at a time (no list of them all, no copy of the text)."""
+    start = 0
+    while (end := text.find("\n", start)) >= 0:
+        yield text[start:end]
+        start = end + 1
+    if start < len(text):
+        yield text[start:]
 
 
 def check_limit(value: int, name: str) -> int:

@@ -16,7 +16,14 @@ from pathlib import Path
 
 from mapbench.errors import FileFormatError, InvalidInputError
 from mapbench.logs.carmen import ORDERS, CarmenFile, assemble, check_max_range
-from mapbench.logs.core import MAX_LOG_BYTES, check_limit, is_number, read_text, shown
+from mapbench.logs.core import (
+    MAX_LOG_BYTES,
+    check_limit,
+    is_number,
+    lines_of,
+    read_text,
+    shown,
+)
 from mapbench.logs.real import odometry_is_corrected, radish_from, read_udacity_sonar
 from mapbench.logs.rosbag import read_rosbag
 from mapbench.logs.sensorlog import SensorLog
@@ -124,7 +131,9 @@ def read_log(
 
 
 def _starts_with_number(text: str) -> bool:
-    for line in text.split("\n", 1000)[:1000]:
+    """Whether the first line that is neither blank nor a ``#`` comment starts with a
+    number."""
+    for line in lines_of(text):
         tokens = line.split(None, 1)
         if tokens and not tokens[0].startswith("#"):
             return is_number(tokens[0])

@@ -17,6 +17,7 @@ from mapbench.logs.core import (
     between,
     check_limit,
     finite_in,
+    lines_of,
     numbers,
     read_text,
     remove_mount,
@@ -266,7 +267,7 @@ def _read_rows(
     columns ``nonnegative`` are >= 0, and column 0 does not repeat."""
     text = read_text(path)
     rows, lines = [], []
-    for number, line in enumerate(text.split("\n"), 1):
+    for number, line in enumerate(lines_of(text), 1):
         tokens = line.split()
         if not tokens:
             continue
