@@ -107,36 +107,6 @@ def _fmt(value: object, digits: int = 4) -> str:
     return str(value)
 
 
-def _read_generated_map(args: argparse.Namespace, read_map):  # type: ignore[no-untyped-def]
-    """The generated map of ``score``: a map file (``read_map``), or the OccupancyGrid of a
-    ROS bag (``--topic``, ``--at``)."""
-    from mapbench.logs.bagmap import read_bag_map
-    from mapbench.logs.formats import is_bag
-
-    if is_bag(args.generated):
-        return read_bag_map(args.generated, topic=args.topic, at_s=args.at)
-    if args.topic is not None or args.at is not None:
-        raise MapbenchError(
-            f"--topic and --at are for ROS bags (.bag, .mcap, .db3, a bag folder), "
-            f"not {args.generated}"
-        )
-    return read_map(args.generated)
-
-
-def _add_bag_map_arguments(sc: argparse.ArgumentParser) -> None:
-    sc.add_argument(
-        "--topic",
-        metavar="TOPIC",
-        help="a bag's nav_msgs/OccupancyGrid topic (default: its only one, or /map)",
-    )
-    sc.add_argument(
-        "--at",
-        type=float,
-        metavar="TIME",
-        help="score the bag's last map stamped at or before TIME [s] (default: its last map)",
-    )
-
-
 def _cmd_score(args: argparse.Namespace) -> int:
     import json
 
@@ -261,6 +231,36 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _read_generated_map(args: argparse.Namespace, read_map):  # type: ignore[no-untyped-def]
+    """The generated map of ``score``: a map file (``read_map``), or the OccupancyGrid of a
+    ROS bag (``--topic``, ``--at``)."""
+    from mapbench.logs.bagmap import read_bag_map
+    from mapbench.logs.formats import is_bag
+
+    if is_bag(args.generated):
+        return read_bag_map(args.generated, topic=args.topic, at_s=args.at)
+    if args.topic is not None or args.at is not None:
+        raise MapbenchError(
+            f"--topic and --at are for ROS bags (.bag, .mcap, .db3, a bag folder), "
+            f"not {args.generated}"
+        )
+    return read_map(args.generated)
+
+
+def _add_bag_map_arguments(sc: argparse.ArgumentParser) -> None:
+    sc.add_argument(
+        "--topic",
+        metavar="TOPIC",
+        help="a bag's nav_msgs/OccupancyGrid topic (default: its only one, or /map)",
+    )
+    sc.add_argument(
+        "--at",
+        type=float,
+        metavar="TIME",
+        help="score the bag's last map stamped at or before TIME [s] (default: its last map)",
+    )
+
+
 def _read_log_args(args: argparse.Namespace, *, strict: bool = False):  # type: ignore[no-untyped-def]
     """The log of ``log info`` and ``build`` with their common options; with ``strict``,
     backward timestamps are refused (unless sorted) and malformed lines raise."""
@@ -358,7 +358,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
             progress=report,
         )
     grid.write(args.output)
-    what = {"true": "true", "odometry": "odometry"}[args.pose]
+    what = args.pose
     if log.meta.get("format") == "radish-corrected":
         what = "corrected" if args.pose == "true" else "raw odometry"
     print(
