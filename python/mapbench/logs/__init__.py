@@ -1,4 +1,7 @@
-"""Sensor logs: the in-memory :class:`SensorLog`, CARMEN text logs and ROS bags."""
+"""Sensor logs: the in-memory :class:`SensorLog`, CARMEN text logs, the Radish and Udacity
+logs and ROS bags (:func:`read_log` reads any of them), and maps in ROS bags
+(:mod:`mapbench.logs.bagmap`). Every reader reads through :mod:`mapbench.logs.core`, whose
+limits (file kinds and sizes, number ranges) hold for all of them."""
 
 from mapbench.logs.carmen import read_carmen, write_carmen
 from mapbench.logs.formats import FORMATS, Finding, findings, read_log

@@ -183,8 +183,10 @@ class SensorLog:
     ----------
     rig : SensorRig
     times_s : (T,) array of float
-        Non-decreasing step times [s] (readers report and, when asked, sort logs whose
-        timestamps run backwards).
+        Non-decreasing step times [s] (readers report logs whose timestamps run backwards,
+        and keep the file's order or sort them). Every number lies in the ranges of
+        :mod:`mapbench.logs.core`: times within 1e12 s, poses within 1e9 m (and rad),
+        ranges in [0, 1e6] m.
     odom_poses : (T, 3) array of float
         Odometry pose ``(x_m, y_m, theta_rad)`` at each step, in the odometry frame.
     ranges_m : (T, n) array of float
