@@ -407,7 +407,12 @@ def test_unreadable_files_and_bad_arguments(tmp_path: Path) -> None:
             read_carmen(path, **bad)  # type: ignore[arg-type]
 
 
-_FUZZ_TOKENS = ["nan", "inf", "-1", "x", "", "0", "3", "1e309", "FLASER", "SONAR", TRUTH_LINE, "#"]
+_FUZZ_TOKENS = [
+    "nan", "inf", "-1", "x", "", "0", "3", "1e309", "FLASER", "SONAR", TRUTH_LINE, "#",
+    # Issue 16's classes: Unicode digits, overflowing and far values, huge integers.
+    "\u00b2", "\u0663", "1_0", "3.5e38", "1e308", "-1e308", "9" * 5000, "1e-320",
+    "# MAPBENCH_META", '{"steps":', "[[[[", "PARAM", "mapbench_transducers",
+]  # fmt: skip
 
 
 @settings(

@@ -337,3 +337,13 @@ def test_simulate_with_a_non_finite_duration_is_one_error(
     for duration in ("nan", "inf", "-1"):
         argv = ["simulate", "corridor", "--duration", duration, "-o", str(tmp_path / "r.log")]
         one_error_line(capsys, argv, "duration_s must be finite and > 0")
+
+
+def test_findings_quote_the_file_without_formatting_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # The first malformed line's reason quotes its token, braces and all.
+    path = write(tmp_path, GOOD + "FLASER 3 1 {n}{ 3 0 0 0 0 0 0 1.5 h 1.5\n")
+    capsys.readouterr()
+    assert main(["log", "info", str(path)]) == 0
+    assert "'{n}{' is not a number" in capsys.readouterr().out

@@ -187,21 +187,20 @@ def findings(log: SensorLog) -> list[Finding]:
     fmt = meta.get("format")
     out: list[Finding] = []
 
-    def add(key: str, text: str) -> None:
+    def add(key: str, what: str) -> None:
+        # ``what`` may quote the file (a malformed line's reason): it is never a format string.
         value = meta.get(key, 0)
         if isinstance(value, bool) or not isinstance(value, int):
             return
         if value > 0:
-            out.append(Finding(key, value, text.format(n=value)))
+            out.append(Finding(key, value, f"{value} {what}"))
 
     if fmt in ("carmen", "radish-corrected"):
         first = meta.get("malformed") or []
         quoted = f" (first: {first[0]})" if first else ""
-        add("malformed_lines", "{n} malformed lines skipped" + quoted)
+        add("malformed_lines", "malformed lines skipped" + quoted)
         names = ", ".join(f"{k} {v}" for k, v in meta.get("skipped_types", {}).items())
-        add(
-            "skipped_lines", "{n} lines of unknown types skipped" + (f" ({names})" if names else "")
-        )
+        add("skipped_lines", "lines of unknown types skipped" + (f" ({names})" if names else ""))
         if meta.get("order") == "time":
             handled = "sorted by time"
         else:
@@ -210,26 +209,26 @@ def findings(log: SensorLog) -> list[Finding]:
         reading = meta.get("reading_type", "reading")
         add(
             "out_of_order",
-            f"{{n}} {reading} timestamps go backwards (by up to {back:.3g} s): {handled}",
+            f"{reading} timestamps go backwards (by up to {back:.3g} s): {handled}",
         )
         use = {
             "reconstructed": "the odometry is rebuilt from them in file order",
             "line": "not used: the odometry is on the reading lines",
         }.get(meta.get("odom_source"), "sorted by time before interpolating")
-        add("odom_out_of_order", f"{{n}} ODOM timestamps go backwards: {use}")
-        add("truepos_out_of_order", "{n} TRUEPOS timestamps go backwards (sorted before use)")
+        add("odom_out_of_order", f"ODOM timestamps go backwards: {use}")
+        add("truepos_out_of_order", "TRUEPOS timestamps go backwards (sorted before use)")
     elif fmt in ("rosbag1", "rosbag2"):
-        add("out_of_order", "{n} sensor stamps go backwards: sorted by time")
-        add("odom_out_of_order", "{n} odometry stamps go backwards: sorted by time")
-        add("dropped_steps", "{n} steps outside the odometry's time span dropped")
-        add("skipped_messages", "{n} scans with other settings than the first skipped")
-        add("superseded_readings", "{n} sonar readings superseded before their set completed")
-        add("incomplete_readings", "{n} sonar readings at the end in an incomplete set")
+        add("out_of_order", "sensor stamps go backwards: sorted by time")
+        add("odom_out_of_order", "odometry stamps go backwards: sorted by time")
+        add("dropped_steps", "steps outside the odometry's time span dropped")
+        add("skipped_messages", "scans with other settings than the first skipped")
+        add("superseded_readings", "sonar readings superseded before their set completed")
+        add("incomplete_readings", "sonar readings at the end in an incomplete set")
         if meta.get("beam_widths_differ") is True:
             out.append(Finding("beam_widths_differ", 1, "the sonars' beam widths differ"))
     elif fmt == "udacity-sonar":
-        add("out_of_order", "{n} measurement rows go backwards in time: sorted by time")
-        add("unmatched_measurements", "{n} measurement rows without a pose row")
-        add("unmatched_poses", "{n} pose rows without a measurement row")
-        add("beyond_limit_readings", "{n} readings beyond the sensor limit taken as no echo")
+        add("out_of_order", "measurement rows go backwards in time: sorted by time")
+        add("unmatched_measurements", "measurement rows without a pose row")
+        add("unmatched_poses", "pose rows without a measurement row")
+        add("beyond_limit_readings", "readings beyond the sensor limit taken as no echo")
     return out
