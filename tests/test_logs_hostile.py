@@ -347,3 +347,24 @@ def test_findings_quote_the_file_without_formatting_it(
     capsys.readouterr()
     assert main(["log", "info", str(path)]) == 0
     assert "'{n}{' is not a number" in capsys.readouterr().out
+
+
+def test_a_true_range_beyond_float32_skips_its_truth_line(tmp_path: Path) -> None:
+    # Found by the log fuzz test: 3.5e38 became inf in float32 with an overflow warning.
+    log = SensorLog(
+        rig=PIONEER_3DX,
+        times_s=[0.0, 0.1],
+        odom_poses=np.zeros((2, 3)),
+        ranges_m=np.ones((2, 16)),
+        true_ranges_m=np.full((2, 16), 2.0),
+    )
+    write_carmen(log, tmp_path / "s.log")
+    text = (tmp_path / "s.log").read_text()
+    first_truth = next(line for line in text.splitlines() if line.startswith("MAPBENCH_TRUTH"))
+    tokens = first_truth.split(" ")
+    tokens[2 + 2 * 16] = "3.5e38"  # the first true range
+    back = read_carmen(write(tmp_path, text.replace(first_truth, " ".join(tokens)), "t.log"))
+    assert (
+        back.meta["malformed_lines"] == 1 and "a true range is not nan" in back.meta["malformed"][0]
+    )
+    assert np.isnan(back.true_ranges_m[0]).all() and (back.true_ranges_m[1] == 2.0).all()

@@ -659,6 +659,7 @@ class CarmenFile:
         kinds, flags, t = values[:, :n], values[:, n : 2 * n], values[:, -1]
         target_arr = np.asarray(targets, np.int64)
         valid_kinds = np.isin(kinds, [k.value for k in ReadingKind])
+        true = values[:, 2 * n : 3 * n]
         self._reject(
             ok,
             np.asarray(lines, np.int64),
@@ -666,6 +667,12 @@ class CarmenFile:
                 (~valid_kinds.all(axis=1), f"{TRUTH_LINE}: a kind is not one of 0..4"),
                 (~np.isin(flags, (0, 1)).all(axis=1), f"{TRUTH_LINE}: a no-echo flag is not 0/1"),
                 (t != table.t[target_arr], f"{TRUTH_LINE}: timestamp differs from its reading's"),
+                (
+                    ~(
+                        np.isnan(true) | (true == np.inf) | ((true >= 0) & (true <= RANGE_LIMIT_M))
+                    ).all(axis=1),
+                    f"{TRUTH_LINE}: a true range is not nan, inf or in [0, {RANGE_LIMIT_M:g}] m",
+                ),
             ],
         )
         target_arr = target_arr[ok]

@@ -168,7 +168,8 @@ PIONEER_3DX = _pioneer()
 
 
 def _as_array(value: Any, shape: tuple[int, ...], dtype: Any, name: str) -> np.ndarray:
-    arr = np.array(value, dtype=dtype, order="C", copy=True)
+    with np.errstate(over="ignore"):  # beyond float32: inf, which the checks then see
+        arr = np.array(value, dtype=dtype, order="C", copy=True)
     if arr.shape != shape:
         raise InvalidInputError(f"SensorLog.{name} must have shape {shape}, got {arr.shape}")
     arr.flags.writeable = False
