@@ -32,7 +32,7 @@ def write_map(bag: BagWriter, topic: str, t: float, cells: np.ndarray, **info) -
     meta = T["nav_msgs/msg/MapMetaData"](
         map_load_time=bag.header(t, "map").stamp,
         resolution=info.get("resolution", 0.1),
-        width=cols,
+        width=info.get("width", cols),
         height=rows,
         origin=origin,
     )
@@ -102,6 +102,7 @@ def test_the_topic_is_chosen_or_named(tmp_path: Path) -> None:
         ({"data": np.array([0, 0, 101, -2], np.int8)}, "2 cells outside -1 (unknown) and 0..100"),
         ({"data": np.zeros(3, np.int8)}, "has 3 cells for width 2 x height 2"),
         ({"resolution": 0.0}, "resolution 0 m, outside"),
+        ({"data": np.zeros(0, np.int8), "width": 0}, "has no cells (0 x 2)"),
         ({"x": math.inf}, "origin that is not a finite pose"),
         ({"tilt": True}, "tilted out of the plane"),
     ],

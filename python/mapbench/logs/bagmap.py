@@ -74,8 +74,8 @@ def read_bag_map(
     FileFormatError
         For an unreadable bag; a missing topic or one of another type, naming the topics
         the bag has; no map at or before ``at_s``; a message whose cells are not ``width x
-        height`` values in {-1, 0..100}, whose size passes ``max_cells``, whose resolution or
-        origin is not finite or out of range, or whose origin is tilted.
+        height`` values in {-1, 0..100}, that has no cells or more than ``max_cells``,
+        whose resolution or origin is not finite or out of range, or whose origin is tilted.
     InvalidInputError
         For a bad argument.
 
@@ -162,6 +162,8 @@ def _grid(path: Path, topic: str, t: float, msg: Any, max_cells: int) -> Occupan
     where = f"the map on {shown(topic)} at {t:.9g} s"
     info = msg.info
     rows, cols = int(info.height), int(info.width)
+    if rows * cols == 0:
+        raise FileFormatError(path, f"{where} has no cells ({cols} x {rows})")
     if rows * cols > max_cells:
         raise FileFormatError(
             path, f"{where} has {rows} x {cols} cells, more than the limit of {max_cells}"
