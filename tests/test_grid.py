@@ -83,12 +83,12 @@ def test_world_to_cell_matches_the_written_convention(spec: GridSpec, x: float, 
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"resolution_m": 0.0}, "resolution_m must be > 0"),
-        ({"resolution_m": -0.05}, "resolution_m must be > 0"),
+        ({"resolution_m": 0.0}, "resolution_m must be in \\[0.0001, 10000\\]"),
+        ({"resolution_m": -0.05}, "resolution_m must be in \\[0.0001, 10000\\]"),
         ({"resolution_m": math.nan}, "resolution_m must be finite"),
         ({"resolution_m": 0.1, "origin_x_m": math.inf}, "origin_x_m must be finite"),
         ({"resolution_m": 0.1, "rows": -1}, "rows must be an integer >= 0"),
-        ({"resolution_m": 0.1, "cols": 2.5}, "cols must be an integer >= 0"),
+        ({"resolution_m": 0.1, "cols": 2.5}, "cols must be an integer, got 2.5"),
         ({"resolution_m": "0.1"}, "resolution_m must be a number"),
     ],
 )

@@ -21,7 +21,14 @@ from PIL import Image
 
 from conftest import real_map_yamls
 from mapbench.errors import FileFormatError, InvalidInputError
-from mapbench.grid import GridSpec, OccupancyGrid
+from mapbench.grid import (
+    MAX_COORDINATE_M,
+    MAX_RESOLUTION_M,
+    MAX_YAW_RAD,
+    MIN_RESOLUTION_M,
+    GridSpec,
+    OccupancyGrid,
+)
 from mapbench.mapfiles import DEFAULT_MAX_CELLS, read_map, read_pgm, write_map
 
 DROP = object()  # a YAML field to leave out
@@ -336,8 +343,8 @@ def test_bad_max_cells(tmp_path: Path, max_cells: object) -> None:
         ({"image": 5}, "field 'image': must be a file name, got 5"),
         ({"image": ""}, "field 'image': must not be empty"),
         ({"resolution": "fine"}, "field 'resolution': must be a number, got 'fine'"),
-        ({"resolution": 0}, "field 'resolution': must be > 0"),
-        ({"resolution": -0.05}, "field 'resolution': must be > 0"),
+        ({"resolution": 0}, "field 'resolution': must be in \\[0.0001, 10000\\], got 0"),
+        ({"resolution": -0.05}, "field 'resolution': must be in \\[0.0001, 10000\\]"),
         ({"resolution": float("nan")}, "field 'resolution': must be finite"),
         ({"origin": [0.0, 0.0]}, "field 'origin': must be a list of 3 numbers"),
         ({"origin": "0 0 0"}, "field 'origin': must be a list of 3 numbers"),
@@ -389,9 +396,9 @@ def test_missing_files(tmp_path: Path) -> None:
     with pytest.raises(FileFormatError) as err:
         read_map(path)
     assert (
-        str(err.value) == f"{path}: field 'image': image file {tmp_path / 'nowhere.pgm'} not found"
+        str(err.value) == f"{path}: field 'image': image file {tmp_path / 'nowhere.pgm'}: not found"
     )
-    with pytest.raises(FileFormatError, match="cannot read"):
+    with pytest.raises(FileFormatError, match="not found"):
         read_map(tmp_path / "absent.yaml")
 
 
@@ -441,7 +448,7 @@ def test_npz_reads_its_keys(tmp_path: Path) -> None:
         ("occupancy", np.array([[0, None]]), "field 'occupancy': must hold float32"),
         ("occupancy", np.array([[0.0, np.nan]], np.float32), "field 'occupancy': .*non-finite"),
         ("occupancy", np.array([[0.0, 1.5]], np.float32), "field 'occupancy': .*1.5"),
-        ("resolution_m", np.array(-1.0), "field 'resolution_m': must be finite and > 0"),
+        ("resolution_m", np.array(-1.0), "field 'resolution_m': must be in \\[0.0001, 10000\\]"),
         ("resolution_m", np.array([0.1, 0.1]), "field 'resolution_m': must be a number"),
         ("origin", np.array([1.0, 2.0]), "field 'origin': must be 3 numbers"),
         ("origin", np.array([1.0, np.nan, 0.0]), "field 'origin': must be finite"),
@@ -631,9 +638,13 @@ def test_round_trip_16_bit_and_rgba(tmp_path: Path, mode: str) -> None:
 # --- properties ------------------------------------------------------------------------------
 
 
-finite = st.floats(allow_nan=False, allow_infinity=False)
+finite = st.floats(-MAX_COORDINATE_M, MAX_COORDINATE_M)
 specs = st.builds(
-    GridSpec, st.floats(min_value=0, exclude_min=True, allow_infinity=False), finite, finite, finite
+    GridSpec,
+    st.floats(MIN_RESOLUTION_M, MAX_RESOLUTION_M),
+    finite,
+    finite,
+    st.floats(-MAX_YAW_RAD, MAX_YAW_RAD),
 )
 shapes = st.tuples(st.integers(1, 6), st.integers(1, 6))
 

@@ -401,8 +401,11 @@ def test_too_large_a_grid_is_refused_before_allocating():
     star = worlds.get("star")
     with pytest.raises(InvalidInputError, match="max_cells=1000"):
         star.rasterise(0.05, max_cells=1000)
-    # 12.6 m at 1 micrometre would be 1.6e14 cells: refused, not attempted.
+    # 12.6 m at 0.1 mm would be 1.6e10 cells: refused, not attempted.
     with pytest.raises(InvalidInputError, match="cells"):
+        star.rasterise(1e-4)
+    # Below the smallest cell GridSpec takes (0.1 mm): refused by its range.
+    with pytest.raises(InvalidInputError, match=r"resolution_m must be in \[0.0001, 10000\]"):
         star.rasterise(1e-6)
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["FileFormatError", "InvalidInputError", "MapbenchError"]
+__all__ = ["FileFormatError", "InvalidInputError", "MapbenchError", "ResourceLimitError"]
 
 
 class MapbenchError(Exception):
@@ -17,6 +17,11 @@ class MapbenchError(Exception):
 
 class InvalidInputError(MapbenchError, ValueError):
     """An argument (an array, a setting) is outside what the function accepts."""
+
+
+class ResourceLimitError(MapbenchError, MemoryError):
+    """A request needs more memory than allowed or than this process can have (checked before
+    the memory is spent: a grid too large to allocate, a file that would decode too large)."""
 
 
 class FileFormatError(MapbenchError):

@@ -19,16 +19,42 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from mapbench import _core
+from mapbench import _core, checks
 from mapbench.errors import InvalidInputError
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["UNKNOWN", "GridSpec", "OccupancyGrid"]
+__all__ = [
+    "MAX_COORDINATE_M",
+    "MAX_RESOLUTION_M",
+    "MAX_SIDE",
+    "MAX_YAW_RAD",
+    "MIN_RESOLUTION_M",
+    "UNKNOWN",
+    "GridSpec",
+    "OccupancyGrid",
+]
 
 #: The occupancy value of an unknown cell.
 UNKNOWN = 0.5
+
+#: The range of a cell edge [m]: 0.1 mm to 10 km. Beyond it no map makes sense, and the
+#: arithmetic of a grid (areas, cell indices of coordinates) could overflow or lose every digit.
+MIN_RESOLUTION_M = 1e-4
+MAX_RESOLUTION_M = 1e4
+
+#: The largest magnitude of an origin coordinate [m]: 10,000 km, UTM northings included. With
+#: the resolutions above, a world point within it is less than 2**47 cells from the origin.
+MAX_COORDINATE_M = 1e7
+
+#: The largest magnitude of an origin yaw [rad] (any angle is one within 2 pi of 0; this only
+#: keeps its sine and cosine accurate).
+MAX_YAW_RAD = 1e3
+
+#: The largest number of rows, and of columns, of a grid (2**31 - 1). What a grid may allocate
+#: is checked where it is allocated, against the memory there is.
+MAX_SIDE = 2**31 - 1
 
 
 @dataclass(frozen=True)
@@ -38,13 +64,21 @@ class GridSpec:
     Parameters
     ----------
     resolution_m : float
-        Edge of a square cell [m], finite and > 0.
+        Edge of a square cell [m], in [:data:`MIN_RESOLUTION_M`, :data:`MAX_RESOLUTION_M`].
     origin_x_m, origin_y_m : float
-        World position of the lower-left corner of cell ``[0, 0]`` [m].
+        World position of the lower-left corner of cell ``[0, 0]`` [m], at most
+        :data:`MAX_COORDINATE_M` in magnitude.
     origin_yaw_rad : float
-        Rotation of the grid's x axis against the world's [rad].
+        Rotation of the grid's x axis against the world's [rad], at most :data:`MAX_YAW_RAD`
+        in magnitude.
     rows, cols : int
-        Grid size in cells, >= 0.
+        Grid size in cells, in 0 .. :data:`MAX_SIDE`.
+
+    Raises
+    ------
+    mapbench.checks.NumberError
+        (an :class:`~mapbench.errors.InvalidInputError`) for a value of the wrong type or out
+        of its range.
 
     Examples
     --------
@@ -63,20 +97,17 @@ class GridSpec:
     cols: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("resolution_m", "origin_x_m", "origin_y_m", "origin_yaw_rad"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
-                raise InvalidInputError(f"GridSpec.{name} must be a number, got {value!r}")
-            if not math.isfinite(value):
-                raise InvalidInputError(f"GridSpec.{name} must be finite, got {value!r}")
-            object.__setattr__(self, name, float(value))
-        if self.resolution_m <= 0:
-            raise InvalidInputError(f"GridSpec.resolution_m must be > 0, got {self.resolution_m}")
+        for name, low, high in (
+            ("resolution_m", MIN_RESOLUTION_M, MAX_RESOLUTION_M),
+            ("origin_x_m", -MAX_COORDINATE_M, MAX_COORDINATE_M),
+            ("origin_y_m", -MAX_COORDINATE_M, MAX_COORDINATE_M),
+            ("origin_yaw_rad", -MAX_YAW_RAD, MAX_YAW_RAD),
+        ):
+            value = checks.real(getattr(self, name), f"GridSpec.{name}", low=low, high=high)
+            object.__setattr__(self, name, value)
         for name in ("rows", "cols"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-                raise InvalidInputError(f"GridSpec.{name} must be an integer >= 0, got {value!r}")
-            object.__setattr__(self, name, int(value))
+            value = checks.integer(getattr(self, name), f"GridSpec.{name}", low=0, high=MAX_SIDE)
+            object.__setattr__(self, name, value)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -115,9 +146,7 @@ class GridSpec:
 
         Scalars give a pair of ints; arrays give a pair of int64 arrays of their shape.
         """
-        x, y = np.broadcast_arrays(np.asarray(x_m, np.float64), np.asarray(y_m, np.float64))
-        if not (np.isfinite(x).all() and np.isfinite(y).all()):
-            raise InvalidInputError("world_to_cell: coordinates must be finite")
+        x, y = _world_points(x_m, y_m, "world_to_cell")
         rc = _core.world_to_cell(
             self._tuple(), np.ascontiguousarray(x.ravel()), np.ascontiguousarray(y.ravel())
         )
@@ -129,12 +158,11 @@ class GridSpec:
         """Continuous grid-local coordinates ``(u, v)`` in cells of each world point: ``u``
         along the columns, ``v`` along the rows, so the point lies in cell
         ``[floor(v), floor(u)]``. Scalars give floats, arrays arrays of their shape."""
-        x, y = np.broadcast_arrays(np.asarray(x_m, np.float64), np.asarray(y_m, np.float64))
-        if not (np.isfinite(x).all() and np.isfinite(y).all()):
-            raise InvalidInputError("world_to_local: coordinates must be finite")
+        x, y = _world_points(x_m, y_m, "world_to_local")
         uv = _core.world_to_local(
             self._tuple(), np.ascontiguousarray(x.ravel()), np.ascontiguousarray(y.ravel())
         )
+        checks.finite_result(uv, "world_to_local: the points in cells of the grid")
         if x.ndim == 0:
             return (float(uv[0, 0]), float(uv[0, 1]))
         return uv[:, 0].reshape(x.shape), uv[:, 1].reshape(x.shape)
@@ -144,7 +172,11 @@ class GridSpec:
 
         Scalars give a pair of floats; arrays give a pair of float64 arrays of their shape.
         """
-        r, c = np.broadcast_arrays(np.asarray(row), np.asarray(col))
+        r, c = _broadcast(
+            checks.as_array(row, "cell_to_world: row"),
+            checks.as_array(col, "cell_to_world: col"),
+            "cell_to_world",
+        )
         if not (np.issubdtype(r.dtype, np.integer) and np.issubdtype(c.dtype, np.integer)):
             raise InvalidInputError("cell_to_world: row and col must be integers")
         xy = _core.cell_to_world(
@@ -168,8 +200,29 @@ class GridSpec:
         return self.cell_to_world(rr, cc)
 
 
+def _broadcast(a: NDArray[Any], b: NDArray[Any], what: str) -> list[NDArray[Any]]:
+    try:
+        return np.broadcast_arrays(a, b)
+    except ValueError:
+        raise InvalidInputError(
+            f"{what}: shapes {a.shape} and {b.shape} do not broadcast together"
+        ) from None
+
+
+def _world_points(x_m: ArrayLike, y_m: ArrayLike, what: str) -> list[NDArray[np.float64]]:
+    """Checked, broadcast float64 world coordinates."""
+    x, y = _broadcast(
+        checks.as_array(x_m, f"{what}: x_m", np.float64),
+        checks.as_array(y_m, f"{what}: y_m", np.float64),
+        what,
+    )
+    if not (np.isfinite(x).all() and np.isfinite(y).all()):
+        raise InvalidInputError(f"{what}: coordinates must be finite")
+    return [x, y]
+
+
 def _as_probabilities(data: ArrayLike, what: str) -> NDArray[np.float32]:
-    arr = np.asarray(data)
+    arr = checks.as_array(data, what)
     if arr.ndim != 2:
         raise InvalidInputError(f"{what} must be a 2-D array, got shape {arr.shape}")
     if arr.dtype == np.bool_ or not (
@@ -184,6 +237,8 @@ def _as_probabilities(data: ArrayLike, what: str) -> NDArray[np.float32]:
             raise InvalidInputError(
                 f"{what} holds {arr[bad]:g} at [row, col] {bad}; probabilities lie in [0, 1]"
             )
+    # A broadcast view claims its whole shape in a few bytes: check what the copy takes first.
+    checks.check_allocation(arr.size * 4, what)
     out = np.array(arr, dtype=np.float32, order="C", copy=True)
     if not np.isfinite(out).all():
         bad = tuple(int(i) for i in np.argwhere(~np.isfinite(out))[0])

@@ -14,9 +14,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from mapbench import _core
+from mapbench import _core, checks
 from mapbench.errors import InvalidInputError
-from mapbench.grid import GridSpec, OccupancyGrid
+from mapbench.grid import MAX_RESOLUTION_M, MIN_RESOLUTION_M, GridSpec, OccupancyGrid
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike, NDArray
@@ -41,11 +41,19 @@ __all__ = [
 #: Node kinds of a :class:`VoronoiGraph`, by the code the kernel returns.
 NODE_KINDS = ("dead_end", "junction", "loop", "isolated")
 
+#: The largest length any kernel takes (a range, a radius, a tolerance) [m]: a million km. Within
+#: it, a length divided by a cell size (at least ``MIN_RESOLUTION_M``) stays finite.
+MAX_LENGTH_M = 1e9
 
-def _as_mask(mask: ArrayLike, name: str) -> NDArray[np.uint8]:
-    arr = np.asarray(mask)
+
+def _as_mask(mask: ArrayLike, name: str, bytes_per_cell: int = 1) -> NDArray[np.uint8]:
+    """``mask`` as C-contiguous 0/1 bytes, after checking that the copy and the kernel's
+    ``bytes_per_cell`` of working memory fit: a broadcast view claims any shape in a few
+    bytes, and its copy would be made before any kernel could refuse it."""
+    arr = checks.as_array(mask, name)
     if arr.ndim != 2:
         raise InvalidInputError(f"{name} must be a 2-D array, got shape {arr.shape}")
+    checks.check_allocation(arr.size * (1 + bytes_per_cell), name)
     if arr.dtype != np.bool_:
         if not np.issubdtype(arr.dtype, np.number):
             raise InvalidInputError(f"{name} must be boolean, got dtype {arr.dtype}")
@@ -94,12 +102,9 @@ def distance_transform(
     >>> d.round(3).tolist()
     [[0.0, 0.5, 1.0], [0.5, 0.707, 1.118]]
     """
-    if not (isinstance(resolution_m, (int, float)) and math.isfinite(resolution_m)) or (
-        resolution_m <= 0
-    ):
-        raise InvalidInputError(f"resolution_m must be finite and > 0, got {resolution_m!r}")
-    m = _as_mask(obstacles, "obstacles")
-    dist, flat = _core.distance_transform(m, float(resolution_m), bool(return_indices))
+    res = check_resolution(resolution_m, "resolution_m")
+    m = _as_mask(obstacles, "obstacles", 24 if return_indices else 8)
+    dist, flat = _core.distance_transform(m, res, bool(return_indices))
     if not return_indices:
         return dist
     assert flat is not None
@@ -134,15 +139,18 @@ def fill_polygons(spec: GridSpec, rings: Sequence[ArrayLike]) -> NDArray[np.bool
     >>> fill_polygons(GridSpec(1.0, rows=3, cols=3), [[(0, 0), (2, 0), (2, 2), (0, 2)]]).sum()
     np.int64(4)
     """
+    if not isinstance(spec, GridSpec):
+        raise InvalidInputError(f"spec must be a GridSpec, got {type(spec).__name__}")
+    checks.check_allocation(spec.cells, f"a {spec.rows} x {spec.cols} polygon mask")
     arrays = []
     for i, ring in enumerate(rings):
-        a = np.ascontiguousarray(ring, dtype=np.float64)
+        a = np.ascontiguousarray(checks.as_array(ring, f"ring {i}", np.float64))
         if a.ndim != 2 or a.shape[1] != 2:
             raise InvalidInputError(f"ring {i} must be a (K, 2) array of (x_m, y_m), got {a.shape}")
         if not np.isfinite(a).all():
             raise InvalidInputError(f"ring {i} holds non-finite coordinates")
         arrays.append(a)
-    return _core.fill_even_odd(spec._tuple(), arrays).astype(bool)
+    return _core.fill_even_odd(spec._tuple(), arrays).view(np.bool_)
 
 
 def label(mask: ArrayLike, *, connectivity: int = 8) -> tuple[NDArray[np.int64], int]:
@@ -170,15 +178,17 @@ def label(mask: ArrayLike, *, connectivity: int = 8) -> tuple[NDArray[np.int64],
     >>> label([[1, 0, 0], [0, 1, 0]], connectivity=4)[1]
     2
     """
-    labels, n = label_u32(mask, connectivity=connectivity)
+    labels, n = label_u32(mask, connectivity=connectivity, _bytes_per_cell=16)
     return labels.astype(np.int64), n
 
 
-def label_u32(mask: ArrayLike, *, connectivity: int = 8) -> tuple[NDArray[np.uint32], int]:
+def label_u32(
+    mask: ArrayLike, *, connectivity: int = 8, _bytes_per_cell: int = 8
+) -> tuple[NDArray[np.uint32], int]:
     """:func:`label` with the kernel's uint32 labels (4 bytes a cell, not 8)."""
     if connectivity not in (4, 8):
-        raise InvalidInputError(f"connectivity must be 4 or 8, got {connectivity!r}")
-    m = _as_mask(mask, "mask")
+        raise InvalidInputError(f"connectivity must be 4 or 8, got {checks.short(connectivity)}")
+    m = _as_mask(mask, "mask", _bytes_per_cell)
     labels, n = _core.label(m, connectivity == 8)
     return labels, int(n)
 
@@ -219,9 +229,9 @@ def grid_distances(
     .. [1] E. W. Dijkstra, "A note on two problems in connexion with graphs", Numerische
        Mathematik 1 (1959) 269-271.
     """
-    res = check_length(resolution_m, "resolution_m", positive=True)
-    m = _as_mask(traversable, "traversable")
-    src = np.ascontiguousarray(np.asarray(sources, dtype=np.int64).ravel())
+    res = check_resolution(resolution_m, "resolution_m")
+    m = _as_mask(traversable, "traversable", 16)
+    src = _flat_indices(sources, "sources", m.size)
     try:
         return _core.grid_distances(m, src, res)
     except ValueError as e:
@@ -242,18 +252,37 @@ def grid_distances_to(
     -------
     (len(targets),) ndarray of float64
     """
-    res = check_length(resolution_m, "resolution_m", positive=True)
-    m = _as_mask(traversable, "traversable")
-    src = np.ascontiguousarray(np.asarray(sources, dtype=np.int64).ravel())
-    tgt = np.ascontiguousarray(np.asarray(targets, dtype=np.int64).ravel())
+    res = check_resolution(resolution_m, "resolution_m")
+    m = _as_mask(traversable, "traversable", 16)
+    src = _flat_indices(sources, "sources", m.size)
+    tgt = _flat_indices(targets, "targets", m.size)
     try:
         return _core.grid_distances_to(m, src, tgt, res)
     except ValueError as e:
         raise InvalidInputError(str(e)) from None
 
 
+def _flat_indices(values: Any, name: str, cells: int) -> NDArray[np.int64]:
+    """Flat cell indices as C-contiguous int64, each checked in ``0 .. cells - 1``."""
+    arr = checks.as_array(values, name)
+    if arr.size and arr.dtype.kind not in "iu":
+        if arr.dtype.kind != "O" or not all(
+            isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in arr.flat
+        ):
+            raise InvalidInputError(f"{name} must be whole cell indices, got {checks.short(values)}")
+    bad = [v for v in arr.ravel().tolist() if not 0 <= v < cells]
+    if bad:
+        raise InvalidInputError(
+            f"{name}: cell index {checks.short(bad[0])} lies outside the grid's {cells} cells"
+        )
+    return np.ascontiguousarray(arr.ravel(), dtype=np.int64)
+
+
 def _flat(cell: Sequence[int], shape: tuple[int, ...], name: str) -> int:
-    r, c = (int(v) for v in cell)
+    try:
+        r, c = (checks.integer(v, name) for v in cell)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"{name} must be (row, col), got {checks.short(cell)}") from None
     if not (0 <= r < shape[0] and 0 <= c < shape[1]):
         raise InvalidInputError(f"{name} {(r, c)} lies outside the {shape[0]} x {shape[1]} grid")
     return r * shape[1] + c
@@ -270,7 +299,7 @@ def shortest_path(
     (K, 2) ndarray of int64
         ``[row, col]`` of each cell, source first; empty when the target cannot be reached.
     """
-    m = _as_mask(traversable, "traversable")
+    m = _as_mask(traversable, "traversable", 16)
     a, b = _flat(source, m.shape, "source"), _flat(target, m.shape, "target")
     try:
         flat = _core.shortest_path(m, a, b)
@@ -310,26 +339,28 @@ def seen_from(
     .. [1] J. Amanatides and A. Woo, "A Fast Voxel Traversal Algorithm for Ray Tracing",
        Eurographics 1987.
     """
-    res = check_length(resolution_m, "resolution_m", positive=True)
+    res = check_resolution(resolution_m, "resolution_m")
     rng = check_length(range_m, "range_m")
-    r = _as_mask(region, "region")
+    r = _as_mask(region, "region", 8)
     o = _as_mask(occluders, "occluders")
     if r.shape != o.shape:
         raise InvalidInputError(f"region {r.shape} and occluders {o.shape} differ in shape")
-    return _core.seen_from(r, o, rng / res).astype(bool)
+    range_cells = checks.finite_result(rng / res, "range_m / resolution_m")
+    return _core.seen_from(r, o, range_cells).view(np.bool_)
 
 
 def check_length(value: float, name: str, *, positive: bool = False) -> float:
-    """A finite length >= 0 (> 0 with ``positive``) as a float, or an InvalidInputError
-    naming the argument."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
-        raise InvalidInputError(f"{name} must be a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value) or value < 0 or (positive and value == 0):
-        raise InvalidInputError(
-            f"{name} must be finite and {'>' if positive else '>='} 0, got {value}"
-        )
-    return value
+    """A length in [0, :data:`MAX_LENGTH_M`] (``(0, MAX_LENGTH_M]`` with ``positive``) as a
+    float, or an InvalidInputError (:class:`mapbench.checks.NumberError`) naming the
+    argument."""
+    return checks.real(value, name, low=0.0, high=MAX_LENGTH_M, low_open=positive)
+
+
+def check_resolution(value: float, name: str) -> float:
+    """A cell size in [:data:`~mapbench.grid.MIN_RESOLUTION_M`,
+    :data:`~mapbench.grid.MAX_RESOLUTION_M`] as a float, or an InvalidInputError
+    (:class:`mapbench.checks.NumberError`) naming the argument."""
+    return checks.real(value, name, low=MIN_RESOLUTION_M, high=MAX_RESOLUTION_M)
 
 
 def traversable_free(
@@ -413,6 +444,8 @@ class VoronoiGraph:
     @property
     def edge_cells(self) -> tuple[NDArray[np.int64], ...]:
         """Each edge's cells ``[row, col]``, from its first node to its second."""
+        if not self.n_edges:
+            return ()
         return tuple(np.split(self.edge_cells_flat, self.edge_offsets[1:-1]))
 
     def edges_touching(self, mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
@@ -569,12 +602,8 @@ def voronoi_graph(
         free_u8 = np.ascontiguousarray(free).view(np.uint8)
         del free
     else:
-        res = (
-            1.0
-            if resolution_m is None
-            else check_length(resolution_m, "resolution_m", positive=True)
-        )
-        free_u8 = _as_mask(grid, "traversable mask")
+        res = 1.0 if resolution_m is None else check_resolution(resolution_m, "resolution_m")
+        free_u8 = _as_mask(grid, "traversable mask", 32)
         spec = GridSpec(res, rows=free_u8.shape[0], cols=free_u8.shape[1])
     res = spec.resolution_m
     skel, node_cells, kinds, pairs, lengths, min_clear, cells, offsets = _core.voronoi_graph(
@@ -660,8 +689,11 @@ def cast_rays(
     """
     if not isinstance(grid, OccupancyGrid):
         raise InvalidInputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
-    o = np.asarray(origins, np.float64).reshape(-1, 2)
-    a = np.asarray(angles, np.float64).ravel()
+    o = checks.as_array(origins, "origins", np.float64)
+    if o.size % 2:
+        raise InvalidInputError(f"origins must be (N, 2) points (x_m, y_m), got shape {o.shape}")
+    o = o.reshape(-1, 2)
+    a = checks.as_array(angles, "angles", np.float64).ravel()
     if len(o) != len(a):
         raise InvalidInputError(f"{len(o)} origins but {len(a)} angles")
     if not (np.isfinite(o).all() and np.isfinite(a).all()):

@@ -26,13 +26,31 @@ import numpy as np
 import yaml
 from PIL import Image, UnidentifiedImageError
 
+from mapbench import checks
 from mapbench.errors import FileFormatError, InvalidInputError
-from mapbench.grid import UNKNOWN, GridSpec, OccupancyGrid
+from mapbench.grid import (
+    MAX_COORDINATE_M,
+    MAX_RESOLUTION_M,
+    MAX_YAW_RAD,
+    MIN_RESOLUTION_M,
+    UNKNOWN,
+    GridSpec,
+    OccupancyGrid,
+)
 
 if TYPE_CHECKING:
     from numpy.typing import NDArray
 
-__all__ = ["DEFAULT_MAX_CELLS", "MODES", "NPZ_FORMAT", "read_map", "read_pgm", "write_map"]
+__all__ = [
+    "DEFAULT_MAX_BYTES",
+    "DEFAULT_MAX_CELLS",
+    "MAX_YAML_BYTES",
+    "MODES",
+    "NPZ_FORMAT",
+    "read_map",
+    "read_pgm",
+    "write_map",
+]
 
 #: Largest map, in cells (pixels), that :func:`read_map` and :func:`read_pgm` read unless told
 #: otherwise: 2**28 = 268 M cells, e.g. 16384 x 16384, 1 GiB as float32. The size is taken
@@ -41,6 +59,23 @@ __all__ = ["DEFAULT_MAX_CELLS", "MODES", "NPZ_FORMAT", "read_map", "read_pgm", "
 #: but PGM) also stop at Pillow's own hard limit, 2 * ``PIL.Image.MAX_IMAGE_PIXELS``
 #: (179 M pixels by default).
 DEFAULT_MAX_CELLS = 1 << 28
+
+#: Largest memory, in bytes, that :func:`read_map` and :func:`read_pgm` may use to decode a map
+#: unless told otherwise: 1 GiB. It is estimated from the header, before anything is decoded,
+#: as the decoded samples plus the arrays the reader makes of them (see :func:`read_map`), so
+#: a small file that decompresses into a huge image (a decompression bomb) is refused cheaply.
+DEFAULT_MAX_BYTES = 1 << 30
+
+#: Largest map_server YAML file read [bytes]: 1 MiB (a real one holds about 150 bytes).
+MAX_YAML_BYTES = 1 << 20
+
+# libyaml's parser when PyYAML was built with it (about 50 times faster; same results, and a
+# nesting limit of its own), else the pure-Python one.
+_YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+# Bytes a cell costs the reader beyond the decoded samples: the occupancy lookup (float32), the
+# grid's own copy (float32), and the masks and sums made on the way (up to 8 bytes).
+_WORK_BYTES_PER_CELL = 16
 
 #: The map_server YAML modes, in the order of the ROS documentation.
 MODES = ("trinary", "scale", "raw")
@@ -60,7 +95,12 @@ _WHITESPACE = b" \t\n\r\v\f"
 _NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
 
 
-def read_map(path: str | os.PathLike[str], *, max_cells: int = DEFAULT_MAX_CELLS) -> OccupancyGrid:
+def read_map(
+    path: str | os.PathLike[str],
+    *,
+    max_cells: int = DEFAULT_MAX_CELLS,
+    max_bytes: int = DEFAULT_MAX_BYTES,
+) -> OccupancyGrid:
     """Read an occupancy grid from a map_server YAML file (and its image) or a ``.npz`` file.
 
     Parameters
@@ -71,6 +111,9 @@ def read_map(path: str | os.PathLike[str], *, max_cells: int = DEFAULT_MAX_CELLS
     max_cells : int, optional
         Refuse maps with more cells than this, checked from the file header before decoding;
         default :data:`DEFAULT_MAX_CELLS`.
+    max_bytes : int, optional
+        Refuse maps whose decoding would take more memory than this [bytes], estimated from
+        the file header before decoding; default :data:`DEFAULT_MAX_BYTES`.
 
     Returns
     -------
@@ -90,7 +133,18 @@ def read_map(path: str | os.PathLike[str], *, max_cells: int = DEFAULT_MAX_CELLS
     0 <= free_thresh < occupied_thresh <= 1, and an optional ``mode`` (``trinary``, the
     default, ``scale`` or ``raw``). All but ``mode`` are required, as in both ROS map servers.
     Other keys are ignored. Numbers written as text that yaml-cpp reads as numbers
-    (``5e-2``) are accepted.
+    (``5e-2``) are accepted. The resolution must lie in the range
+    :class:`~mapbench.grid.GridSpec` accepts (0.1 mm to 10 km), the origin's x and y within
+    :data:`~mapbench.grid.MAX_COORDINATE_M` and its yaw within
+    :data:`~mapbench.grid.MAX_YAW_RAD`. The YAML file may hold at most
+    :data:`MAX_YAML_BYTES`.
+
+    **Limits.** Every file is checked by ``stat`` to be a regular file before it is opened
+    (devices and FIFOs are refused). The memory a read needs is estimated from the header
+    before decoding, as ``cells * (decoded bytes per pixel + bytes per pixel of any
+    conversion, twice + 16)`` for images, ``cells * (2 * bytes per sample + 16)`` for PGM
+    (plus 24 bytes per byte of a plain P2 file, whose text is split into tokens), and
+    ``cells * (2 * item size + 16)`` for ``.npz``; above ``max_bytes`` the file is refused.
 
     **Pixels** (nav2 ``loadMapFromFile``). ``shade`` in [0, 1] is the mean of R, G and B (a
     grey pixel's value; 16-bit samples are scaled by their maxval); in trinary mode only, an
@@ -131,12 +185,13 @@ def read_map(path: str | os.PathLike[str], *, max_cells: int = DEFAULT_MAX_CELLS
     1 (occupied) and 0.5 (unknown) cells of 0.1 m.
     """
     _check_max_cells(max_cells)
+    _check_max_bytes(max_bytes)
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix in (".yaml", ".yml"):
-        return _read_yaml_map(path, max_cells)
+        return _read_yaml_map(path, max_cells, max_bytes)
     if suffix == ".npz":
-        return _read_npz(path, max_cells)
+        return _read_npz(path, max_cells, max_bytes)
     raise FileFormatError(
         path,
         f"unknown map file type {path.suffix!r}: expected a map_server .yaml/.yml file or a "
@@ -145,7 +200,10 @@ def read_map(path: str | os.PathLike[str], *, max_cells: int = DEFAULT_MAX_CELLS
 
 
 def read_pgm(
-    path: str | os.PathLike[str], *, max_cells: int = DEFAULT_MAX_CELLS
+    path: str | os.PathLike[str],
+    *,
+    max_cells: int = DEFAULT_MAX_CELLS,
+    max_bytes: int = DEFAULT_MAX_BYTES,
 ) -> tuple[NDArray[np.uint8] | NDArray[np.uint16], int]:
     """Read a greyscale PGM image, plain (P2) or raw (P5), 8 or 16 bit.
 
@@ -161,6 +219,9 @@ def read_pgm(
         The image file.
     max_cells : int, optional
         Refuse images of more pixels than this; default :data:`DEFAULT_MAX_CELLS`.
+    max_bytes : int, optional
+        Refuse images whose reading would take more memory than this (see :func:`read_map`);
+        default :data:`DEFAULT_MAX_BYTES`.
 
     Returns
     -------
@@ -180,11 +241,20 @@ def read_pgm(
     .. [1] Netpbm PGM format, https://netpbm.sourceforge.net/doc/pgm.html
     """
     _check_max_cells(max_cells)
+    _check_max_bytes(max_bytes)
     path = Path(path)
+    size = checks.regular_file(path)
     try:
         with open(path, "rb") as f:
             magic, width, height, maxval = _read_pgm_header(f, path)
             _check_size(path, "image", height, width, max_cells)
+            sample_bytes = 1 if maxval < 256 else 2
+            if magic == b"P5":
+                _check_p5_length(f, path, width, height, sample_bytes)
+            cost = height * width * (2 * sample_bytes + _WORK_BYTES_PER_CELL)
+            if magic == b"P2":
+                cost += 24 * size  # bytes objects of the split text, a few bytes of text each
+            _check_bytes(path, "image", cost, max_bytes)
             if magic == b"P5":
                 samples = _read_p5_samples(f, path, width, height, maxval)
             else:
@@ -303,7 +373,21 @@ def write_map(
 
 def _check_max_cells(max_cells: int) -> None:
     if isinstance(max_cells, bool) or not isinstance(max_cells, (int, np.integer)) or max_cells < 1:
-        raise InvalidInputError(f"max_cells must be an integer >= 1, got {max_cells!r}")
+        raise InvalidInputError(f"max_cells must be an integer >= 1, got {checks.short(max_cells)}")
+
+
+def _check_max_bytes(max_bytes: int) -> None:
+    if isinstance(max_bytes, bool) or not isinstance(max_bytes, (int, np.integer)) or max_bytes < 1:
+        raise InvalidInputError(f"max_bytes must be an integer >= 1, got {checks.short(max_bytes)}")
+
+
+def _check_bytes(path: Path, what: str, cost: int, max_bytes: int) -> None:
+    if cost > max_bytes:
+        raise FileFormatError(
+            path,
+            f"{what} would take about {cost} bytes to decode, over the limit of "
+            f"max_bytes={max_bytes} (pass a larger max_bytes to read it)",
+        )
 
 
 def _check_size(path: Path, what: str, rows: int, cols: int, max_cells: int) -> None:
@@ -334,10 +418,25 @@ class _Pixels:
         return rows, cols
 
 
-def _read_image(path: Path, max_cells: int) -> _Pixels:
+# Bytes per pixel Pillow holds for an image of each mode, and for the mode _pillow_pixels converts
+# it to (unlisted modes: 4, Pillow's widest).
+_MODE_BYTES = {"1": 1, "L": 1, "P": 1, "LA": 2, "La": 2, "PA": 2, "I;16": 2, "I;16B": 2}
+_MODE_BYTES.update({"I;16L": 2, "I;16N": 2, "RGB": 4, "RGBA": 4, "I": 4, "F": 4})
+_CONVERTED_BYTES = {"1": 1, "P": 4, "PA": 4, "RGBa": 4, "La": 2, "CMYK": 4, "YCbCr": 4}
+
+
+def _image_cost(im: Image.Image) -> int:
+    """Bytes the decoding of ``im`` and :func:`_pillow_pixels` take, from its header."""
+    decoded = _MODE_BYTES.get(im.mode, 4)
+    converted = _CONVERTED_BYTES.get(im.mode, decoded)
+    return im.width * im.height * (decoded + 2 * converted + _WORK_BYTES_PER_CELL)
+
+
+def _read_image(path: Path, max_cells: int, max_bytes: int) -> _Pixels:
     if path.suffix.lower() == ".pgm":
-        samples, maxval = read_pgm(path, max_cells=max_cells)
+        samples, maxval = read_pgm(path, max_cells=max_cells, max_bytes=max_bytes)
         return _Pixels(samples, 1, None, maxval)
+    checks.regular_file(path)
     try:
         with warnings.catch_warnings():
             # max_cells, checked below from the header, is the limit that matters here; Pillow's
@@ -347,6 +446,7 @@ def _read_image(path: Path, max_cells: int) -> _Pixels:
             warnings.simplefilter("ignore", Image.DecompressionBombWarning)
             with Image.open(path) as im:
                 _check_size(path, "image", im.height, im.width, max_cells)
+                _check_bytes(path, "image", _image_cost(im), max_bytes)
                 im.load()
                 return _pillow_pixels(im, path)
     except Image.DecompressionBombError as e:
@@ -472,12 +572,10 @@ def _next_token(f: IO[bytes]) -> bytes | None:
     return token
 
 
-def _read_p5_samples(
-    f: IO[bytes], path: Path, width: int, height: int, maxval: int
-) -> NDArray[np.uint8] | NDArray[np.uint16]:
-    sample_bytes = 1 if maxval < 256 else 2
+def _check_p5_length(f: IO[bytes], path: Path, width: int, height: int, sample_bytes: int) -> None:
+    """Compares the data the header announces with what is left of the file, before reading:
+    ``read(n)`` allocates n bytes up front."""
     expected = width * height * sample_bytes
-    # Compare with what is left of the file first: read(n) allocates n bytes up front.
     found = os.fstat(f.fileno()).st_size - f.tell()
     if found < expected:
         raise FileFormatError(
@@ -485,7 +583,13 @@ def _read_p5_samples(
             f"the data is shorter than the header says: expected {expected} bytes "
             f"({width} x {height} samples of {sample_bytes} byte), found {found}",
         )
-    data = f.read(expected)
+
+
+def _read_p5_samples(
+    f: IO[bytes], path: Path, width: int, height: int, maxval: int
+) -> NDArray[np.uint8] | NDArray[np.uint16]:
+    sample_bytes = 1 if maxval < 256 else 2
+    data = f.read(width * height * sample_bytes)
     if sample_bytes == 1:
         return np.frombuffer(data, np.uint8).reshape(height, width).copy()
     return np.frombuffer(data, ">u2").astype(np.uint16).reshape(height, width)
@@ -517,20 +621,29 @@ def _read_p2_samples(
 # --- YAML ------------------------------------------------------------------------------------
 
 
-def _read_yaml_map(path: Path, max_cells: int) -> OccupancyGrid:
+def _read_yaml_map(path: Path, max_cells: int, max_bytes: int) -> OccupancyGrid:
+    size = checks.regular_file(path, max_bytes=MAX_YAML_BYTES)
     try:
-        text = path.read_bytes()
+        with open(path, "rb") as f:
+            # One byte more than stat said, to see whether the file has grown since.
+            text = f.read(size + 1)
     except OSError as e:
         raise FileFormatError(path, f"cannot read: {e.strerror or e}") from e
+    if len(text) > size:
+        raise FileFormatError(path, "changed while being read")
     try:
-        doc = yaml.safe_load(text)
+        doc = yaml.load(text, Loader=_YAML_LOADER)  # noqa: S506 - a safe loader
     except RecursionError as e:
         raise FileFormatError(path, "not valid YAML: nested too deeply") from e
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         problem = getattr(e, "problem", None) or str(e)
         line = mark.line + 1 if mark is not None else None
-        raise FileFormatError(path, f"not valid YAML: {problem}", line=line) from e
+        raise FileFormatError(path, f"not valid YAML: {checks.short(problem, 200)}", line=line) from e
+    except (ValueError, TypeError, OverflowError) as e:
+        # PyYAML's constructors raise these for scalars it cannot build: an integer of more
+        # digits than Python converts (4300), a date out of range.
+        raise FileFormatError(path, f"not valid YAML: {checks.short(str(e), 200)}") from e
     if not isinstance(doc, dict):
         raise FileFormatError(
             path,
@@ -545,30 +658,28 @@ def _read_yaml_map(path: Path, max_cells: int) -> OccupancyGrid:
 
     image = doc["image"]
     if not isinstance(image, str):
-        raise FileFormatError(path, f"must be a file name, got {image!r}", field="image")
+        raise FileFormatError(path, f"must be a file name, got {checks.short(image)}", field="image")
     if not image:
         raise FileFormatError(path, "must not be empty", field="image")
-    resolution = _yaml_number(path, "resolution", doc["resolution"])
-    if resolution <= 0:
-        raise FileFormatError(
-            path, f"must be > 0 [m per cell], got {resolution}", field="resolution"
-        )
+    resolution = _yaml_number(
+        path, "resolution", doc["resolution"], low=MIN_RESOLUTION_M, high=MAX_RESOLUTION_M
+    )
     origin = doc["origin"]
     if not isinstance(origin, list) or len(origin) != 3:
         raise FileFormatError(
-            path, f"must be a list of 3 numbers [x_m, y_m, yaw_rad], got {origin!r}", field="origin"
+            path, f"must be a list of 3 numbers [x_m, y_m, yaw_rad], got {checks.short(origin)}", field="origin"
         )
-    x_m, y_m, yaw_rad = (_yaml_number(path, "origin", value) for value in origin)
+    x_m, y_m, yaw_rad = (
+        _yaml_number(path, "origin", value, low=-limit, high=limit)
+        for value, limit in zip(origin, (MAX_COORDINATE_M, MAX_COORDINATE_M, MAX_YAW_RAD))
+    )
     negate = doc["negate"]
     if isinstance(negate, int) and negate in (0, 1):
         negate = bool(negate)
     else:
-        raise FileFormatError(path, f"must be 0, 1, true or false, got {negate!r}", field="negate")
-    occupied = _yaml_number(path, "occupied_thresh", doc["occupied_thresh"])
-    free = _yaml_number(path, "free_thresh", doc["free_thresh"])
-    for name, value in (("occupied_thresh", occupied), ("free_thresh", free)):
-        if not 0.0 <= value <= 1.0:
-            raise FileFormatError(path, f"must be in [0, 1], got {value}", field=name)
+        raise FileFormatError(path, f"must be 0, 1, true or false, got {checks.short(negate)}", field="negate")
+    occupied = _yaml_number(path, "occupied_thresh", doc["occupied_thresh"], low=0.0, high=1.0)
+    free = _yaml_number(path, "free_thresh", doc["free_thresh"], low=0.0, high=1.0)
     if not free < occupied:
         raise FileFormatError(
             path,
@@ -576,41 +687,36 @@ def _read_yaml_map(path: Path, max_cells: int) -> OccupancyGrid:
             field="free_thresh",
         )
     mode = doc.get("mode", "trinary")
-    if mode not in MODES:
+    if not isinstance(mode, str) or mode not in MODES:
         raise FileFormatError(
-            path, f"must be one of {', '.join(MODES)}, got {mode!r}", field="mode"
+            path, f"must be one of {', '.join(MODES)}, got {checks.short(mode)}", field="mode"
         )
 
     image_path = Path(image)
     if not image_path.is_absolute():
         image_path = path.parent / image_path
     try:
-        found = image_path.is_file()
-    except OSError as e:
-        raise FileFormatError(
-            path, f"image file name unusable: {e.strerror or e}", field="image"
-        ) from e
-    if not found:
-        raise FileFormatError(path, f"image file {image_path} not found", field="image")
-    pixels = _read_image(image_path, max_cells)
+        checks.regular_file(image_path)
+    except FileFormatError as e:
+        raise FileFormatError(path, f"image file {image_path}: {e.reason}", field="image") from e
+    pixels = _read_image(image_path, max_cells, max_bytes)
     p = _decode(pixels, mode, negate, occupied, free)
     rows, cols = pixels.shape
     spec = GridSpec(resolution, x_m, y_m, yaw_rad, rows=rows, cols=cols)
     return OccupancyGrid(np.flipud(p), spec)
 
 
-def _yaml_number(path: Path, field: str, value: Any) -> float:
-    if isinstance(value, str) and _NUMBER.fullmatch(value.strip()):
+def _yaml_number(
+    path: Path, field: str, value: Any, *, low: float | None = None, high: float | None = None
+) -> float:
+    if isinstance(value, str) and len(value) < 400 and _NUMBER.fullmatch(value.strip()):
         value = float(value)
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise FileFormatError(path, f"must be a number, got {value!r}", field=field)
+    if not isinstance(value, (int, float)):
+        raise FileFormatError(path, f"must be a number, got {checks.short(value)}", field=field)
     try:
-        number = float(value)
-    except OverflowError:
-        number = math.inf
-    if not math.isfinite(number):
-        raise FileFormatError(path, f"must be finite, got {value!r}", field=field)
-    return number
+        return checks.real(value, field, low=low, high=high)
+    except checks.NumberError as e:
+        raise FileFormatError(path, e.reason, field=field) from None
 
 
 def _write_yaml_map(
@@ -627,9 +733,9 @@ def _write_yaml_map(
     if mode is None:
         mode = "trinary" if grid.is_trinary else "scale"
     if mode not in MODES:
-        raise InvalidInputError(f"write_map: mode must be one of {', '.join(MODES)}, got {mode!r}")
+        raise InvalidInputError(f"write_map: mode must be one of {', '.join(MODES)}, got {checks.short(mode)}")
     if not (isinstance(negate, (bool, np.bool_)) or (isinstance(negate, int) and negate in (0, 1))):
-        raise InvalidInputError(f"write_map: negate must be a bool, got {negate!r}")
+        raise InvalidInputError(f"write_map: negate must be a bool, got {checks.short(negate)}")
     negate = bool(negate)
     if mode == "raw" and negate:
         raise InvalidInputError(
@@ -697,9 +803,9 @@ def _option_threshold(name: str, value: float | None, default: float) -> float:
     if value is None:
         return default
     if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
-        raise InvalidInputError(f"write_map: {name} must be a number, got {value!r}")
+        raise InvalidInputError(f"write_map: {name} must be a number, got {checks.short(value)}")
     if not 0.0 <= value <= 1.0:
-        raise InvalidInputError(f"write_map: {name} must be in [0, 1], got {value!r}")
+        raise InvalidInputError(f"write_map: {name} must be in [0, 1], got {checks.short(value)}")
     return float(value)
 
 
@@ -792,7 +898,8 @@ _NPZ_ERRORS = (
 )
 
 
-def _read_npz(path: Path, max_cells: int) -> OccupancyGrid:
+def _read_npz(path: Path, max_cells: int, max_bytes: int) -> OccupancyGrid:
+    checks.regular_file(path)
     try:
         handle = open(path, "rb")  # noqa: SIM115 - closed below on every path
     except OSError as e:
@@ -806,10 +913,10 @@ def _read_npz(path: Path, max_cells: int) -> OccupancyGrid:
             raise FileFormatError(path, "not a .npz archive (a zip file of .npy arrays)") from e
         if not isinstance(npz, np.lib.npyio.NpzFile):
             raise FileFormatError(path, "not a .npz archive (it holds a single .npy array)")
-        return _read_npz_archive(npz, path, max_cells)
+        return _read_npz_archive(npz, path, max_cells, max_bytes)
 
 
-def _read_npz_archive(npz: Any, path: Path, max_cells: int) -> OccupancyGrid:
+def _read_npz_archive(npz: Any, path: Path, max_cells: int, max_bytes: int) -> OccupancyGrid:
     with npz:
         missing = [key for key in _NPZ_KEYS if key not in npz.files]
         if missing:
@@ -822,7 +929,7 @@ def _read_npz_archive(npz: Any, path: Path, max_cells: int) -> OccupancyGrid:
         fmt = _npz_array(npz, path, "format")
         if fmt.shape != () or fmt.dtype.kind != "U" or str(fmt[()]) != NPZ_FORMAT:
             raise FileFormatError(
-                path, f"must be the string {NPZ_FORMAT!r}, got {fmt!r}", field="format"
+                path, f"must be the string {NPZ_FORMAT!r}, got {checks.short(fmt)}", field="format"
             )
 
         shape, dtype = _npz_header(npz, path, "occupancy")
@@ -835,33 +942,42 @@ def _read_npz_archive(npz: Any, path: Path, max_cells: int) -> OccupancyGrid:
                 path, f"must hold float32 probabilities, got dtype {dtype}", field="occupancy"
             )
         _check_size(path, "occupancy", shape[0], shape[1], max_cells)
+        cost = shape[0] * shape[1] * (2 * dtype.itemsize + _WORK_BYTES_PER_CELL)
+        _check_bytes(path, "occupancy", cost, max_bytes)
         occupancy = _npz_array(npz, path, "occupancy")
 
         _check_small(npz, path, "resolution_m")
         resolution = _npz_array(npz, path, "resolution_m")
         if resolution.shape != () or resolution.dtype.kind not in "fiu":
             raise FileFormatError(
-                path, f"must be a number, got {resolution!r}", field="resolution_m"
+                path, f"must be a number, got {checks.short(resolution)}", field="resolution_m"
             )
-        resolution_m = float(resolution)
-        if not (math.isfinite(resolution_m) and resolution_m > 0):
-            raise FileFormatError(
-                path, f"must be finite and > 0 [m], got {resolution_m}", field="resolution_m"
-            )
+        resolution_m = _npz_number(
+            path, "resolution_m", resolution[()], MIN_RESOLUTION_M, MAX_RESOLUTION_M
+        )
         _check_small(npz, path, "origin")
         origin = _npz_array(npz, path, "origin")
         if origin.shape != (3,) or origin.dtype.kind not in "fiu":
             raise FileFormatError(
-                path, f"must be 3 numbers (x_m, y_m, yaw_rad), got {origin!r}", field="origin"
+                path, f"must be 3 numbers (x_m, y_m, yaw_rad), got {checks.short(origin)}", field="origin"
             )
-        if not np.isfinite(origin).all():
-            raise FileFormatError(path, f"must be finite, got {origin!r}", field="origin")
+        xyt = [
+            _npz_number(path, "origin", v, -limit, limit)
+            for v, limit in zip(origin.tolist(), (MAX_COORDINATE_M, MAX_COORDINATE_M, MAX_YAW_RAD))
+        ]
 
-    spec = GridSpec(resolution_m, *(float(v) for v in origin), rows=shape[0], cols=shape[1])
+    spec = GridSpec(resolution_m, *xyt, rows=shape[0], cols=shape[1])
     try:
         return OccupancyGrid(occupancy, spec)
     except InvalidInputError as e:
         raise FileFormatError(path, str(e), field="occupancy") from e
+
+
+def _npz_number(path: Path, field: str, value: Any, low: float, high: float) -> float:
+    try:
+        return checks.real(value, field, low=low, high=high)
+    except checks.NumberError as e:
+        raise FileFormatError(path, e.reason, field=field) from None
 
 
 def _npz_array(npz: Any, path: Path, key: str) -> NDArray[Any]:

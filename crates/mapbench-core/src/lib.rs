@@ -4,6 +4,7 @@
 //! the map origin, and never modifies its input. The Python package `mapbench` validates its
 //! inputs and calls these through the thin bindings crate `mapbench-py`.
 
+pub mod alloc;
 pub mod edt;
 pub mod error;
 pub mod grid;

@@ -15,7 +15,7 @@ use crate::grid::GridSpec;
 ///
 /// Returns a row-major mask of `spec.rows * spec.cols` cells: 1 inside, 0 outside.
 pub fn fill_even_odd(spec: &GridSpec, rings: &[Vec<(f64, f64)>]) -> Result<Vec<u8>> {
-    let mut mask = vec![0u8; spec.cells()];
+    let mut mask = crate::alloc::filled(spec.cells(), 0u8, "the polygon mask")?;
     // (row, u) for every crossing of an edge with a row's centre line y = row + 0.5.
     let mut crossings: Vec<(usize, f64)> = Vec::new();
     for ring in rings {

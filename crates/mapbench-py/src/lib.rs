@@ -13,12 +13,32 @@ use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArr
 use pyo3::exceptions::{PyMemoryError, PyValueError};
 use pyo3::prelude::*;
 
-/// The one mapping of kernel errors to Python exceptions.
+/// The one mapping of kernel errors to Python exceptions: `mapbench.errors.InvalidInputError`
+/// (a `ValueError`) and `ResourceLimitError` (a `MemoryError`), both `MapbenchError`s the CLI
+/// prints as one line; the plain built-ins should `mapbench.errors` be unimportable.
 fn to_py_err(e: Error) -> PyErr {
-    match e {
-        Error::InvalidArgument(msg) => PyValueError::new_err(msg),
-        Error::TooLarge(msg) => PyMemoryError::new_err(msg),
-    }
+    let (class, msg) = match e {
+        Error::InvalidArgument(msg) => ("InvalidInputError", msg),
+        Error::TooLarge(msg) => ("ResourceLimitError", msg),
+    };
+    Python::attach(|py| {
+        let made = py
+            .import("mapbench.errors")
+            .and_then(|m| m.getattr(class))
+            .and_then(|cls| cls.call1((msg.as_str(),)));
+        match made {
+            Ok(instance) => PyErr::from_value(instance),
+            Err(_) if class == "ResourceLimitError" => PyMemoryError::new_err(msg),
+            Err(_) => PyValueError::new_err(msg),
+        }
+    })
+}
+
+/// Refuses, before a kernel runs, a grid whose working memory (`per_cell` bytes for each of
+/// `cells`) cannot be allocated: the kernels' own allocations abort on failure.
+fn guard_cells(cells: usize, per_cell: usize, what: &str) -> PyResult<()> {
+    let bytes = mapbench_core::alloc::bytes_for(cells, per_cell, what).map_err(to_py_err)?;
+    mapbench_core::alloc::probe(bytes, what).map_err(to_py_err)
 }
 
 type SpecTuple = (f64, f64, f64, f64, usize, usize);
@@ -175,6 +195,8 @@ fn distance_transform<'py>(
 ) -> PyResult<(Bound<'py, PyArray2<f64>>, Option<Bound<'py, PyArray2<i64>>>)> {
     let (rows, cols) = (features.shape()[0], features.shape()[1]);
     let m = slice(&features, "features")?;
+    let per_cell = if return_indices { 24 } else { 16 };
+    guard_cells(rows * cols, per_cell, "distance_transform")?;
     let e = py.detach(|| {
         let mut e = edt::squared_edt(m, rows, cols, return_indices);
         for x in e.squared.iter_mut() {
@@ -198,6 +220,7 @@ fn clear_of_nonfree<'py>(
 ) -> PyResult<Bound<'py, PyArray2<u8>>> {
     let (rows, cols) = (free.shape()[0], free.shape()[1]);
     let m = slice(&free, "free")?;
+    guard_cells(rows * cols, 8, "clear_of_nonfree")?;
     let out = py.detach(|| {
         release_scratch();
         let out = edt::clear_of_nonfree(m, rows, cols, resolution_m, min_m);
@@ -217,6 +240,7 @@ fn label<'py>(
 ) -> PyResult<(Bound<'py, PyArray2<u32>>, u32)> {
     let (rows, cols) = (mask.shape()[0], mask.shape()[1]);
     let m = slice(&mask, "mask")?;
+    guard_cells(rows * cols, 8, "label")?;
     let (labels, n) = py.detach(|| {
         release_scratch();
         let out = cc::label(m, rows, cols, eight_connected);
@@ -237,6 +261,7 @@ fn grid_distances<'py>(
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let (rows, cols) = (traversable.shape()[0], traversable.shape()[1]);
     let t = slice(&traversable, "traversable")?;
+    guard_cells(rows * cols, 16, "the path search")?;
     let mut src = Vec::new();
     for &s in slice(&sources, "sources")? {
         src.push(
@@ -267,6 +292,7 @@ fn grid_distances_to<'py>(
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let (rows, cols) = (traversable.shape()[0], traversable.shape()[1]);
     let t = slice(&traversable, "traversable")?;
+    guard_cells(rows * cols, 16, "the path search")?;
     let index = |s: i64, what: &str| {
         usize::try_from(s).map_err(|_| PyValueError::new_err(format!("negative {what} index {s}")))
     };
@@ -300,6 +326,7 @@ fn shortest_path<'py>(
 ) -> PyResult<Bound<'py, PyArray1<i64>>> {
     let (rows, cols) = (traversable.shape()[0], traversable.shape()[1]);
     let t = slice(&traversable, "traversable")?;
+    guard_cells(rows * cols, 16, "the path search")?;
     let path = py
         .detach(|| {
             let d = paths::grid_distances(t, rows, cols, &[source], 1.0)?;
@@ -346,6 +373,7 @@ fn seen_from<'py>(
         )));
     }
     let (r, o) = (slice(&region, "region")?, slice(&occluders, "occluders")?);
+    guard_cells(rows * cols, 8, "seen_from")?;
     let seen = py.detach(|| {
         let seen = visibility::seen_from(r, o, rows, cols, range_cells);
         release_scratch();
@@ -508,6 +536,7 @@ fn voronoi_graph<'py>(
 ) -> PyResult<GraphArrays<'py>> {
     let (rows, cols) = (free.shape()[0], free.shape()[1]);
     let m = slice(&free, "free")?;
+    guard_cells(rows * cols, 32, "voronoi_graph")?;
     // The clearance is not returned (callers recompute it when they need it): dropping it here
     // keeps 8 bytes a cell out of the peak of every caller that does not.
     let (skeleton, g) = py.detach(|| {

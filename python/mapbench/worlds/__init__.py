@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 
+from mapbench import checks
 from mapbench.errors import InvalidInputError
 from mapbench.grid import OccupancyGrid
 from mapbench.worlds.builtin import BUILTIN
@@ -50,7 +51,7 @@ def get(name: str) -> World:
         make = BUILTIN[name]
     except (KeyError, TypeError):
         raise InvalidInputError(
-            f"unknown world {name!r}; the built-in worlds are {', '.join(names())} "
+            f"unknown world {checks.short(name)}; the built-in worlds are {', '.join(names())} "
             f"(or give a map file ending in {', '.join(MAP_SUFFIXES)})"
         ) from None
     return make()

@@ -25,9 +25,10 @@ import shapely
 from shapely.geometry import MultiPolygon, Point, Polygon
 from shapely.geometry.polygon import orient
 
+from mapbench import checks
 from mapbench.errors import InvalidInputError, MapbenchError
-from mapbench.grid import UNKNOWN, GridSpec, OccupancyGrid
-from mapbench.kernels import distance_transform, fill_polygons
+from mapbench.grid import MAX_COORDINATE_M, MAX_YAW_RAD, UNKNOWN, GridSpec, OccupancyGrid
+from mapbench.kernels import check_length, check_resolution, distance_transform, fill_polygons
 
 if TYPE_CHECKING:
     from numpy.typing import NDArray
@@ -56,23 +57,23 @@ Pose = tuple[float, float, float]
 
 
 def _check_resolution(resolution_m: object) -> float:
-    if isinstance(resolution_m, bool) or not isinstance(resolution_m, (int, float, np.number)):
-        raise InvalidInputError(f"resolution_m must be a number, got {resolution_m!r}")
-    if not math.isfinite(resolution_m) or resolution_m <= 0:
-        raise InvalidInputError(f"resolution_m must be finite and > 0, got {resolution_m!r}")
-    return float(resolution_m)
+    return check_resolution(resolution_m, "resolution_m")  # type: ignore[arg-type]
 
 
 def _check_pose(start: object, what: str) -> Pose:
     try:
-        values = tuple(float(v) for v in start)  # type: ignore[attr-defined]
-    except (TypeError, ValueError):
-        raise InvalidInputError(f"{what} must be (x_m, y_m, theta_rad), got {start!r}") from None
-    if len(values) != 3 or not all(math.isfinite(v) for v in values):
-        raise InvalidInputError(
-            f"{what} must be 3 finite numbers (x_m, y_m, theta_rad), got {start!r}"
+        items = list(start)  # type: ignore[call-overload]
+    except TypeError:
+        items = []
+    if len(items) != 3:
+        raise InvalidInputError(f"{what} must be (x_m, y_m, theta_rad), got {checks.short(start)}")
+    x, y, theta = (
+        checks.real(v, f"{what} {axis}", low=-limit, high=limit)
+        for v, axis, limit in zip(
+            items, ("x_m", "y_m", "theta_rad"), (MAX_COORDINATE_M, MAX_COORDINATE_M, MAX_YAW_RAD)
         )
-    return (values[0], values[1], values[2])
+    )
+    return (x, y, theta)
 
 
 def _polygons_of(geom: BaseGeometry) -> list[Polygon]:
@@ -231,29 +232,27 @@ class World:
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
-            raise InvalidInputError(f"World.name must be a non-empty string, got {self.name!r}")
+            raise InvalidInputError(f"World.name must be a non-empty string, got {checks.short(self.name)}")
         if not isinstance(self.description, str):
             raise InvalidInputError("World.description must be a string")
         polys = _polygons_of(self.free) if isinstance(self.free, shapely.Geometry) else []
         if not polys or not self.free.is_valid:
             raise InvalidInputError(
-                f"world {self.name!r}: free space must be a valid, non-empty polygon"
+                f"world {checks.short(self.name)}: free space must be a valid, non-empty polygon"
             )
         # One canonical form: a MultiPolygon only when there are several parts, exterior rings
         # counter-clockwise and holes clockwise, so free space is always on a ring's left.
         oriented = [orient(p, sign=1.0) for p in polys]
         free = oriented[0] if len(oriented) == 1 else MultiPolygon(oriented)
         object.__setattr__(self, "free", free)
-        t = self.wall_thickness_m
-        if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t) or t <= 0:
-            raise InvalidInputError(
-                f"world {self.name!r}: wall_thickness_m must be finite and > 0, got {t!r}"
-            )
-        object.__setattr__(self, "wall_thickness_m", float(t))
-        start = _check_pose(self.start, f"world {self.name!r}: start")
+        t = check_length(
+            self.wall_thickness_m, f"world {checks.short(self.name)}: wall_thickness_m", positive=True
+        )
+        object.__setattr__(self, "wall_thickness_m", t)
+        start = _check_pose(self.start, f"world {checks.short(self.name)}: start")
         if not free.contains(Point(start[0], start[1])):
             raise InvalidInputError(
-                f"world {self.name!r}: start ({start[0]:g}, {start[1]:g}) is not inside free space"
+                f"world {checks.short(self.name)}: start ({start[0]:g}, {start[1]:g}) is not inside free space"
             )
         object.__setattr__(self, "start", start)
 
@@ -283,18 +282,18 @@ class World:
             Start pose, inside free space.
         """
         free_polys = [
-            _as_polygon(p, f"world {name!r}: free polygon {i}") for i, p in enumerate(free)
+            _as_polygon(p, f"world {checks.short(name)}: free polygon {i}") for i, p in enumerate(free)
         ]
         if not free_polys:
-            raise InvalidInputError(f"world {name!r}: needs at least one free polygon")
+            raise InvalidInputError(f"world {checks.short(name)}: needs at least one free polygon")
         obstacle_polys = [
-            _as_polygon(p, f"world {name!r}: obstacle {i}") for i, p in enumerate(obstacles)
+            _as_polygon(p, f"world {checks.short(name)}: obstacle {i}") for i, p in enumerate(obstacles)
         ]
         space = shapely.union_all(free_polys)
         if obstacle_polys:
             space = space.difference(shapely.union_all(obstacle_polys))
         return cls(
-            name, description, space, wall_thickness_m, _check_pose(start, f"world {name!r}: start")
+            name, description, space, wall_thickness_m, _check_pose(start, f"world {checks.short(name)}: start")
         )
 
     @cached_property
@@ -399,7 +398,7 @@ class World:
         spec = self.grid_spec(resolution_m)
         if spec.cells > max_cells:
             raise InvalidInputError(
-                f"world {self.name!r} at {spec.resolution_m:g} m needs {spec.rows} x {spec.cols} "
+                f"world {checks.short(self.name)} at {spec.resolution_m:g} m needs {spec.rows} x {spec.cols} "
                 f"= {spec.cells} cells, more than max_cells={max_cells}"
             )
         data = np.full(spec.shape, UNKNOWN, np.float32)
@@ -425,17 +424,22 @@ def _clearance_start(grid: OccupancyGrid, what: str) -> Pose:
     return (x, y, 0.0)
 
 
+def _block_any(mask: NDArray[np.bool_], k: int) -> NDArray[np.bool_]:
+    """Whether each ``k`` x ``k`` block of ``mask`` (the last ones cut at the edges) holds a
+    True cell. No padded copy is made, so the memory is that of ``mask`` whatever ``k``."""
+    rows_any = np.logical_or.reduceat(mask, np.arange(0, mask.shape[0], k), axis=0)
+    return np.logical_or.reduceat(rows_any, np.arange(0, mask.shape[1], k), axis=1)
+
+
 def _block_reduce(data: NDArray[np.float32], k: int) -> NDArray[np.float32]:
     """Trinary ``data`` reduced by ``k`` x ``k`` blocks, occupied before free before unknown;
-    the top and right edges are padded with unknown to whole blocks."""
-    rows, cols = data.shape
-    out_r, out_c = -(-rows // k), -(-cols // k)
-    padded = np.full((out_r * k, out_c * k), UNKNOWN, np.float32)
-    padded[:rows, :cols] = data
-    blocks = padded.reshape(out_r, k, out_c, k)
+    the top and right edges are padded with unknown to whole blocks (cells outside the map
+    are unknown, so a block cut at the edge reduces as its cells inside do)."""
+    out_r, out_c = -(-data.shape[0] // k), -(-data.shape[1] // k)
     out = np.full((out_r, out_c), UNKNOWN, np.float32)
-    out[(blocks < UNKNOWN).any(axis=(1, 3))] = 0.0
-    out[(blocks > UNKNOWN).any(axis=(1, 3))] = 1.0
+    if data.size:
+        out[_block_any(data < UNKNOWN, k)] = 0.0
+        out[_block_any(data > UNKNOWN, k)] = 1.0
     return out
 
 
@@ -478,9 +482,9 @@ class MapWorld:
         if not isinstance(grid, OccupancyGrid):
             raise InvalidInputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
         if not isinstance(name, str) or not name:
-            raise InvalidInputError(f"MapWorld name must be a non-empty string, got {name!r}")
+            raise InvalidInputError(f"MapWorld name must be a non-empty string, got {checks.short(name)}")
         ideal = grid.trinary()
-        start = _clearance_start(ideal, f"map world {name!r}")
+        start = _clearance_start(ideal, f"map world {checks.short(name)}")
         return cls(name, description or f"map {name}", ideal, start)
 
     @classmethod
@@ -524,7 +528,7 @@ class MapWorld:
         k = round(res / native)
         if k < 1 or not math.isclose(k * native, res, rel_tol=1e-9, abs_tol=0.0):
             raise InvalidInputError(
-                f"map world {self.name!r}: resolution_m={res:g} is not a whole multiple of the "
+                f"map world {checks.short(self.name)}: resolution_m={res:g} is not a whole multiple of the "
                 f"map's native resolution {native:g} m"
             )
         if k == 1:
