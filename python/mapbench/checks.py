@@ -271,13 +271,21 @@ def as_array(value: Any, name: str, dtype: Any = None) -> np.ndarray:
 
 
 def memory_limit_bytes() -> int:
-    """What one allocation may take at most [bytes]: the smaller of the machine's physical
-    memory and the process's address-space limit (``RLIMIT_AS``), where known."""
+    """What one allocation may take at most [bytes]: the smaller of the memory available now
+    (Linux's ``MemAvailable``, else the machine's physical memory) and the process's
+    address-space limit (``RLIMIT_AS``), where known."""
     limit = 1 << 62
     try:
-        limit = min(limit, os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
-    except (ValueError, OSError, AttributeError):
-        pass
+        with open("/proc/meminfo", "rb") as f:
+            for line in f:
+                if line.startswith(b"MemAvailable:"):
+                    limit = int(line.split()[1]) * 1024
+                    break
+    except (OSError, ValueError, IndexError):
+        try:
+            limit = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+        except (ValueError, OSError, AttributeError):
+            pass
     try:
         import resource
 

@@ -4,12 +4,14 @@ announced by Collins et al.)."""
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import shapely
 import shapely.affinity
+from shapely.geometry import MultiPolygon, Polygon
 from shapely.geometry.base import BaseGeometry
 
 from mapbench.grid import OccupancyGrid
@@ -18,16 +20,33 @@ from mapbench.metrics.common import ROBOT_RADIUS_M, Reachable, check_length, rea
 from mapbench.metrics.paths import DEFAULT_MIN_BRANCH_M
 from mapbench.worlds.geometry import Corner, World, corners_of
 
+if TYPE_CHECKING:
+    from numpy.typing import NDArray
+
 __all__ = ["Difficulty", "environment_difficulty", "free_space_geometry"]
 
 #: Edges of the corner-angle histogram [degrees].
 ANGLE_BINS_DEG = tuple(range(0, 361, 30))
 
+# Douglas-Peucker tolerance of a map outline [cells]. A cell is free when its centre is, so the
+# staircase outline of a straight wall at any angle lies within a band sqrt(2) cells wide
+# around it, and a chord between two of its vertices within sqrt(2) of every other; the tip of
+# an acute corner is cut off by about a cell more. Two cells straighten both (the rotated
+# square and the star of tests/test_metrics.py); smaller features are below the map's detail.
+_SIMPLIFY_CELLS = 2.0
+
 
 def free_space_geometry(grid: OccupancyGrid, *, simplify: bool = True) -> BaseGeometry:
     """The free cells of a map as polygons in world coordinates, their outlines simplified
-    with Douglas-Peucker at a tolerance of one cell (so the staircase of an oblique wall becomes
-    one straight side).
+    with Douglas-Peucker at a tolerance of two cells (so the staircase of an oblique wall
+    becomes one straight side).
+
+    Douglas-Peucker keeps the first vertex of a ring (the ends of a line are its anchors), so
+    each ring is first rotated to start at a vertex that is a corner of the contour itself, its
+    lowest-leftmost vertex (a vertex of the ring's convex hull, where the boundary turns), and
+    after simplification that vertex is dropped too where it lies within the tolerance of the
+    line between its neighbours. A ring started elsewhere, say halfway along a wall, would
+    keep that point as a corner and could drop a real one near it.
 
     References
     ----------
@@ -47,9 +66,51 @@ def free_space_geometry(grid: OccupancyGrid, *, simplify: bool = True) -> BaseGe
     boxes = shapely.box(starts * res, rows * res, ends * res, (rows + 1) * res)
     geom = shapely.union_all(boxes)
     if simplify:
-        geom = shapely.simplify(geom, res, preserve_topology=True)
+        geom = _polygons_mapped(geom, _start_at_corner)
+        tolerance = _SIMPLIFY_CELLS * res
+        geom = shapely.simplify(geom, tolerance, preserve_topology=True)
+        geom = _polygons_mapped(geom, lambda ring: _drop_straight_start(ring, tolerance))
     c, s = math.cos(spec.origin_yaw_rad), math.sin(spec.origin_yaw_rad)
     return shapely.affinity.affine_transform(geom, [c, -s, s, c, spec.origin_x_m, spec.origin_y_m])
+
+
+def _polygons_mapped(
+    geom: BaseGeometry, f: Callable[[NDArray[np.float64]], NDArray[np.float64]]
+) -> BaseGeometry:
+    """``geom`` with ``f`` applied to the (closed) coordinates of every ring of its polygons; a
+    polygon that ``f`` would make invalid is kept as it was."""
+    polys = [geom] if isinstance(geom, Polygon) else list(getattr(geom, "geoms", []))
+    out = []
+    for p in polys:
+        if not isinstance(p, Polygon) or p.is_empty:
+            continue
+        mapped = Polygon(
+            f(np.asarray(p.exterior.coords)), [f(np.asarray(r.coords)) for r in p.interiors]
+        )
+        out.append(mapped if mapped.is_valid else p)
+    return out[0] if len(out) == 1 else MultiPolygon(out)
+
+
+def _start_at_corner(ring: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The closed ring rotated to start (and end) at its lowest-leftmost vertex."""
+    open_ring = ring[:-1]
+    start = int(np.lexsort((open_ring[:, 1], open_ring[:, 0]))[0])
+    rotated = np.roll(open_ring, -start, axis=0)
+    return np.vstack([rotated, rotated[:1]])
+
+
+def _drop_straight_start(ring: NDArray[np.float64], tolerance: float) -> NDArray[np.float64]:
+    """The closed ring without its first vertex when that lies within ``tolerance`` of the
+    segment between its neighbours (Douglas-Peucker's test, which never sees the anchor)."""
+    open_ring = ring[:-1]
+    if len(open_ring) <= 3:
+        return ring
+    (ax, ay), (px, py), (bx, by) = open_ring[-1], open_ring[0], open_ring[1]
+    dx, dy = bx - ax, by - ay
+    length = math.hypot(dx, dy)
+    if length == 0 or abs(dx * (py - ay) - dy * (px - ax)) / length > tolerance:
+        return ring
+    return np.vstack([open_ring[1:], open_ring[1:2]])
 
 
 @dataclass(frozen=True)
@@ -134,7 +195,9 @@ def environment_difficulty(
     if world is not None:
         corner_list, source = world.corners(), "world geometry"
     else:
-        corner_list, source = corners_of(free_space_geometry(ideal)), "map outline"
+        outline = free_space_geometry(ideal)
+        corner_list = corners_of(outline, tolerance_m=ideal.resolution_m)
+        source = "map outline"
     counts = {"acute": 0, "right": 0, "obtuse": 0, "reflex": 0}
     for c in corner_list:
         counts[c.kind] += 1

@@ -47,6 +47,9 @@ MAX_CELLS = 1 << 28
 # only rounding error has to be absorbed.
 _ANGLE_TOL_RAD = 1e-6
 
+# The most a map outline's corner tolerance may widen "right" [rad]: 22.5 degrees.
+_MAX_MAP_TOL_RAD = math.pi / 8
+
 # A mitre join reaches 1 / sin(angle / 2) wall thicknesses from the corner's vertex; shapely
 # clips it beyond its limit (default 5, corners sharper than 23 degrees). The limit is raised
 # above the need of a world's sharpest corner so that no acute corner is clipped; this floor is
@@ -143,18 +146,22 @@ class Corner:
     x_m: float
     y_m: float
     angle_rad: float
+    #: How far the angle may be from pi/2 for the corner to count as right [rad]: rounding
+    #: error for vector geometry, the uncertainty left by the outline's simplification for a
+    #: map (see :func:`corners_of`).
+    tolerance_rad: float = _ANGLE_TOL_RAD
 
     @property
     def kind(self) -> str:
         """``"acute"``, ``"right"``, ``"obtuse"`` (between pi/2 and pi) or ``"reflex"``."""
-        if abs(self.angle_rad - math.pi / 2) <= _ANGLE_TOL_RAD:
+        if abs(self.angle_rad - math.pi / 2) <= self.tolerance_rad:
             return "right"
         if self.angle_rad < math.pi / 2:
             return "acute"
         return "obtuse" if self.angle_rad < math.pi else "reflex"
 
 
-def _ring_corners(ring: NDArray[np.float64]) -> list[Corner]:
+def _ring_corners(ring: NDArray[np.float64], tolerance_m: float | None) -> list[Corner]:
     """Corners of a ring that has free space on its left (drop the repeated closing point
     first), skipping vertices where the boundary runs straight on."""
     pts = [tuple(p) for p in ring]
@@ -170,16 +177,30 @@ def _ring_corners(ring: NDArray[np.float64]) -> list[Corner]:
                 changed = True
                 break
     n = len(pts)
-    return [
-        Corner(pts[i][0], pts[i][1], _angle_at(pts[i - 1], pts[i], pts[(i + 1) % n]))
-        for i in range(n)
-    ]
+    corners = []
+    for i in range(n):
+        prev, here, nxt = pts[i - 1], pts[i], pts[(i + 1) % n]
+        tol = _ANGLE_TOL_RAD
+        if tolerance_m is not None:
+            # Each edge's ends may lie up to tolerance_m off the true wall, which turns an edge
+            # of length L by up to about atan(tolerance_m / L).
+            lengths = (math.dist(prev, here), math.dist(here, nxt))
+            tol = min(
+                sum(math.atan2(tolerance_m, length) for length in lengths), _MAX_MAP_TOL_RAD
+            )
+        corners.append(Corner(here[0], here[1], _angle_at(prev, here, nxt), tol))
+    return corners
 
 
-def corners_of(free: BaseGeometry) -> list[Corner]:
+def corners_of(free: BaseGeometry, *, tolerance_m: float | None = None) -> list[Corner]:
     """Every corner of the boundary rings of a free-space geometry (polygon or multipolygon),
-    with the angle seen from free space (see :class:`Corner`)."""
-    return [c for ring in _rings_of(free) for c in _ring_corners(ring[:-1])]
+    with the angle seen from free space (see :class:`Corner`).
+
+    ``tolerance_m``, for an outline traced from a grid and simplified with that tolerance,
+    widens what counts as a right corner by the angle the simplification leaves uncertain:
+    ``atan(tolerance_m / L1) + atan(tolerance_m / L2)`` for the corner's edges of lengths L1
+    and L2, at most 22.5 degrees (so that right and 45-degree corners stay apart)."""
+    return [c for ring in _rings_of(free) for c in _ring_corners(ring[:-1], tolerance_m)]
 
 
 def _angle_at(
