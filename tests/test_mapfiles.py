@@ -7,6 +7,7 @@ with the thresholds 0.65 / 0.196 occ > 0.65 is occupied, occ < 0.196 free, else 
 
 from __future__ import annotations
 
+import os
 import tempfile
 import tracemalloc
 from pathlib import Path
@@ -29,7 +30,8 @@ from mapbench.grid import (
     GridSpec,
     OccupancyGrid,
 )
-from mapbench.mapfiles import DEFAULT_MAX_CELLS, read_map, read_pgm, write_map
+from mapbench import mapfiles
+from mapbench.mapfiles import DEFAULT_MAX_CELLS, MAX_YAML_BYTES, read_map, read_pgm, write_map
 
 DROP = object()  # a YAML field to leave out
 
@@ -723,3 +725,222 @@ def test_willow_grey_205_is_unknown(shared_data: Path) -> None:
     grey = np.flipud(samples) == 205
     assert grey.any()
     assert grid.unknown_cells[grey].all()
+
+
+# --- hostile files (issue 16): each class ends in one FileFormatError, and one line from the CLI
+
+
+def laughs(levels: int = 9, width: int = 9) -> str:
+    """YAML anchors each holding ``width`` aliases of the one before: ``width ** levels``
+    strings (387 million for 9 x 9) once expanded, a few hundred bytes as text."""
+    lines = ["l0: &l0 [" + ", ".join(['"lol"'] * width) + "]"]
+    for i in range(1, levels):
+        lines.append(f"l{i}: &l{i} [" + ", ".join([f"*l{i - 1}"] * width) + "]")
+    return "\n".join(lines) + "\n"
+
+
+VALID_TEXT = (
+    "image: map.pgm\nresolution: 0.05\norigin: [1.0, -2.0, 0.5]\nnegate: 0\n"
+    "occupied_thresh: 0.65\nfree_thresh: 0.196\n"
+)
+
+
+def yaml_with(tmp_path: Path, field: str, value_text: str, prelude: str = "") -> Path:
+    """The valid map YAML with ``field`` set to the YAML text ``value_text``."""
+    (tmp_path / "map.pgm").write_text(P2_3X2)
+    lines = [ln for ln in VALID_TEXT.splitlines() if not ln.startswith(f"{field}:")]
+    path = tmp_path / "map.yaml"
+    path.write_text(prelude + "\n".join(lines) + f"\n{field}: {value_text}\n")
+    return path
+
+
+def assert_cli_one_line(path: Path, capsys: pytest.CaptureFixture[str], *fragments: str) -> None:
+    from mapbench.cli import main
+
+    code = main(["worlds", "--describe", str(path)])
+    out, err = capsys.readouterr()
+    assert code == 1, out
+    assert err.count("\n") == 1 and err.startswith("mapbench: error: "), err
+    assert "Traceback" not in err
+    for fragment in fragments:
+        assert fragment in err
+
+
+@pytest.mark.parametrize("field", ["extra", "resolution", "negate", "origin"])
+def test_integer_of_5000_digits_anywhere(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], field: str
+) -> None:
+    # PyYAML builds the int with int(), which refuses more than 4300 digits with a ValueError
+    # (not a YAMLError), even for a key the reader ignores.
+    path = yaml_with(tmp_path, field, "1" * 5000 if field != "origin" else f"[{'1' * 5000}, 0, 0]")
+    with pytest.raises(FileFormatError, match="not valid YAML: .*4300") as err:
+        read_map(path)
+    assert str(path) in str(err.value) and len(str(err.value)) < 400
+    assert_cli_one_line(path, capsys, "not valid YAML")
+
+
+@pytest.mark.parametrize(
+    "field", ["image", "resolution", "origin", "negate", "mode", "occupied_thresh", "free_thresh"]
+)
+def test_billion_laughs_in_any_checked_field(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], field: str
+) -> None:
+    # The aliases share one list in memory; only formatting the value with !r expanded them
+    # (387 million strings). The message shows at most a few items of a few levels.
+    path = yaml_with(tmp_path, field, "*l8", prelude=laughs())
+    tracemalloc.start()
+    try:
+        with pytest.raises(FileFormatError, match=f"field '{field}'") as err:
+            read_map(path)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert len(str(err.value)) < 300
+    assert peak < 8 << 20
+    assert_cli_one_line(path, capsys, field)
+
+
+def test_yaml_over_the_size_limit_is_refused_before_reading(tmp_path: Path) -> None:
+    path = yaml_with(tmp_path, "comment", "x" * MAX_YAML_BYTES)
+    with pytest.raises(FileFormatError, match="too large"):
+        read_map(path)
+
+
+def test_libyaml_parses_when_present() -> None:
+    # The pure-Python parser took 17 s on a 1.3 MB YAML; libyaml's takes a fraction of one.
+    assert mapfiles._YAML_LOADER is (yaml.CSafeLoader if yaml.__with_libyaml__ else yaml.SafeLoader)
+
+
+@pytest.mark.parametrize("which", ["yaml", "image", "npz"])
+def test_device_symlinks_are_refused_without_reading(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], which: str
+) -> None:
+    # /dev/zero reads without end; stat tells it is a character device before any read.
+    if which == "image":
+        path = yaml_with(tmp_path, "image", "zero.pgm")
+        (tmp_path / "zero.pgm").symlink_to("/dev/zero")
+    else:
+        path = tmp_path / f"map.{which}"
+        path.symlink_to("/dev/zero")
+    with pytest.raises(FileFormatError, match="a device, expected a regular file") as err:
+        read_map(path)
+    assert str(path) in str(err.value)
+    assert_cli_one_line(path, capsys, "a device")
+
+
+def test_fifo_is_refused_without_opening(tmp_path: Path) -> None:
+    # Opening a FIFO blocks until a writer comes: a child with a timeout keeps a regression
+    # from hanging the suite.
+    from memcap import READ_MAP, run_capped
+
+    fifo = tmp_path / "map.yaml"
+    os.mkfifo(fifo)
+    done = run_capped(READ_MAP, str(fifo), timeout_s=60)
+    assert done.stdout.startswith("FileFormatError") and "a FIFO" in done.stdout, done
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "match"),
+    [
+        ("resolution", "1.4e154", r"resolution': must be in \[0.0001, 10000\], got 1.4e\+154"),
+        ("resolution", "1.0e-300", r"resolution': must be in \[0.0001, 10000\]"),
+        ("resolution", "'5e-324'", r"resolution': must be in \[0.0001, 10000\]"),
+        ("origin", "[1.7e308, 0, 0]", r"origin': must be in \[-1e\+07, 1e\+07\]"),
+        ("origin", "[1.8e308, 0, 0]", r"origin': must be finite"),
+        ("origin", "[0, -2.0e7, 0]", r"origin': must be in \[-1e\+07, 1e\+07\]"),
+        ("origin", "[0, 0, 1.0e300]", r"origin': must be in \[-1000, 1000\]"),
+        ("occupied_thresh", "1.0e400", r"occupied_thresh': must be finite"),
+    ],
+)
+def test_numbers_out_of_their_documented_range(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], field: str, value: str, match: str
+) -> None:
+    # 1.4e154 squared overflowed in the description; 1.8e308 printed a 309-digit pose; 1e-300
+    # m cells gave 17 "acute" corners.
+    path = yaml_with(tmp_path, field, value)
+    with pytest.raises(FileFormatError, match=match):
+        read_map(path)
+    assert_cli_one_line(path, capsys, field)
+
+
+def test_npz_numbers_out_of_range(tmp_path: Path) -> None:
+    base = {
+        "format": np.array("mapbench-grid-1"),
+        "occupancy": np.zeros((2, 2), np.float32),
+        "resolution_m": np.array(0.05),
+        "origin": np.zeros(3),
+    }
+    for key, value, match in [
+        ("resolution_m", np.array(1e200), r"resolution_m': must be in \[0.0001, 10000\]"),
+        ("origin", np.array([0.0, 1.7e308, 0.0]), r"origin': must be in \[-1e\+07, 1e\+07\]"),
+        ("origin", np.array([2**62, 0, 0], np.int64), r"origin': must be in"),
+    ]:
+        np.savez(tmp_path / "m.npz", **{**base, key: value})
+        with pytest.raises(FileFormatError, match=match):
+            read_map(tmp_path / "m.npz")
+
+
+def test_png_bomb_is_refused_from_its_header(tmp_path: Path) -> None:
+    # 12000 x 12000 1-bit pixels, 18 KB on disk and within max_cells and Pillow's own limit:
+    # decoding it took 1.4 GB. The estimate from the header is refused before any decoding.
+    from memcap import png_bomb
+
+    png_bomb(tmp_path / "map.png", 12000, 12000)
+    path = write_yaml(tmp_path, image="map.png")
+    tracemalloc.start()
+    try:
+        with pytest.raises(FileFormatError, match=r"max_bytes=1073741824") as err:
+            read_map(path)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < 4 << 20
+    assert str(tmp_path / "map.png") in str(err.value)
+    # Raised, the limit lets the same file through (here a smaller one, to stay cheap).
+    png_bomb(tmp_path / "small.png", 300, 200)
+    small = write_yaml(tmp_path, image="small.png")
+    with pytest.raises(FileFormatError, match="max_bytes=1000"):
+        read_map(small, max_bytes=1000)
+    assert read_map(small).shape == (200, 300)
+
+
+def test_npz_bomb_is_refused_from_its_member_header(tmp_path: Path) -> None:
+    # 2**27 float64 zeros, 1.2 MB on disk: 1 GiB decoded (the issue's 1 MB file took 2.3 GB).
+    from memcap import npz_bomb
+
+    npz_bomb(tmp_path / "map.npz", 8192, 16384)
+    tracemalloc.start()
+    try:
+        with pytest.raises(FileFormatError, match="occupancy would take about 4294967296 bytes.*max_bytes"):
+            read_map(tmp_path / "map.npz")
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < 4 << 20
+    npz_bomb(tmp_path / "small.npz", 2, 16384)
+    assert read_map(tmp_path / "small.npz").shape == (2, 16384)
+
+
+def test_pgm_decoded_bytes_are_capped_too(tmp_path: Path) -> None:
+    (tmp_path / "map.pgm").write_bytes(p5(100, 100, 255, [0] * 10000))
+    # 10000 cells x (2 x 1 byte + 16) = 180000 bytes.
+    with pytest.raises(FileFormatError, match="about 180000 bytes"):
+        read_pgm(tmp_path / "map.pgm", max_bytes=179999)
+    assert read_pgm(tmp_path / "map.pgm", max_bytes=180000)[0].shape == (100, 100)
+
+
+@pytest.mark.parametrize("kind", ["png", "npz"])
+def test_bombs_in_a_memory_capped_process(tmp_path: Path, kind: str) -> None:
+    # Under a 1 GiB address-space cap the unchecked readers died with MemoryError; the
+    # checked ones refuse from the header, as a FileFormatError.
+    from memcap import READ_MAP, npz_bomb, png_bomb, run_capped
+
+    if kind == "png":
+        png_bomb(tmp_path / "map.png", 12000, 12000)
+        path = write_yaml(tmp_path, image="map.png")
+    else:
+        path = tmp_path / "map.npz"
+        npz_bomb(path, 8192, 16384)
+    done = run_capped(READ_MAP, str(path))
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith("FileFormatError") and "max_bytes" in done.stdout, done.stdout
