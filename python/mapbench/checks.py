@@ -266,8 +266,10 @@ def as_array(value: Any, name: str, dtype: Any = None) -> np.ndarray:
     try:
         return np.asarray(value, dtype=dtype)
     except (ValueError, TypeError, OverflowError) as e:
-        kind = "rectangular array of numbers" if dtype is None else f"array of {np.dtype(dtype)}"
-        raise InvalidInputError(f"{name} must be a {kind}, got {short(value)}") from e
+        kind = "numbers" if dtype is None else f"{np.dtype(dtype)} values"
+        raise InvalidInputError(
+            f"{name} must be a rectangular array of {kind}, got {short(value)}"
+        ) from e
 
 
 def memory_limit_bytes() -> int:

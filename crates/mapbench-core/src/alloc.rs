@@ -8,7 +8,8 @@ use crate::error::{Error, Result};
 /// cannot be allocated (their size overflows `usize`, or the allocator refuses).
 pub fn filled<T: Clone>(n: usize, value: T, what: &str) -> Result<Vec<T>> {
     let mut v: Vec<T> = Vec::new();
-    v.try_reserve_exact(n).map_err(|_| too_large::<T>(n, what))?;
+    v.try_reserve_exact(n)
+        .map_err(|_| too_large::<T>(n, what))?;
     v.resize(n, value);
     Ok(v)
 }
@@ -53,7 +54,13 @@ mod tests {
             filled(usize::MAX / 16, 0u64, "huge"),
             Err(Error::TooLarge(_))
         ));
-        assert!(matches!(probe(usize::MAX / 2, "huge"), Err(Error::TooLarge(_))));
-        assert!(matches!(bytes_for(usize::MAX, 2, "huge"), Err(Error::TooLarge(_))));
+        assert!(matches!(
+            probe(usize::MAX / 2, "huge"),
+            Err(Error::TooLarge(_))
+        ));
+        assert!(matches!(
+            bytes_for(usize::MAX, 2, "huge"),
+            Err(Error::TooLarge(_))
+        ));
     }
 }

@@ -194,9 +194,9 @@ fn distance_transform<'py>(
     return_indices: bool,
 ) -> PyResult<(Bound<'py, PyArray2<f64>>, Option<Bound<'py, PyArray2<i64>>>)> {
     let (rows, cols) = (features.shape()[0], features.shape()[1]);
-    let m = slice(&features, "features")?;
     let per_cell = if return_indices { 24 } else { 16 };
     guard_cells(rows * cols, per_cell, "distance_transform")?;
+    let m = slice(&features, "features")?;
     let e = py.detach(|| {
         let mut e = edt::squared_edt(m, rows, cols, return_indices);
         for x in e.squared.iter_mut() {
@@ -219,8 +219,8 @@ fn clear_of_nonfree<'py>(
     min_m: f64,
 ) -> PyResult<Bound<'py, PyArray2<u8>>> {
     let (rows, cols) = (free.shape()[0], free.shape()[1]);
-    let m = slice(&free, "free")?;
     guard_cells(rows * cols, 8, "clear_of_nonfree")?;
+    let m = slice(&free, "free")?;
     let out = py.detach(|| {
         release_scratch();
         let out = edt::clear_of_nonfree(m, rows, cols, resolution_m, min_m);
@@ -239,8 +239,8 @@ fn label<'py>(
     eight_connected: bool,
 ) -> PyResult<(Bound<'py, PyArray2<u32>>, u32)> {
     let (rows, cols) = (mask.shape()[0], mask.shape()[1]);
-    let m = slice(&mask, "mask")?;
     guard_cells(rows * cols, 8, "label")?;
+    let m = slice(&mask, "mask")?;
     let (labels, n) = py.detach(|| {
         release_scratch();
         let out = cc::label(m, rows, cols, eight_connected);
@@ -260,8 +260,8 @@ fn grid_distances<'py>(
     resolution_m: f64,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let (rows, cols) = (traversable.shape()[0], traversable.shape()[1]);
-    let t = slice(&traversable, "traversable")?;
     guard_cells(rows * cols, 16, "the path search")?;
+    let t = slice(&traversable, "traversable")?;
     let mut src = Vec::new();
     for &s in slice(&sources, "sources")? {
         src.push(
@@ -291,8 +291,8 @@ fn grid_distances_to<'py>(
     resolution_m: f64,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let (rows, cols) = (traversable.shape()[0], traversable.shape()[1]);
-    let t = slice(&traversable, "traversable")?;
     guard_cells(rows * cols, 16, "the path search")?;
+    let t = slice(&traversable, "traversable")?;
     let index = |s: i64, what: &str| {
         usize::try_from(s).map_err(|_| PyValueError::new_err(format!("negative {what} index {s}")))
     };
@@ -325,8 +325,8 @@ fn shortest_path<'py>(
     target: usize,
 ) -> PyResult<Bound<'py, PyArray1<i64>>> {
     let (rows, cols) = (traversable.shape()[0], traversable.shape()[1]);
-    let t = slice(&traversable, "traversable")?;
     guard_cells(rows * cols, 16, "the path search")?;
+    let t = slice(&traversable, "traversable")?;
     let path = py
         .detach(|| {
             let d = paths::grid_distances(t, rows, cols, &[source], 1.0)?;
@@ -372,8 +372,8 @@ fn seen_from<'py>(
             "range must be finite and >= 0, got {range_cells}"
         )));
     }
-    let (r, o) = (slice(&region, "region")?, slice(&occluders, "occluders")?);
     guard_cells(rows * cols, 8, "seen_from")?;
+    let (r, o) = (slice(&region, "region")?, slice(&occluders, "occluders")?);
     let seen = py.detach(|| {
         let seen = visibility::seen_from(r, o, rows, cols, range_cells);
         release_scratch();
@@ -535,8 +535,8 @@ fn voronoi_graph<'py>(
     min_branch_cells: f64,
 ) -> PyResult<GraphArrays<'py>> {
     let (rows, cols) = (free.shape()[0], free.shape()[1]);
-    let m = slice(&free, "free")?;
     guard_cells(rows * cols, 32, "voronoi_graph")?;
+    let m = slice(&free, "free")?;
     // The clearance is not returned (callers recompute it when they need it): dropping it here
     // keeps 8 bytes a cell out of the peak of every caller that does not.
     let (skeleton, g) = py.detach(|| {

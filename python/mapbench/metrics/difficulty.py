@@ -42,11 +42,12 @@ def free_space_geometry(grid: OccupancyGrid, *, simplify: bool = True) -> BaseGe
     becomes one straight side).
 
     Douglas-Peucker keeps the first vertex of a ring (the ends of a line are its anchors), so
-    each ring is first rotated to start at a vertex that is a corner of the contour itself, its
-    lowest-leftmost vertex (a vertex of the ring's convex hull, where the boundary turns), and
-    after simplification that vertex is dropped too where it lies within the tolerance of the
-    line between its neighbours. A ring started elsewhere, say halfway along a wall, would
-    keep that point as a corner and could drop a real one near it.
+    each ring is first rotated to start at a vertex that is a corner of the contour itself:
+    the sharpest vertex of the ring simplified once from its lowest-leftmost vertex (see
+    ``_start_at_corner``); after simplification that vertex is dropped too where it lies
+    within the tolerance of the line between its neighbours. A ring started elsewhere, say
+    halfway along a wall, would keep that point as a corner and could drop a real one near
+    it. Free regions less than about three cells wide lose their corners at this tolerance.
 
     References
     ----------
@@ -66,8 +67,8 @@ def free_space_geometry(grid: OccupancyGrid, *, simplify: bool = True) -> BaseGe
     boxes = shapely.box(starts * res, rows * res, ends * res, (rows + 1) * res)
     geom = shapely.union_all(boxes)
     if simplify:
-        geom = _polygons_mapped(geom, _start_at_corner)
         tolerance = _SIMPLIFY_CELLS * res
+        geom = _polygons_mapped(geom, lambda ring: _start_at_corner(ring, tolerance))
         geom = shapely.simplify(geom, tolerance, preserve_topology=True)
         geom = _polygons_mapped(geom, lambda ring: _drop_straight_start(ring, tolerance))
     c, s = math.cos(spec.origin_yaw_rad), math.sin(spec.origin_yaw_rad)
@@ -91,11 +92,27 @@ def _polygons_mapped(
     return out[0] if len(out) == 1 else MultiPolygon(out)
 
 
-def _start_at_corner(ring: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The closed ring rotated to start (and end) at its lowest-leftmost vertex."""
+def _start_at_corner(ring: NDArray[np.float64], tolerance: float) -> NDArray[np.float64]:
+    """The closed ring rotated to start (and end) at a vertex that is surely a corner: the
+    sharpest vertex of the ring simplified once from its lowest-leftmost vertex (a vertex of
+    its convex hull, so a corner of the contour, but on a staircase possibly a step beside the
+    true corner rather than the corner itself)."""
     open_ring = ring[:-1]
     start = int(np.lexsort((open_ring[:, 1], open_ring[:, 0]))[0])
     rotated = np.roll(open_ring, -start, axis=0)
+    line = shapely.LineString(np.vstack([rotated, rotated[:1]]))
+    simple = np.asarray(shapely.simplify(line, tolerance, preserve_topology=False).coords)[:-1]
+    if len(simple) >= 3:
+        to_prev = np.roll(simple, 1, axis=0) - simple
+        to_next = np.roll(simple, -1, axis=0) - simple
+        cos = (to_prev * to_next).sum(axis=1) / (
+            np.hypot(*to_prev.T) * np.hypot(*to_next.T)
+        ).clip(1e-300)
+        sharpest = simple[int(np.argmax(cos))]  # the smallest angle between the two edges
+        # Douglas-Peucker keeps input vertices, so the sharpest one is in the ring as it is.
+        at = np.flatnonzero((rotated == sharpest).all(axis=1))
+        if at.size:
+            rotated = np.roll(rotated, -int(at[0]), axis=0)
     return np.vstack([rotated, rotated[:1]])
 
 
