@@ -25,14 +25,19 @@ def _cap() -> None:
 def run_capped(code: str, *args: str, timeout_s: float = 120) -> subprocess.CompletedProcess[str]:
     """Runs ``code`` (dedented) as ``python -c`` with ``args`` in ``sys.argv[1:]``, under
     :data:`CAP_BYTES` of address space and with one BLAS/OpenMP thread."""
-    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "RAYON_NUM_THREADS": "1"}
+    env = {
+        **os.environ,
+        "OPENBLAS_NUM_THREADS": "1",
+        "OMP_NUM_THREADS": "1",
+        "RAYON_NUM_THREADS": "1",
+    }
     return subprocess.run(
         [sys.executable, "-c", textwrap.dedent(code), *args],
         capture_output=True,
         text=True,
         timeout=timeout_s,
         env=env,
-        preexec_fn=_cap,  # noqa: PLW1509 - only setrlimit, before exec
+        preexec_fn=_cap,
         check=False,
     )
 
@@ -123,23 +128,52 @@ def npz_bomb(path: os.PathLike[str] | str, rows: int, cols: int) -> None:
         f.write(last)
         directory = f.tell()
         entries = [
-            (i.filename.encode(), i.CRC, i.compress_size, i.file_size, i.header_offset, i.compress_type)
+            (
+                i.filename.encode(),
+                i.CRC,
+                i.compress_size,
+                i.file_size,
+                i.header_offset,
+                i.compress_type,
+            )
             for i in infos
         ] + [(name, crc, packed, size, offset, 8)]
         for fname, ecrc, csize, usize, where, method in entries:
             f.write(
                 struct.pack(
                     "<IHHHHHHIIIHHHHHII",
-                    0x02014B50, 20, 20, 0, method, 0, 0, ecrc, csize, usize,
-                    len(fname), 0, 0, 0, 0, 0, where,
+                    0x02014B50,
+                    20,
+                    20,
+                    0,
+                    method,
+                    0,
+                    0,
+                    ecrc,
+                    csize,
+                    usize,
+                    len(fname),
+                    0,
+                    0,
+                    0,
+                    0,
+                    0,
+                    where,
                 )
                 + fname
             )
         end = f.tell()
         f.write(
             struct.pack(
-                "<IHHHHIIH", 0x06054B50, 0, 0, len(entries), len(entries),
-                end - directory, directory, 0,
+                "<IHHHHIIH",
+                0x06054B50,
+                0,
+                0,
+                len(entries),
+                len(entries),
+                end - directory,
+                directory,
+                0,
             )
         )
         f.truncate()

@@ -45,7 +45,10 @@ def room(
 
 
 def rectangle(rows: int, cols: int, **kwargs: object) -> OccupancyGrid:
-    return room("\n".join(["#" * (cols + 2)] + ["#" + "." * cols + "#"] * rows + ["#" * (cols + 2)]), **kwargs)  # type: ignore[arg-type]
+    return room(
+        "\n".join(["#" * (cols + 2)] + ["#" + "." * cols + "#"] * rows + ["#" * (cols + 2)]),
+        **kwargs,
+    )  # type: ignore[arg-type]
 
 
 L_SHAPE = """
@@ -89,7 +92,9 @@ U_SHAPE = """
         pytest.param(rectangle(10, 10), {"right": 4}, id="10x10"),
         pytest.param(rectangle(3, 7), {"right": 4}, id="3x7"),
         pytest.param(rectangle(40, 25), {"right": 4}, id="40x25"),
-        pytest.param(rectangle(10, 10, resolution_m=0.05, origin=(-3.3, 7.1)), {"right": 4}, id="0.05m"),
+        pytest.param(
+            rectangle(10, 10, resolution_m=0.05, origin=(-3.3, 7.1)), {"right": 4}, id="0.05m"
+        ),
         pytest.param(room(L_SHAPE, 3), {"right": 5, "reflex": 1}, id="L"),
         pytest.param(room(L_SHAPE, 5, 0.05), {"right": 5, "reflex": 1}, id="L-0.05m"),
         pytest.param(room(U_SHAPE, 3), {"right": 6, "reflex": 2}, id="U"),

@@ -2,8 +2,15 @@
 
 The one property, for any bytes on disk: :func:`mapbench.read_map` returns an
 :class:`~mapbench.OccupancyGrid` whose cells are finite probabilities in [0, 1] of the spec's
-shape, or raises :class:`~mapbench.FileFormatError` naming the file at fault. Nothing else may
-escape: no ``ValueError``, ``struct.error``, Pillow or NumPy error, ``MemoryError``.
+shape, or raises :class:`~mapbench.FileFormatError` naming the file at fault, in a message of
+bounded length. Nothing else may escape: no ``ValueError``, ``struct.error``, Pillow or NumPy
+error, ``MemoryError``. With a ``max_bytes`` cap, what a read allocates (as tracemalloc sees
+NumPy's arrays) stays within it, whatever size the file's header claims.
+
+The kernels and :class:`~mapbench.GridSpec` have the same property for hostile numbers (huge
+integers, subnormals, overflowing quotients, ragged lists): a result, or one
+:class:`~mapbench.errors.MapbenchError`. The coverage-guided fuzzing of the same readers is
+``fuzz/run.sh`` (atheris).
 
 Each example writes its files into a fresh folder under ``tmp_path``, so no example sees another's
 files.
@@ -11,8 +18,10 @@ files.
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import io
+import math
 import tempfile
 import time
 import tracemalloc
@@ -29,13 +38,17 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays, scalar_dtypes
 from PIL import Image
 
-from mapbench import FileFormatError, OccupancyGrid, read_map
+from mapbench import FileFormatError, GridSpec, OccupancyGrid, kernels, read_map
+from mapbench.errors import MapbenchError
+from mapbench.mapfiles import read_pgm
 
 FUZZ = settings(
     max_examples=150,
     deadline=None,
     suppress_health_check=[HealthCheck.function_scoped_fixture],
 )
+# The property tests of issue 16's classes, each example dearer (tracemalloc, big headers).
+FUZZ_FEW = settings(FUZZ, max_examples=60)
 
 # A map_server YAML that reads, with a 3 x 2 PGM beside it (values chosen by the tests).
 VALID_FIELDS: dict[str, object] = {
@@ -57,8 +70,11 @@ def fresh_folder(tmp_path: Path) -> Path:
 def image_path(yaml_path: Path) -> Path | None:
     """Where the reader looks for the image of ``yaml_path``, if its YAML names one."""
     try:
-        doc = yaml.safe_load(yaml_path.read_bytes())
-    except yaml.YAMLError:
+        doc = yaml.load(
+            yaml_path.read_bytes(),
+            Loader=yaml.CSafeLoader if yaml.__with_libyaml__ else yaml.SafeLoader,
+        )
+    except (yaml.YAMLError, ValueError, OverflowError):
         return None
     image = doc.get("image") if isinstance(doc, dict) else None
     if not isinstance(image, str) or not image:
@@ -77,6 +93,8 @@ def check_read(path: Path) -> OccupancyGrid | None:
     finally:
         gc.collect()
     if message is not None:
+        # Messages are bounded whatever the file holds (never the repr of an unbounded value).
+        assert len(message) < 1000, f"a message of {len(message)} characters"
         named = [str(path)]
         if path.suffix == ".yaml":
             image = image_path(path)
@@ -572,6 +590,70 @@ def test_npz_with_an_unsupported_zip_feature(tmp_path: Path, offset: int, value:
     assert str(path) in error[1]
 
 
+def test_npz_member_header_that_is_not_a_literal(tmp_path: Path) -> None:
+    # Found by fuzz/fuzz_npz.py: NumPy's header filter runs tokenize, which raised TokenError.
+    path = write_npz(tmp_path / "map.npz")
+    head = b"{'descr': '<f4', 'shape': (2,\n"
+    head += b" " * (63 - len(head) % 64) + b"\n"
+    member = b"\x93NUMPY\x01\x00" + len(head).to_bytes(2, "little") + head
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as z:
+        for key in ("format", "resolution_m", "origin"):
+            with z.open(f"{key}.npy", "w") as f:
+                np.lib.format.write_array(f, VALID_NPZ[key])
+        z.writestr("occupancy.npy", member)
+    path.write_bytes(buf.getvalue())
+    with pytest.raises(FileFormatError, match="field 'occupancy': cannot load"):
+        read_map(path)
+
+
+def test_zip_error_quoting_a_long_member_name_is_cut(tmp_path: Path) -> None:
+    # Found by fuzz/fuzz_npz.py: zipfile's "File name in directory 'format.npy' and header
+    # b'...' differ" quotes the local header's name, which a file can make 64 KB long.
+    import struct
+
+    long_name = "x" * 5000
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as z:
+        z.writestr(long_name, b"data")
+        info = z.getinfo(long_name)
+    local = buf.getvalue()[: info.header_offset + 30 + len(long_name) + 4]
+    entries = b""
+    for name, offset in ((b"format.npy", 0),):
+        entries += (
+            struct.pack(
+                "<IHHHHHHIIIHHHHHII",
+                0x02014B50,
+                20,
+                20,
+                0,
+                0,
+                0,
+                0,
+                info.CRC,
+                info.compress_size,
+                info.file_size,
+                len(name),
+                0,
+                0,
+                0,
+                0,
+                0,
+                offset,
+            )
+            + name
+        )
+    end = struct.pack("<IHHHHIIH", 0x06054B50, 0, 0, 1, 1, len(entries), len(local), 0)
+    path = tmp_path / "map.npz"
+    path.write_bytes(local + entries + end)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", category=ResourceWarning)
+        with pytest.raises(FileFormatError) as err:
+            read_map(path)
+        gc.collect()
+    assert len(str(err.value)) < 400
+
+
 def test_deeply_nested_yaml(tmp_path: Path) -> None:
     (tmp_path / "map.pgm").write_bytes(VALID_PGM)
     path = write_yaml(tmp_path, VALID_FIELDS)
@@ -598,3 +680,226 @@ def test_npz_with_a_huge_format_entry_is_refused_before_allocating(tmp_path: Pat
     finally:
         tracemalloc.stop()
     assert peak < 4 << 20
+
+
+# --- issue 16: hostile classes as strategies --------------------------------------------------
+
+YAML_FIELDS = ["image", "resolution", "origin", "negate", "mode", "occupied_thresh", "free_thresh"]
+
+
+@st.composite
+def alias_bombs(draw: st.DrawFn) -> tuple[str, str]:
+    """YAML anchors of ``width`` aliases of the one before, ``levels`` deep, and the alias to
+    put in a field: up to 12^12 items once expanded, a few hundred bytes as text."""
+    levels, width = draw(st.integers(2, 12)), draw(st.integers(2, 12))
+    lines = [
+        "a0: &a0 [" + ", ".join([draw(st.sampled_from(['"lol"', "1", "0.5", "[]"]))] * width) + "]"
+    ]
+    for i in range(1, levels):
+        lines.append(f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * width) + "]")
+    return "\n".join(lines) + "\n", f"*a{draw(st.integers(0, levels - 1))}"
+
+
+scalars_text = st.one_of(
+    st.integers(4300, 6000).map(lambda n: "9" * n),  # beyond Python's int() digit limit
+    st.integers(4300, 6000).map(lambda n: "-0x" + "f" * n),
+    st.integers(1, 400).map(lambda n: f"1.0e{n * 3}"),
+    st.integers(1, 400).map(lambda n: f"1.0e-{n * 3}"),
+    st.sampled_from([".inf", "-.inf", ".nan", "5e-324", "'1e999'", "2.0e308", "1.7e308", "0"]),
+    st.sampled_from(["2026-99-99", "2001-12-14t21:59:43.10-05:00", "!!binary AAAA", "~"]),
+    st.floats().map(repr),
+)
+
+
+@st.composite
+def hostile_yaml(draw: st.DrawFn) -> str:
+    """The valid map YAML with one field, or an extra key, replaced by an alias bomb, a number
+    of thousands of digits or an extreme float; numbers also inside the origin list."""
+    fields = {
+        "image": "map.pgm",
+        "resolution": "0.05",
+        "origin": "[1.0, -2.0, 0.5]",
+        "negate": "0",
+        "occupied_thresh": "0.65",
+        "free_thresh": "0.196",
+    }
+    prelude = ""
+    target = draw(st.sampled_from([*YAML_FIELDS, "extra"]))
+    if draw(st.booleans()):
+        prelude, value = draw(alias_bombs())
+    else:
+        value = draw(scalars_text)
+        if target == "origin" and draw(st.booleans()):
+            slot = draw(st.integers(0, 2))
+            parts = ["0.0", "0.0", "0.0"]
+            parts[slot] = value
+            value = "[" + ", ".join(parts) + "]"
+    fields[target] = value
+    return prelude + "".join(f"{k}: {v}\n" for k, v in fields.items())
+
+
+@FUZZ_FEW
+@given(text=hostile_yaml())
+def test_hostile_yaml_values(tmp_path: Path, text: str) -> None:
+    folder = fresh_folder(tmp_path)
+    (folder / "map.pgm").write_bytes(VALID_PGM)
+    path = folder / "map.yaml"
+    path.write_text(text)
+    tracemalloc.start()
+    try:
+        check_read(path)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < 32 << 20  # an alias bomb is never expanded
+
+
+def png_header_only(width: int, height: int, depth: int, colour: int, body: bytes) -> bytes:
+    """A PNG whose IHDR claims ``width`` x ``height`` over a short zlib stream of ``body``."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return (
+            struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+        )
+
+    ihdr = struct.pack(">IIBBBBB", width, height, depth, colour, 0, 0, 0)
+    return (
+        b"\x89PNG\r\n\x1a\n"
+        + chunk(b"IHDR", ihdr)
+        + chunk(b"IDAT", zlib.compress(body))
+        + chunk(b"IEND", b"")
+    )
+
+
+MAX_BYTES = 1 << 20
+# What a read may allocate beyond max_bytes whatever the image's size: the file's own bytes and
+# the occupancy lookup table, one entry per possible channel sum (4 x 65535 + 1 for 16-bit
+# RGBA, a few float64 temporaries of it).
+SLACK = 8 << 20
+
+
+@FUZZ_FEW
+@given(
+    width=st.integers(1, 1 << 16) | st.integers(1, (1 << 31) - 1),
+    height=st.integers(1, 1 << 16) | st.integers(1, (1 << 31) - 1),
+    depth_colour=st.sampled_from(
+        [(1, 0), (8, 0), (16, 0), (8, 2), (8, 3), (8, 4), (8, 6), (16, 6)]
+    ),
+    body=st.binary(max_size=2000) | st.integers(0, 50_000).map(bytes),
+)
+def test_image_headers_of_any_size_stay_within_max_bytes(
+    tmp_path: Path, width: int, height: int, depth_colour: tuple[int, int], body: bytes
+) -> None:
+    folder = fresh_folder(tmp_path)
+    (folder / "map.png").write_bytes(png_header_only(width, height, *depth_colour, body))
+    path = write_yaml(folder, {**VALID_FIELDS, "image": "map.png"})
+    tracemalloc.start()
+    try:
+        with contextlib.suppress(FileFormatError):
+            read_map(path, max_bytes=MAX_BYTES)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < MAX_BYTES + SLACK
+
+
+@FUZZ_FEW
+@given(
+    rows=st.integers(0, 1 << 40),
+    cols=st.integers(0, 1 << 40),
+    dtype=st.sampled_from(["<f4", "<f8", "<f2", ">f8", "|u1", "<c16"]),
+    body=st.integers(0, 20_000),
+    magic=st.sampled_from(["P5", "P2"]),
+)
+def test_npz_and_pgm_headers_of_any_size_stay_within_max_bytes(
+    tmp_path: Path, rows: int, cols: int, dtype: str, body: int, magic: str
+) -> None:
+    folder = fresh_folder(tmp_path)
+    npz = folder / "map.npz"
+    with zipfile.ZipFile(npz, "w", compression=zipfile.ZIP_DEFLATED) as z:
+        for key in ("format", "resolution_m", "origin"):
+            with z.open(f"{key}.npy", "w") as f:
+                np.lib.format.write_array(f, VALID_NPZ[key])
+        with z.open("occupancy.npy", "w") as f:
+            header = {"descr": dtype, "fortran_order": False, "shape": (rows, cols)}
+            np.lib.format.write_array_header_2_0(f, header)
+            f.write(bytes(body))
+    pgm = folder / "map.pgm"
+    pgm.write_bytes(f"{magic}\n{cols} {rows}\n255\n".encode() + b"0 " * (body // 2))
+    for read in (
+        lambda: read_map(npz, max_bytes=MAX_BYTES),
+        lambda: read_pgm(pgm, max_bytes=MAX_BYTES),
+    ):
+        tracemalloc.start()
+        try:
+            with contextlib.suppress(FileFormatError):
+                read()
+            _, peak = tracemalloc.get_traced_memory()
+        finally:
+            tracemalloc.stop()
+        assert peak < MAX_BYTES + SLACK
+
+
+# Numbers a caller can pass anywhere: huge integers, subnormals, overflowing floats, NaN,
+# booleans, text, nested and ragged lists.
+hostile_numbers = st.one_of(
+    st.integers(),
+    st.integers(min_value=2**63 - 2, max_value=2**64 + 2),
+    st.integers(4000, 5000).map(lambda n: 10**n),
+    st.floats(),
+    st.floats(0, 1e-300),
+    st.sampled_from([1e308, -1.7e308, 5e-324, True, "1", None, [1.0], [[1, 0], [1]], 2**70]),
+)
+
+
+def expect_result_or_mapbench_error(call: Any) -> Any:
+    try:
+        return call()
+    except MapbenchError:
+        return None
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    resolution=hostile_numbers,
+    x=hostile_numbers,
+    yaw=hostile_numbers,
+    rows=hostile_numbers,
+    cols=st.integers(0, 4),
+)
+def test_gridspec_from_hostile_numbers(
+    resolution: Any, x: Any, yaw: Any, rows: Any, cols: int
+) -> None:
+    spec = expect_result_or_mapbench_error(
+        lambda: GridSpec(resolution, x, 0.0, yaw, rows=rows, cols=cols)
+    )
+    if spec is not None:
+        # Whatever was accepted keeps the arithmetic of a grid finite.
+        assert math.isfinite(spec.width_m * spec.height_m)
+        assert math.isfinite(spec.resolution_m**2)
+        u, v = spec.world_to_local(spec.origin_x_m + spec.width_m, spec.origin_y_m)
+        assert math.isfinite(u) and math.isfinite(v)
+
+
+ROOM = np.pad(np.ones((6, 6), bool), 1)
+
+
+@settings(max_examples=300, deadline=None)
+@given(value=hostile_numbers, which=st.integers(0, 9))
+def test_kernels_take_hostile_numbers(value: Any, which: int) -> None:
+    grid = OccupancyGrid(np.where(ROOM, 0.0, 1.0), GridSpec(0.1))
+    calls = [
+        lambda: kernels.distance_transform(ROOM, resolution_m=value),
+        lambda: kernels.grid_distances(ROOM, [value]),
+        lambda: kernels.grid_distances(ROOM, [9], resolution_m=value),
+        lambda: kernels.grid_distances_to(ROOM, [9], [value]),
+        lambda: kernels.seen_from(ROOM, ~ROOM, range_m=value),
+        lambda: kernels.seen_from(ROOM, ~ROOM, range_m=1.0, resolution_m=value),
+        lambda: kernels.cast_rays(grid, [(value, 0.3)], [0.0], max_range_m=1.0),
+        lambda: kernels.cast_rays(grid, [(0.3, 0.3)], [0.0], max_range_m=value),
+        lambda: kernels.voronoi_graph(ROOM, robot_radius_m=value),
+        lambda: kernels.label(value),
+    ]
+    expect_result_or_mapbench_error(calls[which])

@@ -29,7 +29,10 @@ def test_short_is_bounded_for_alias_bombs_and_huge_integers() -> None:
     assert len(checks.short(level)) <= checks.MAX_MESSAGE_CHARS
     assert checks.short(10**5000) == "<an integer of about 5001 digits>"
     assert checks.short(-(10**200)).startswith("<an integer of about 201 digits")
-    assert checks.short(np.zeros((10**4, 10**4), bool)[:, :]) == "<array of shape (10000, 10000), dtype bool>"
+    assert (
+        checks.short(np.zeros((10**4, 10**4), bool)[:, :])
+        == "<array of shape (10000, 10000), dtype bool>"
+    )
 
 
 @pytest.mark.parametrize(
@@ -88,10 +91,12 @@ def test_check_allocation_against_the_memory_limit() -> None:
     limit = checks.memory_limit_bytes()
     assert 0 < limit < 1 << 62
     checks.check_allocation(1 << 20, "a small array")
-    with pytest.raises(ResourceLimitError, match="a huge array needs .* more than the"):
+    with pytest.raises(ResourceLimitError, match=r"a huge array needs .* more than the"):
         checks.check_allocation(limit + 1, "a huge array")
     # ResourceLimitError is a MapbenchError (one line from the CLI) and still a MemoryError.
-    assert issubclass(ResourceLimitError, MapbenchError) and issubclass(ResourceLimitError, MemoryError)
+    assert issubclass(ResourceLimitError, MapbenchError) and issubclass(
+        ResourceLimitError, MemoryError
+    )
 
 
 # --- GridSpec --------------------------------------------------------------------------------
@@ -126,7 +131,7 @@ def test_gridspec_at_its_limits_keeps_its_arithmetic_finite() -> None:
 
 
 def test_world_points_whose_local_coordinates_overflow() -> None:
-    with pytest.raises(InvalidInputError, match="world_to_local: .* not finite"):
+    with pytest.raises(InvalidInputError, match=r"world_to_local: .* not finite"):
         GridSpec(1e-4).world_to_local(-1.7e308, 0.0)
     with pytest.raises(InvalidInputError, match="do not broadcast"):
         GridSpec(1.0).world_to_cell([1.0, 2.0], [1.0, 2.0, 3.0])
@@ -153,7 +158,7 @@ ROOM = np.pad(np.ones((5, 5), bool), 1)  # 5 x 5 free cells inside a one-cell bo
 )
 def test_broadcast_views_claiming_huge_shapes_are_refused_before_copying(call) -> None:  # type: ignore[no-untyped-def]
     # 10^10 cells at 5 to 33 bytes each: more than this machine has, refused from the shape.
-    with pytest.raises(ResourceLimitError, match="needs .* GiB"):
+    with pytest.raises(ResourceLimitError, match=r"needs .* GiB"):
         call()
 
 
@@ -161,11 +166,12 @@ KERNEL_CALLS = """
     import sys
     import numpy as np
     from mapbench import GridSpec, _core, kernels
-    huge = np.broadcast_to(np.zeros(1, bool), (100_000, 100_000))
+    n = 100_000
+    huge = np.broadcast_to(np.zeros(1, bool), (n, n))
     calls = {
-        "fill_polygons": lambda: kernels.fill_polygons(GridSpec(1.0, rows=100_000, cols=100_000), []),
-        "fill_even_odd": lambda: _core.fill_even_odd((1.0, 0.0, 0.0, 0.0, 100_000, 100_000), []),
-        "_core.label": lambda: _core.label(np.broadcast_to(np.zeros(1, np.uint8), (60_000, 60_000)), True),
+        "fill_polygons": lambda: kernels.fill_polygons(GridSpec(1.0, rows=n, cols=n), []),
+        "fill_even_odd": lambda: _core.fill_even_odd((1.0, 0.0, 0.0, 0.0, n, n), []),
+        "_core.label": lambda: _core.label(np.broadcast_to(np.zeros(1, np.uint8), (n, n)), True),
         "distance_transform": lambda: kernels.distance_transform(huge),
         "voronoi_graph": lambda: kernels.voronoi_graph(huge),
         "label": lambda: kernels.label(huge),
@@ -194,11 +200,20 @@ def test_kernel_allocations_fail_as_errors_in_a_memory_capped_process() -> None:
 @pytest.mark.parametrize(
     ("call", "match"),
     [
-        (lambda: kernels.distance_transform([[1, 0]], resolution_m=10**400), "resolution_m must be in"),
-        (lambda: kernels.distance_transform([[1, 0], [1]]), "obstacles must be a rectangular array"),
+        (
+            lambda: kernels.distance_transform([[1, 0]], resolution_m=10**400),
+            "resolution_m must be in",
+        ),
+        (
+            lambda: kernels.distance_transform([[1, 0], [1]]),
+            "obstacles must be a rectangular array",
+        ),
         (lambda: kernels.label([[1, 0], [1]]), "mask must be a rectangular array"),
         (lambda: kernels.voronoi_graph([[1], [1, 0]]), "traversable mask must be a rectangular"),
-        (lambda: kernels.grid_distances(ROOM, [2**63]), "cell index 9223372036854775808 lies outside"),
+        (
+            lambda: kernels.grid_distances(ROOM, [2**63]),
+            "cell index 9223372036854775808 lies outside",
+        ),
         (lambda: kernels.grid_distances(ROOM, [10**30]), "lies outside the grid's 49 cells"),
         (lambda: kernels.grid_distances(ROOM, [-1]), "cell index -1 lies outside"),
         (lambda: kernels.grid_distances(ROOM, [1.5]), "must be whole cell indices"),
@@ -208,7 +223,10 @@ def test_kernel_allocations_fail_as_errors_in_a_memory_capped_process() -> None:
             lambda: kernels.seen_from(ROOM, ~ROOM, range_m=1.0, resolution_m=1e-320),
             "resolution_m must be in",
         ),
-        (lambda: kernels.seen_from(ROOM, ~ROOM, range_m=1e308), r"range_m must be in \[0, 1e\+09\]"),
+        (
+            lambda: kernels.seen_from(ROOM, ~ROOM, range_m=1e308),
+            r"range_m must be in \[0, 1e\+09\]",
+        ),
         (lambda: kernels.check_length(1e308, "detect_range_m"), "detect_range_m must be in"),
         (lambda: kernels.check_length(10**400, "endpoint_tolerance_m"), "endpoint_tolerance_m"),
         (lambda: kernels.shortest_path(ROOM, (2**70, 0), (1, 1)), "source"),
@@ -287,6 +305,8 @@ def test_world_settings_of_any_size_are_checked() -> None:
     with pytest.raises(InvalidInputError, match="start x_m must be in"):
         worlds.World.from_polygons("w", "", free=[square], start=(10**400, 1, 0))
     with pytest.raises(InvalidInputError, match="wall_thickness_m must be in"):
-        worlds.World.from_polygons("w", "", free=[square], start=(1, 1, 0), wall_thickness_m=10**400)
+        worlds.World.from_polygons(
+            "w", "", free=[square], start=(1, 1, 0), wall_thickness_m=10**400
+        )
     with pytest.raises(InvalidInputError, match=r"start must be \(x_m, y_m, theta_rad\)"):
         worlds.World.from_polygons("w", "", free=[square], start=[[1] * 9] * 9)

@@ -21,6 +21,7 @@ from hypothesis.extra.numpy import arrays
 from PIL import Image
 
 from conftest import real_map_yamls
+from mapbench import mapfiles
 from mapbench.errors import FileFormatError, InvalidInputError
 from mapbench.grid import (
     MAX_COORDINATE_M,
@@ -30,7 +31,6 @@ from mapbench.grid import (
     GridSpec,
     OccupancyGrid,
 )
-from mapbench import mapfiles
 from mapbench.mapfiles import DEFAULT_MAX_CELLS, MAX_YAML_BYTES, read_map, read_pgm, write_map
 
 DROP = object()  # a YAML field to leave out
@@ -773,7 +773,7 @@ def test_integer_of_5000_digits_anywhere(
     # PyYAML builds the int with int(), which refuses more than 4300 digits with a ValueError
     # (not a YAMLError), even for a key the reader ignores.
     path = yaml_with(tmp_path, field, "1" * 5000 if field != "origin" else f"[{'1' * 5000}, 0, 0]")
-    with pytest.raises(FileFormatError, match="not valid YAML: .*4300") as err:
+    with pytest.raises(FileFormatError, match=r"not valid YAML: .*4300") as err:
         read_map(path)
     assert str(path) in str(err.value) and len(str(err.value)) < 400
     assert_cli_one_line(path, capsys, "not valid YAML")
@@ -911,7 +911,9 @@ def test_npz_bomb_is_refused_from_its_member_header(tmp_path: Path) -> None:
     npz_bomb(tmp_path / "map.npz", 8192, 16384)
     tracemalloc.start()
     try:
-        with pytest.raises(FileFormatError, match="occupancy would take about 4294967296 bytes.*max_bytes"):
+        with pytest.raises(
+            FileFormatError, match=r"occupancy would take about 4294967296 bytes.*max_bytes"
+        ):
             read_map(tmp_path / "map.npz")
         _, peak = tracemalloc.get_traced_memory()
     finally:

@@ -15,7 +15,8 @@ input ends in one :class:`~mapbench.errors.MapbenchError` and never in a ``Value
 - :func:`regular_file`: a file is a regular file of bounded size, by ``stat``, before it is
   opened (devices such as ``/dev/zero`` and FIFOs are refused without reading).
 - :func:`short`: a bounded text for any value in an error message (never ``!r`` of an
-  unbounded object: a YAML alias bomb, a 5000-digit integer).
+  unbounded object: a YAML alias bomb, a 5000-digit integer); :func:`clip` for text already
+  made, such as a library's exception message quoting the bytes of a file.
 
 A failed :func:`real` or :func:`integer` raises :class:`NumberError`, which carries the
 argument's ``name`` and the ``reason`` alone, so a file reader can re-raise it as a
@@ -29,6 +30,7 @@ argument's ``name`` and the ``reason`` alone, so a file reader can re-raise it a
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import reprlib
@@ -44,6 +46,7 @@ __all__ = [
     "NumberError",
     "as_array",
     "check_allocation",
+    "clip",
     "finite_result",
     "integer",
     "memory_limit_bytes",
@@ -106,14 +109,26 @@ def short(value: object, limit: int = MAX_MESSAGE_CHARS) -> str:
 
     Examples
     --------
-    >>> short([[1, 2, 3, 4, 5]] * 1000)
-    '[[1, 2, 3, 4, ...], [1, 2, 3, 4, ...], [1, 2, 3, 4, ...], [1, 2, 3, 4, ...], ...]'
+    >>> short([list(range(10))] * 1000, limit=100)
+    '[[0, 1, 2, 3, ...], [0, 1, 2, 3, ...], [0, 1, 2, 3, ...], [0, 1, 2, 3, ...], ...]'
     >>> short(10**5000)
     '<an integer of about 5001 digits>'
     >>> short("x" * 1000, limit=12)
-    "'xxxxxxx...'"
+    "'xxxxxxxx..."
     """
     text = _REPR.repr(value)
+    return text if len(text) <= limit else text[: max(limit - 3, 0)] + "..."
+
+
+def clip(text: object, limit: int = 200) -> str:
+    """``str(text)`` cut to at most ``limit`` characters, ending in ``...`` when cut.
+
+    Examples
+    --------
+    >>> clip("File name in directory 'a' and header " + "x" * 1000, 40)
+    "File name in directory 'a' and heade..."
+    """
+    text = str(text)
     return text if len(text) <= limit else text[: max(limit - 3, 0)] + "..."
 
 
@@ -188,18 +203,14 @@ def real(
     else:
         number = float(value)  # type: ignore[arg-type]
         problem = (
-            "must be finite"
-            if not math.isfinite(number)
-            else _bound(number, low, high, low_open)
+            "must be finite" if not math.isfinite(number) else _bound(number, low, high, low_open)
         )
         if problem is None:
             return number
     raise NumberError(name, f"{problem}, got {short(value)}")
 
 
-def integer(
-    value: object, name: str, *, low: int | None = None, high: int | None = None
-) -> int:
+def integer(value: object, name: str, *, low: int | None = None, high: int | None = None) -> int:
     """``value`` as an ``int`` in ``[low, high]``; ``bool`` and floats are refused.
 
     Raises
@@ -235,17 +246,16 @@ def finite_result(value: Any, what: str) -> Any:
 
     Examples
     --------
-    >>> finite_result(1e308 / 1e-10, "range_m / resolution_m")
+    >>> finite_result(1e308 / 1e-10, "range / cell")
     Traceback (most recent call last):
     ...
-    mapbench.errors.InvalidInputError: range_m / resolution_m is not finite (inf): the numbers are too large or too small for each other
+    mapbench.errors.InvalidInputError: range / cell is not finite (inf): the numbers are too ...
     """
     arr = np.asarray(value)
     if arr.dtype.kind in "fc" and not np.isfinite(arr).all():
         shown = arr if arr.ndim == 0 else arr[~np.isfinite(arr)].ravel()[0]
         raise InvalidInputError(
-            f"{what} is not finite ({shown}): the numbers are too large or too small for "
-            "each other"
+            f"{what} is not finite ({shown}): the numbers are too large or too small for each other"
         )
     return value
 
@@ -261,7 +271,7 @@ def as_array(value: Any, name: str, dtype: Any = None) -> np.ndarray:
     >>> as_array([[1, 0], [1]], "mask")
     Traceback (most recent call last):
     ...
-    mapbench.errors.InvalidInputError: mask must be a rectangular array of numbers, got [[1, 0], [1]]
+    mapbench.errors.InvalidInputError: mask must be a rectangular array of numbers, got [[1, ...
     """
     try:
         return np.asarray(value, dtype=dtype)
@@ -284,10 +294,8 @@ def memory_limit_bytes() -> int:
                     limit = int(line.split()[1]) * 1024
                     break
     except (OSError, ValueError, IndexError):
-        try:
+        with contextlib.suppress(ValueError, OSError, AttributeError):
             limit = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-        except (ValueError, OSError, AttributeError):
-            pass
     try:
         import resource
 
@@ -311,8 +319,7 @@ def check_allocation(n_bytes: int, what: str) -> None:
     limit = memory_limit_bytes()
     if n_bytes > limit:
         raise ResourceLimitError(
-            f"{what} needs {_bytes(n_bytes)}, more than the {_bytes(limit)} this process may "
-            "use"
+            f"{what} needs {_bytes(n_bytes)}, more than the {_bytes(limit)} this process may use"
         )
 
 

@@ -12,7 +12,6 @@ Occupancy ``p`` lies in [0, 1]: 0 free, 1 occupied, exactly 0.5 unknown.
 
 from __future__ import annotations
 
-import math
 import os
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any

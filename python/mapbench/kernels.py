@@ -265,11 +265,17 @@ def grid_distances_to(
 def _flat_indices(values: Any, name: str, cells: int) -> NDArray[np.int64]:
     """Flat cell indices as C-contiguous int64, each checked in ``0 .. cells - 1``."""
     arr = checks.as_array(values, name)
-    if arr.size and arr.dtype.kind not in "iu":
-        if arr.dtype.kind != "O" or not all(
-            isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in arr.flat
-        ):
-            raise InvalidInputError(f"{name} must be whole cell indices, got {checks.short(values)}")
+    if (
+        arr.size
+        and arr.dtype.kind not in "iu"
+        and (
+            arr.dtype.kind != "O"
+            or not all(
+                isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in arr.flat
+            )
+        )
+    ):
+        raise InvalidInputError(f"{name} must be whole cell indices, got {checks.short(values)}")
     bad = [v for v in arr.ravel().tolist() if not 0 <= v < cells]
     if bad:
         raise InvalidInputError(

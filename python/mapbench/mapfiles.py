@@ -15,6 +15,7 @@ import json
 import math
 import os
 import re
+import tokenize
 import warnings
 import zipfile
 import zlib
@@ -31,6 +32,7 @@ from mapbench.errors import FileFormatError, InvalidInputError
 from mapbench.grid import (
     MAX_COORDINATE_M,
     MAX_RESOLUTION_M,
+    MAX_SIDE,
     MAX_YAW_RAD,
     MIN_RESOLUTION_M,
     UNKNOWN,
@@ -260,7 +262,7 @@ def read_pgm(
             else:
                 samples = _read_p2_samples(f.read(), path, width, height, maxval)
     except OSError as e:
-        raise FileFormatError(path, f"cannot read: {e.strerror or e}") from e
+        raise FileFormatError(path, f"cannot read: {checks.clip(e.strerror or e)}") from e
     too_big = samples > maxval
     if too_big.any():
         row, col = np.argwhere(too_big)[0]
@@ -391,6 +393,11 @@ def _check_bytes(path: Path, what: str, cost: int, max_bytes: int) -> None:
 
 
 def _check_size(path: Path, what: str, rows: int, cols: int, max_cells: int) -> None:
+    if max(rows, cols) > MAX_SIDE:
+        raise FileFormatError(
+            path,
+            f"{what} has {rows} rows x {cols} columns, more than a grid's {MAX_SIDE} on a side",
+        )
     cells = rows * cols
     if cells > max_cells:
         raise FileFormatError(
@@ -451,10 +458,10 @@ def _read_image(path: Path, max_cells: int, max_bytes: int) -> _Pixels:
                 return _pillow_pixels(im, path)
     except Image.DecompressionBombError as e:
         raise FileFormatError(
-            path, f"{e} (Pillow's own limit, set by PIL.Image.MAX_IMAGE_PIXELS)"
+            path, f"{checks.clip(e)} (Pillow's own limit, set by PIL.Image.MAX_IMAGE_PIXELS)"
         ) from e
     except (UnidentifiedImageError, OSError, SyntaxError, ValueError, Warning) as e:
-        raise FileFormatError(path, f"cannot decode the image: {e}") from e
+        raise FileFormatError(path, f"cannot decode the image: {checks.clip(e)}") from e
 
 
 def _pillow_pixels(im: Image.Image, path: Path) -> _Pixels:
@@ -628,22 +635,22 @@ def _read_yaml_map(path: Path, max_cells: int, max_bytes: int) -> OccupancyGrid:
             # One byte more than stat said, to see whether the file has grown since.
             text = f.read(size + 1)
     except OSError as e:
-        raise FileFormatError(path, f"cannot read: {e.strerror or e}") from e
+        raise FileFormatError(path, f"cannot read: {checks.clip(e.strerror or e)}") from e
     if len(text) > size:
         raise FileFormatError(path, "changed while being read")
     try:
-        doc = yaml.load(text, Loader=_YAML_LOADER)  # noqa: S506 - a safe loader
+        doc = yaml.load(text, Loader=_YAML_LOADER)
     except RecursionError as e:
         raise FileFormatError(path, "not valid YAML: nested too deeply") from e
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         problem = getattr(e, "problem", None) or str(e)
         line = mark.line + 1 if mark is not None else None
-        raise FileFormatError(path, f"not valid YAML: {checks.short(problem, 200)}", line=line) from e
+        raise FileFormatError(path, f"not valid YAML: {checks.clip(problem)}", line=line) from e
     except (ValueError, TypeError, OverflowError) as e:
         # PyYAML's constructors raise these for scalars it cannot build: an integer of more
         # digits than Python converts (4300), a date out of range.
-        raise FileFormatError(path, f"not valid YAML: {checks.short(str(e), 200)}") from e
+        raise FileFormatError(path, f"not valid YAML: {checks.clip(e)}") from e
     if not isinstance(doc, dict):
         raise FileFormatError(
             path,
@@ -658,7 +665,9 @@ def _read_yaml_map(path: Path, max_cells: int, max_bytes: int) -> OccupancyGrid:
 
     image = doc["image"]
     if not isinstance(image, str):
-        raise FileFormatError(path, f"must be a file name, got {checks.short(image)}", field="image")
+        raise FileFormatError(
+            path, f"must be a file name, got {checks.short(image)}", field="image"
+        )
     if not image:
         raise FileFormatError(path, "must not be empty", field="image")
     resolution = _yaml_number(
@@ -667,17 +676,23 @@ def _read_yaml_map(path: Path, max_cells: int, max_bytes: int) -> OccupancyGrid:
     origin = doc["origin"]
     if not isinstance(origin, list) or len(origin) != 3:
         raise FileFormatError(
-            path, f"must be a list of 3 numbers [x_m, y_m, yaw_rad], got {checks.short(origin)}", field="origin"
+            path,
+            f"must be a list of 3 numbers [x_m, y_m, yaw_rad], got {checks.short(origin)}",
+            field="origin",
         )
     x_m, y_m, yaw_rad = (
         _yaml_number(path, "origin", value, low=-limit, high=limit)
-        for value, limit in zip(origin, (MAX_COORDINATE_M, MAX_COORDINATE_M, MAX_YAW_RAD))
+        for value, limit in zip(
+            origin, (MAX_COORDINATE_M, MAX_COORDINATE_M, MAX_YAW_RAD), strict=True
+        )
     )
     negate = doc["negate"]
     if isinstance(negate, int) and negate in (0, 1):
         negate = bool(negate)
     else:
-        raise FileFormatError(path, f"must be 0, 1, true or false, got {checks.short(negate)}", field="negate")
+        raise FileFormatError(
+            path, f"must be 0, 1, true or false, got {checks.short(negate)}", field="negate"
+        )
     occupied = _yaml_number(path, "occupied_thresh", doc["occupied_thresh"], low=0.0, high=1.0)
     free = _yaml_number(path, "free_thresh", doc["free_thresh"], low=0.0, high=1.0)
     if not free < occupied:
@@ -733,7 +748,9 @@ def _write_yaml_map(
     if mode is None:
         mode = "trinary" if grid.is_trinary else "scale"
     if mode not in MODES:
-        raise InvalidInputError(f"write_map: mode must be one of {', '.join(MODES)}, got {checks.short(mode)}")
+        raise InvalidInputError(
+            f"write_map: mode must be one of {', '.join(MODES)}, got {checks.short(mode)}"
+        )
     if not (isinstance(negate, (bool, np.bool_)) or (isinstance(negate, int) and negate in (0, 1))):
         raise InvalidInputError(f"write_map: negate must be a bool, got {checks.short(negate)}")
     negate = bool(negate)
@@ -796,7 +813,9 @@ def _write_yaml_map(
             Image.fromarray(pixels).save(image_path, format="PNG")
         path.write_text(text, encoding="utf-8")
     except OSError as e:
-        raise FileFormatError(e.filename or path, f"cannot write: {e.strerror or e}") from e
+        raise FileFormatError(
+            e.filename or path, f"cannot write: {checks.clip(e.strerror or e)}"
+        ) from e
 
 
 def _option_threshold(name: str, value: float | None, default: float) -> float:
@@ -886,8 +905,11 @@ def _yaml_string(text: str) -> str:
 
 
 # zipfile raises NotImplementedError for unsupported compression or versions and RuntimeError
-# for encrypted members.
+# for encrypted members; NumPy's .npy header parser tokenize.TokenError and SyntaxError for a
+# header that is not a Python literal.
 _NPZ_ERRORS = (
+    tokenize.TokenError,
+    SyntaxError,
     OSError,
     ValueError,
     EOFError,
@@ -903,7 +925,7 @@ def _read_npz(path: Path, max_cells: int, max_bytes: int) -> OccupancyGrid:
     try:
         handle = open(path, "rb")  # noqa: SIM115 - closed below on every path
     except OSError as e:
-        raise FileFormatError(path, f"cannot read: {e.strerror or e}") from e
+        raise FileFormatError(path, f"cannot read: {checks.clip(e.strerror or e)}") from e
     # np.load is given the open file, not the path, so that the file is closed even when numpy
     # fails half-way through a corrupt archive.
     with handle:
@@ -959,18 +981,22 @@ def _read_npz_archive(npz: Any, path: Path, max_cells: int, max_bytes: int) -> O
         origin = _npz_array(npz, path, "origin")
         if origin.shape != (3,) or origin.dtype.kind not in "fiu":
             raise FileFormatError(
-                path, f"must be 3 numbers (x_m, y_m, yaw_rad), got {checks.short(origin)}", field="origin"
+                path,
+                f"must be 3 numbers (x_m, y_m, yaw_rad), got {checks.short(origin)}",
+                field="origin",
             )
         xyt = [
             _npz_number(path, "origin", v, -limit, limit)
-            for v, limit in zip(origin.tolist(), (MAX_COORDINATE_M, MAX_COORDINATE_M, MAX_YAW_RAD))
+            for v, limit in zip(
+                origin.tolist(), (MAX_COORDINATE_M, MAX_COORDINATE_M, MAX_YAW_RAD), strict=True
+            )
         ]
 
     spec = GridSpec(resolution_m, *xyt, rows=shape[0], cols=shape[1])
     try:
         return OccupancyGrid(occupancy, spec)
     except InvalidInputError as e:
-        raise FileFormatError(path, str(e), field="occupancy") from e
+        raise FileFormatError(path, checks.clip(e), field="occupancy") from e
 
 
 def _npz_number(path: Path, field: str, value: Any, low: float, high: float) -> float:
@@ -984,7 +1010,7 @@ def _npz_array(npz: Any, path: Path, key: str) -> NDArray[Any]:
     try:
         return np.asarray(npz[key])
     except _NPZ_ERRORS as e:
-        raise FileFormatError(path, f"cannot load: {e}", field=key) from e
+        raise FileFormatError(path, f"cannot load: {checks.clip(e)}", field=key) from e
 
 
 def _check_small(npz: Any, path: Path, key: str) -> None:
@@ -1006,7 +1032,7 @@ def _npz_header(npz: Any, path: Path, key: str) -> tuple[tuple[int, ...], np.dty
             else:
                 shape, _, dtype = np.lib.format.read_array_header_2_0(f)
     except _NPZ_ERRORS as e:
-        raise FileFormatError(path, f"cannot load: {e}", field=key) from e
+        raise FileFormatError(path, f"cannot load: {checks.clip(e)}", field=key) from e
     return shape, dtype
 
 
@@ -1022,4 +1048,4 @@ def _write_npz(grid: OccupancyGrid, path: Path) -> None:
                 origin=np.array(spec.origin, np.float64),
             )
     except OSError as e:
-        raise FileFormatError(path, f"cannot write: {e.strerror or e}") from e
+        raise FileFormatError(path, f"cannot write: {checks.clip(e.strerror or e)}") from e

@@ -105,9 +105,9 @@ def _start_at_corner(ring: NDArray[np.float64], tolerance: float) -> NDArray[np.
     if len(simple) >= 3:
         to_prev = np.roll(simple, 1, axis=0) - simple
         to_next = np.roll(simple, -1, axis=0) - simple
-        cos = (to_prev * to_next).sum(axis=1) / (
-            np.hypot(*to_prev.T) * np.hypot(*to_next.T)
-        ).clip(1e-300)
+        cos = (to_prev * to_next).sum(axis=1) / (np.hypot(*to_prev.T) * np.hypot(*to_next.T)).clip(
+            1e-300
+        )
         sharpest = simple[int(np.argmax(cos))]  # the smallest angle between the two edges
         # Douglas-Peucker keeps input vertices, so the sharpest one is in the ring as it is.
         at = np.flatnonzero((rotated == sharpest).all(axis=1))

@@ -73,7 +73,10 @@ def _check_pose(start: object, what: str) -> Pose:
     x, y, theta = (
         checks.real(v, f"{what} {axis}", low=-limit, high=limit)
         for v, axis, limit in zip(
-            items, ("x_m", "y_m", "theta_rad"), (MAX_COORDINATE_M, MAX_COORDINATE_M, MAX_YAW_RAD)
+            items,
+            ("x_m", "y_m", "theta_rad"),
+            (MAX_COORDINATE_M, MAX_COORDINATE_M, MAX_YAW_RAD),
+            strict=True,
         )
     )
     return (x, y, theta)
@@ -185,9 +188,7 @@ def _ring_corners(ring: NDArray[np.float64], tolerance_m: float | None) -> list[
             # Each edge's ends may lie up to tolerance_m off the true wall, which turns an edge
             # of length L by up to about atan(tolerance_m / L).
             lengths = (math.dist(prev, here), math.dist(here, nxt))
-            tol = min(
-                sum(math.atan2(tolerance_m, length) for length in lengths), _MAX_MAP_TOL_RAD
-            )
+            tol = min(sum(math.atan2(tolerance_m, length) for length in lengths), _MAX_MAP_TOL_RAD)
         corners.append(Corner(here[0], here[1], _angle_at(prev, here, nxt), tol))
     return corners
 
@@ -253,7 +254,9 @@ class World:
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
-            raise InvalidInputError(f"World.name must be a non-empty string, got {checks.short(self.name)}")
+            raise InvalidInputError(
+                f"World.name must be a non-empty string, got {checks.short(self.name)}"
+            )
         if not isinstance(self.description, str):
             raise InvalidInputError("World.description must be a string")
         polys = _polygons_of(self.free) if isinstance(self.free, shapely.Geometry) else []
@@ -267,13 +270,16 @@ class World:
         free = oriented[0] if len(oriented) == 1 else MultiPolygon(oriented)
         object.__setattr__(self, "free", free)
         t = check_length(
-            self.wall_thickness_m, f"world {checks.short(self.name)}: wall_thickness_m", positive=True
+            self.wall_thickness_m,
+            f"world {checks.short(self.name)}: wall_thickness_m",
+            positive=True,
         )
         object.__setattr__(self, "wall_thickness_m", t)
         start = _check_pose(self.start, f"world {checks.short(self.name)}: start")
         if not free.contains(Point(start[0], start[1])):
             raise InvalidInputError(
-                f"world {checks.short(self.name)}: start ({start[0]:g}, {start[1]:g}) is not inside free space"
+                f"world {checks.short(self.name)}: start ({start[0]:g}, {start[1]:g}) is not "
+                "inside free space"
             )
         object.__setattr__(self, "start", start)
 
@@ -303,18 +309,24 @@ class World:
             Start pose, inside free space.
         """
         free_polys = [
-            _as_polygon(p, f"world {checks.short(name)}: free polygon {i}") for i, p in enumerate(free)
+            _as_polygon(p, f"world {checks.short(name)}: free polygon {i}")
+            for i, p in enumerate(free)
         ]
         if not free_polys:
             raise InvalidInputError(f"world {checks.short(name)}: needs at least one free polygon")
         obstacle_polys = [
-            _as_polygon(p, f"world {checks.short(name)}: obstacle {i}") for i, p in enumerate(obstacles)
+            _as_polygon(p, f"world {checks.short(name)}: obstacle {i}")
+            for i, p in enumerate(obstacles)
         ]
         space = shapely.union_all(free_polys)
         if obstacle_polys:
             space = space.difference(shapely.union_all(obstacle_polys))
         return cls(
-            name, description, space, wall_thickness_m, _check_pose(start, f"world {checks.short(name)}: start")
+            name,
+            description,
+            space,
+            wall_thickness_m,
+            _check_pose(start, f"world {checks.short(name)}: start"),
         )
 
     @cached_property
@@ -419,8 +431,8 @@ class World:
         spec = self.grid_spec(resolution_m)
         if spec.cells > max_cells:
             raise InvalidInputError(
-                f"world {checks.short(self.name)} at {spec.resolution_m:g} m needs {spec.rows} x {spec.cols} "
-                f"= {spec.cells} cells, more than max_cells={max_cells}"
+                f"world {checks.short(self.name)} at {spec.resolution_m:g} m needs {spec.rows} x "
+                f"{spec.cols} = {spec.cells} cells, more than max_cells={max_cells}"
             )
         data = np.full(spec.shape, UNKNOWN, np.float32)
         data[fill_polygons(spec, _rings_of(self.walls))] = 1.0
@@ -503,7 +515,9 @@ class MapWorld:
         if not isinstance(grid, OccupancyGrid):
             raise InvalidInputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
         if not isinstance(name, str) or not name:
-            raise InvalidInputError(f"MapWorld name must be a non-empty string, got {checks.short(name)}")
+            raise InvalidInputError(
+                f"MapWorld name must be a non-empty string, got {checks.short(name)}"
+            )
         ideal = grid.trinary()
         start = _clearance_start(ideal, f"map world {checks.short(name)}")
         return cls(name, description or f"map {name}", ideal, start)
@@ -549,8 +563,8 @@ class MapWorld:
         k = round(res / native)
         if k < 1 or not math.isclose(k * native, res, rel_tol=1e-9, abs_tol=0.0):
             raise InvalidInputError(
-                f"map world {checks.short(self.name)}: resolution_m={res:g} is not a whole multiple of the "
-                f"map's native resolution {native:g} m"
+                f"map world {checks.short(self.name)}: resolution_m={res:g} is not a whole "
+                f"multiple of the map's native resolution {native:g} m"
             )
         if k == 1:
             return self.grid

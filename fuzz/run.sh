@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# Fuzzes each map reader with atheris (libFuzzer) for SECONDS seconds (default 30), one after the
+# other, from seed corpora made at run time from the shared real maps (fuzz/seeds.py; nothing is
+# copied into the repo). Installs the `fuzz` extra's requirements (pyproject.toml) into .venv
+# when absent. Exits non-zero on the first finding, with the input libFuzzer saved (crash-*,
+# in the scratch folder printed). Usage: bash fuzz/run.sh [SECONDS]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+seconds="${1:-30}"
+py=.venv/bin/python
+if ! "$py" -c "import atheris" 2>/dev/null; then
+  reqs=$("$py" -c "import tomllib; print(' '.join(tomllib.load(open('pyproject.toml', 'rb'))['project']['optional-dependencies']['fuzz']))")
+  # shellcheck disable=SC2086
+  "$py" -m pip install --quiet $reqs
+fi
+scratch=$(mktemp -d -t mapbench-fuzz-XXXXXX)
+echo "== fuzz: scratch folder $scratch"
+"$py" fuzz/seeds.py "$scratch/seeds" >/dev/null
+for harness in yaml pgm image npz; do
+  echo "== fuzz $harness for ${seconds}s"
+  mkdir -p "$scratch/corpus-$harness" "$scratch/out-$harness"
+  # The first folder gets libFuzzer's new inputs; the seeds are only read. One input may take
+  # 10 s and the process 2 GiB (the readers cap their decoding at 64 MiB here).
+  (cd "$scratch/out-$harness" && "$OLDPWD/$py" "$OLDPWD/fuzz/fuzz_$harness.py" \
+    -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 -max_len=65536 \
+    -print_final_stats=1 "$scratch/corpus-$harness" "$scratch/seeds/$harness" 2>&1 | tail -n 12)
+done
+echo "== fuzz: no finding"
