@@ -946,3 +946,29 @@ def test_bombs_in_a_memory_capped_process(tmp_path: Path, kind: str) -> None:
     done = run_capped(READ_MAP, str(path))
     assert done.returncode == 0, done.stderr
     assert done.stdout.startswith("FileFormatError") and "max_bytes" in done.stdout, done.stdout
+
+
+@pytest.mark.shared_data
+@pytest.mark.parametrize(
+    ("resolution", "fragment"),
+    [("10000", "no free cell"), ("1e-320", "resolution_m must be in [0.0001, 10000]")],
+)
+def test_describe_a_map_world_at_an_extreme_resolution(
+    shared_data: Path, resolution: str, fragment: str
+) -> None:
+    # --resolution 10000 on willow-full (0.1 m): the block reduction padded the map to
+    # 100000 x 100000 float32 cells first (37 GiB). In a memory-capped child, as the CLI runs.
+    from memcap import run_capped
+
+    willow = shared_data / "maps" / "willow-full.yaml"
+    done = run_capped(
+        "import sys; from mapbench.cli import main; sys.exit(main(sys.argv[1:]))",
+        "worlds",
+        "--describe",
+        str(willow),
+        "--resolution",
+        resolution,
+    )
+    assert done.returncode == 1, done.stderr
+    assert done.stderr.count("\n") == 1 and done.stderr.startswith("mapbench: error: ")
+    assert fragment in done.stderr

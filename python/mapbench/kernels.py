@@ -178,17 +178,23 @@ def label(mask: ArrayLike, *, connectivity: int = 8) -> tuple[NDArray[np.int64],
     >>> label([[1, 0, 0], [0, 1, 0]], connectivity=4)[1]
     2
     """
-    labels, n = label_u32(mask, connectivity=connectivity, _bytes_per_cell=16)
+    labels, n = _label_u32(mask, connectivity, 16)
     return labels.astype(np.int64), n
 
 
-def label_u32(
-    mask: ArrayLike, *, connectivity: int = 8, _bytes_per_cell: int = 8
-) -> tuple[NDArray[np.uint32], int]:
+def label_u32(mask: ArrayLike, *, connectivity: int = 8) -> tuple[NDArray[np.uint32], int]:
     """:func:`label` with the kernel's uint32 labels (4 bytes a cell, not 8)."""
+    return _label_u32(mask, connectivity, 8)
+
+
+def _label_u32(
+    mask: ArrayLike, connectivity: int, bytes_per_cell: int
+) -> tuple[NDArray[np.uint32], int]:
+    """The labelling, after checking that the mask's copy and ``bytes_per_cell`` of labels
+    (and their copy, for :func:`label`) fit."""
     if connectivity not in (4, 8):
         raise InvalidInputError(f"connectivity must be 4 or 8, got {checks.short(connectivity)}")
-    m = _as_mask(mask, "mask", _bytes_per_cell)
+    m = _as_mask(mask, "mask", bytes_per_cell)
     labels, n = _core.label(m, connectivity == 8)
     return labels, int(n)
 

@@ -620,7 +620,7 @@ def _read_p2_samples(
         raise FileFormatError(
             path,
             f"sample {bad} (image row {bad // width}, column {bad % width}) is "
-            f"{tokens[bad].decode('latin-1')!r}, expected a whole number 0..{maxval}",
+            f"{checks.short(tokens[bad].decode('latin-1'))}, expected a whole number 0..{maxval}",
         )
     return text.astype(np.uint32).reshape(height, width)
 
