@@ -147,6 +147,8 @@ def read_map(
     conversion, twice + 16)`` for images, ``cells * (2 * bytes per sample + 16)`` for PGM
     (plus 24 bytes per byte of a plain P2 file, whose text is split into tokens), and
     ``cells * (2 * item size + 16)`` for ``.npz``; above ``max_bytes`` the file is refused.
+    YAML is parsed by libyaml where PyYAML has it (it refuses more than 1000 levels of
+    nesting), else by PyYAML's own parser (stopped by Python's recursion limit).
 
     **Pixels** (nav2 ``loadMapFromFile``). ``shade`` in [0, 1] is the mean of R, G and B (a
     grey pixel's value; 16-bit samples are scaled by their maxval); in trinary mode only, an

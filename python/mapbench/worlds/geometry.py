@@ -197,10 +197,12 @@ def corners_of(free: BaseGeometry, *, tolerance_m: float | None = None) -> list[
     """Every corner of the boundary rings of a free-space geometry (polygon or multipolygon),
     with the angle seen from free space (see :class:`Corner`).
 
-    ``tolerance_m``, for an outline traced from a grid and simplified with that tolerance,
-    widens what counts as a right corner by the angle the simplification leaves uncertain:
-    ``atan(tolerance_m / L1) + atan(tolerance_m / L2)`` for the corner's edges of lengths L1
-    and L2, at most 22.5 degrees (so that right and 45-degree corners stay apart)."""
+    ``tolerance_m``, for an outline traced from a grid, is how far its vertices may lie off
+    the true walls (about one cell: they are corners of the cells along the wall, within
+    sqrt(2) / 2 cells of it). It widens what counts as a right corner by the angle that
+    leaves uncertain, ``atan(tolerance_m / L1) + atan(tolerance_m / L2)`` for the corner's
+    edges of lengths L1 and L2, at most 22.5 degrees (so right and 45-degree corners stay
+    apart)."""
     return [c for ring in _rings_of(free) for c in _ring_corners(ring[:-1], tolerance_m)]
 
 
