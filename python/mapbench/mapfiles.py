@@ -68,8 +68,10 @@ DEFAULT_MAX_CELLS = 1 << 28
 #: a small file that decompresses into a huge image (a decompression bomb) is refused cheaply.
 DEFAULT_MAX_BYTES = 1 << 30
 
-#: Largest map_server YAML file read [bytes]: 1 MiB (a real one holds about 150 bytes).
-MAX_YAML_BYTES = 1 << 20
+#: Largest map_server YAML file read [bytes]: 64 KiB, for a format whose files hold about 150
+#: bytes. It bounds the parse too: PyYAML builds its objects in Python, about 5 s per MiB with
+#: libyaml on a loaded machine, four times that without.
+MAX_YAML_BYTES = 1 << 16
 
 # libyaml's parser when PyYAML was built with it (about 50 times faster; same results, and a
 # nesting limit of its own), else the pure-Python one.
