@@ -16,8 +16,8 @@ from mapbench import GridSpec, OccupancyGrid, checks, kernels, worlds
 from mapbench.errors import InvalidInputError, MapbenchError, ResourceLimitError
 from memcap import run_capped
 
-# A view claiming 10^10 cells in one byte of memory.
-HUGE = np.broadcast_to(np.zeros(1, bool), (100_000, 100_000))
+# A view claiming 10^12 cells in one byte of memory: terabytes once copied, on any machine.
+HUGE = np.broadcast_to(np.zeros(1, bool), (1_000_000, 1_000_000))
 
 # --- checks ----------------------------------------------------------------------------------
 
@@ -157,7 +157,7 @@ ROOM = np.pad(np.ones((5, 5), bool), 1)  # 5 x 5 free cells inside a one-cell bo
     ],
 )
 def test_broadcast_views_claiming_huge_shapes_are_refused_before_copying(call) -> None:  # type: ignore[no-untyped-def]
-    # 10^10 cells at 5 to 33 bytes each: more than this machine has, refused from the shape.
+    # 10^12 cells at 5 to 33 bytes each: more than any machine has, refused from the shape.
     with pytest.raises(ResourceLimitError, match=r"needs .* GiB"):
         call()
 
