@@ -282,12 +282,17 @@ def _flat_indices(values: Any, name: str, cells: int) -> NDArray[np.int64]:
         )
     ):
         raise InvalidInputError(f"{name} must be whole cell indices, got {checks.short(values)}")
-    bad = [v for v in arr.ravel().tolist() if not 0 <= v < cells]
+    flat = arr.ravel()
+    if flat.dtype.kind in "iu":
+        outside = flat[(flat < 0) | (flat >= cells)] if flat.size else flat
+        bad = outside[:1].tolist()
+    else:  # Python integers beyond int64, compared exactly
+        bad = [v for v in flat.tolist() if not 0 <= v < cells][:1]
     if bad:
         raise InvalidInputError(
             f"{name}: cell index {checks.short(bad[0])} lies outside the grid's {cells} cells"
         )
-    return np.ascontiguousarray(arr.ravel(), dtype=np.int64)
+    return np.ascontiguousarray(flat, dtype=np.int64)
 
 
 def _flat(cell: Sequence[int], shape: tuple[int, ...], name: str) -> int:
