@@ -9,7 +9,15 @@ cd "$(dirname "$0")/.."
 seconds="${1:-30}"
 py=.venv/bin/python
 if ! "$py" -c "import atheris" 2>/dev/null; then
-  reqs=$("$py" -c "import tomllib; print(' '.join(tomllib.load(open('pyproject.toml', 'rb'))['project']['optional-dependencies']['fuzz']))")
+  reqs=$("$py" - <<'PY'
+try:
+    import tomllib
+except ImportError:  # Python 3.10: tomli, a dependency of mapbench there
+    import tomli as tomllib
+with open("pyproject.toml", "rb") as f:
+    print(" ".join(tomllib.load(f)["project"]["optional-dependencies"]["fuzz"]))
+PY
+)
   # shellcheck disable=SC2086
   "$py" -m pip install --quiet $reqs
 fi
