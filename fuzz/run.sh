@@ -33,4 +33,5 @@ for harness in yaml pgm image npz; do
     -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 -max_len=65536 \
     -print_final_stats=1 "$scratch/corpus-$harness" "$scratch/seeds/$harness" 2>&1 | tail -n 12)
 done
+rm -rf "$scratch"  # kept only when there is a finding, for its crash-* input
 echo "== fuzz: no finding"
