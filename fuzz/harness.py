@@ -10,6 +10,7 @@ a reader that spends more than its cap.
 
 from __future__ import annotations
 
+import os
 import sys
 import tempfile
 import warnings
@@ -28,7 +29,8 @@ import numpy as np
 #: The decoded-bytes cap of every read here [bytes].
 MAX_BYTES = 64 << 20
 
-SCRATCH = Path(tempfile.mkdtemp(prefix="mapbench-fuzz-"))
+# Under run.sh's scratch folder (removed with it) when given, else a new temporary folder.
+SCRATCH = Path(tempfile.mkdtemp(prefix="harness-", dir=os.environ.get("MAPBENCH_FUZZ_SCRATCH")))
 
 # A valid 3 x 2 PGM, for the YAML harness to point at.
 VALID_PGM = b"P5\n3 2\n255\n" + bytes([0, 255, 205, 254, 100, 50])

@@ -22,6 +22,7 @@ PY
   "$py" -m pip install --quiet $reqs
 fi
 scratch=$(mktemp -d -t mapbench-fuzz-XXXXXX)
+export MAPBENCH_FUZZ_SCRATCH="$scratch"
 echo "== fuzz: scratch folder $scratch"
 "$py" fuzz/seeds.py "$scratch/seeds" >/dev/null
 for harness in yaml pgm image npz; do
