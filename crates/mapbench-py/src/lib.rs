@@ -13,12 +13,32 @@ use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArr
 use pyo3::exceptions::{PyMemoryError, PyValueError};
 use pyo3::prelude::*;
 
-/// The one mapping of kernel errors to Python exceptions.
+/// The one mapping of kernel errors to Python exceptions: `mapbench.errors.InvalidInputError`
+/// (a `ValueError`) and `ResourceLimitError` (a `MemoryError`), both `MapbenchError`s the CLI
+/// prints as one line; the plain built-ins should `mapbench.errors` be unimportable.
 fn to_py_err(e: Error) -> PyErr {
-    match e {
-        Error::InvalidArgument(msg) => PyValueError::new_err(msg),
-        Error::TooLarge(msg) => PyMemoryError::new_err(msg),
-    }
+    let (class, msg) = match e {
+        Error::InvalidArgument(msg) => ("InvalidInputError", msg),
+        Error::TooLarge(msg) => ("ResourceLimitError", msg),
+    };
+    Python::attach(|py| {
+        let made = py
+            .import("mapbench.errors")
+            .and_then(|m| m.getattr(class))
+            .and_then(|cls| cls.call1((msg.as_str(),)));
+        match made {
+            Ok(instance) => PyErr::from_value(instance),
+            Err(_) if class == "ResourceLimitError" => PyMemoryError::new_err(msg),
+            Err(_) => PyValueError::new_err(msg),
+        }
+    })
+}
+
+/// Refuses, before a kernel runs, a grid whose working memory (`per_cell` bytes for each of
+/// `cells`) cannot be allocated: the kernels' own allocations abort on failure.
+fn guard_cells(cells: usize, per_cell: usize, what: &str) -> PyResult<()> {
+    let bytes = mapbench_core::alloc::bytes_for(cells, per_cell, what).map_err(to_py_err)?;
+    mapbench_core::alloc::probe(bytes, what).map_err(to_py_err)
 }
 
 type SpecTuple = (f64, f64, f64, f64, usize, usize);
@@ -174,6 +194,8 @@ fn distance_transform<'py>(
     return_indices: bool,
 ) -> PyResult<(Bound<'py, PyArray2<f64>>, Option<Bound<'py, PyArray2<i64>>>)> {
     let (rows, cols) = (features.shape()[0], features.shape()[1]);
+    let per_cell = if return_indices { 24 } else { 16 };
+    guard_cells(rows * cols, per_cell, "distance_transform")?;
     let m = slice(&features, "features")?;
     let e = py.detach(|| {
         let mut e = edt::squared_edt(m, rows, cols, return_indices);
@@ -197,6 +219,7 @@ fn clear_of_nonfree<'py>(
     min_m: f64,
 ) -> PyResult<Bound<'py, PyArray2<u8>>> {
     let (rows, cols) = (free.shape()[0], free.shape()[1]);
+    guard_cells(rows * cols, 8, "clear_of_nonfree")?;
     let m = slice(&free, "free")?;
     let out = py.detach(|| {
         release_scratch();
@@ -216,6 +239,7 @@ fn label<'py>(
     eight_connected: bool,
 ) -> PyResult<(Bound<'py, PyArray2<u32>>, u32)> {
     let (rows, cols) = (mask.shape()[0], mask.shape()[1]);
+    guard_cells(rows * cols, 8, "label")?;
     let m = slice(&mask, "mask")?;
     let (labels, n) = py.detach(|| {
         release_scratch();
@@ -236,6 +260,7 @@ fn grid_distances<'py>(
     resolution_m: f64,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let (rows, cols) = (traversable.shape()[0], traversable.shape()[1]);
+    guard_cells(rows * cols, 16, "the path search")?;
     let t = slice(&traversable, "traversable")?;
     let mut src = Vec::new();
     for &s in slice(&sources, "sources")? {
@@ -266,6 +291,7 @@ fn grid_distances_to<'py>(
     resolution_m: f64,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let (rows, cols) = (traversable.shape()[0], traversable.shape()[1]);
+    guard_cells(rows * cols, 16, "the path search")?;
     let t = slice(&traversable, "traversable")?;
     let index = |s: i64, what: &str| {
         usize::try_from(s).map_err(|_| PyValueError::new_err(format!("negative {what} index {s}")))
@@ -299,6 +325,7 @@ fn shortest_path<'py>(
     target: usize,
 ) -> PyResult<Bound<'py, PyArray1<i64>>> {
     let (rows, cols) = (traversable.shape()[0], traversable.shape()[1]);
+    guard_cells(rows * cols, 16, "the path search")?;
     let t = slice(&traversable, "traversable")?;
     let path = py
         .detach(|| {
@@ -345,6 +372,7 @@ fn seen_from<'py>(
             "range must be finite and >= 0, got {range_cells}"
         )));
     }
+    guard_cells(rows * cols, 8, "seen_from")?;
     let (r, o) = (slice(&region, "region")?, slice(&occluders, "occluders")?);
     let seen = py.detach(|| {
         let seen = visibility::seen_from(r, o, rows, cols, range_cells);
@@ -524,6 +552,7 @@ fn voronoi_graph<'py>(
     min_branch_cells: f64,
 ) -> PyResult<GraphArrays<'py>> {
     let (rows, cols) = (free.shape()[0], free.shape()[1]);
+    guard_cells(rows * cols, 32, "voronoi_graph")?;
     let m = slice(&free, "free")?;
     // The clearance is not returned (callers recompute it when they need it): dropping it here
     // keeps 8 bytes a cell out of the peak of every caller that does not.
