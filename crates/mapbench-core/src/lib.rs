@@ -9,6 +9,7 @@ pub mod error;
 pub mod grid;
 pub mod label;
 pub mod lines;
+pub mod localise;
 pub mod mapping;
 pub mod paths;
 pub mod raster;

@@ -6,7 +6,8 @@
 
 mod builders;
 use mapbench_core::{
-    edt, label as cc, lines, paths, raster, raycast, sonar, visibility, voronoi, Error, GridSpec,
+    edt, label as cc, lines, localise, paths, raster, raycast, sonar, visibility, voronoi, Error,
+    GridSpec,
 };
 use numpy::ndarray::Array2;
 use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
@@ -691,5 +692,358 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(cast_rays, m)?)?;
     m.add_function(wrap_pyfunction!(sonar_scan, m)?)?;
     builders::register(m)?;
+    register_localise(m)?;
+    Ok(())
+}
+
+/// Named settings of the localisation kernels, taken one by one; a missing or unknown name
+/// is a ValueError naming it.
+struct Settings(std::collections::HashMap<String, f64>);
+
+impl Settings {
+    fn take(&mut self, name: &str) -> PyResult<f64> {
+        self.0
+            .remove(name)
+            .ok_or_else(|| PyValueError::new_err(format!("localisation setting {name} missing")))
+    }
+
+    fn count(&mut self, name: &str) -> PyResult<usize> {
+        let v = self.take(name)?;
+        if !(v.is_finite() && v >= 0.0 && v.fract() == 0.0) {
+            return Err(PyValueError::new_err(format!(
+                "localisation setting {name} must be a whole number >= 0, got {v}"
+            )));
+        }
+        Ok(v as usize)
+    }
+
+    fn done(self) -> PyResult<()> {
+        let mut left: Vec<&String> = self.0.keys().collect();
+        left.sort();
+        match left.first() {
+            None => Ok(()),
+            Some(k) => Err(PyValueError::new_err(format!(
+                "unknown localisation setting {k}"
+            ))),
+        }
+    }
+}
+
+fn poses3(a: &PyReadonlyArray2<'_, f64>, name: &str) -> PyResult<Vec<localise::Pose>> {
+    if a.shape()[1] != 3 {
+        return Err(PyValueError::new_err(format!(
+            "{name} must be an (N, 3) array of (x_m, y_m, theta_rad)"
+        )));
+    }
+    let v: Vec<localise::Pose> = slice(a, name)?
+        .chunks_exact(3)
+        .map(|c| (c[0], c[1], c[2]))
+        .collect();
+    if v.iter()
+        .any(|p| !(p.0.is_finite() && p.1.is_finite() && p.2.is_finite()))
+    {
+        return Err(PyValueError::new_err(format!("{name} must be finite")));
+    }
+    Ok(v)
+}
+
+fn poses_out<'py>(py: Python<'py>, v: &[localise::Pose]) -> Bound<'py, PyArray2<f64>> {
+    let flat: Vec<f64> = v.iter().flat_map(|p| [p.0, p.1, p.2]).collect();
+    to_2d(py, flat, v.len(), 3)
+}
+
+/// The map, measurement model and sensors of a localisation run; takes the model's and the
+/// sensors' settings from `s`.
+fn map_model(
+    spec: SpecTuple,
+    occ: &PyReadonlyArray2<'_, u8>,
+    dist: &PyReadonlyArray2<'_, f64>,
+    model: &str,
+    s: &mut Settings,
+    transducers: &PyReadonlyArray2<'_, f64>,
+) -> PyResult<localise::MapModel> {
+    let g = spec_from(spec)?;
+    if occ.shape() != [g.rows, g.cols] || dist.shape() != [g.rows, g.cols] {
+        return Err(PyValueError::new_err(
+            "the mask and the distance field must have the grid's shape",
+        ));
+    }
+    let model = match model {
+        "likelihood_field" => localise::Model::LikelihoodField(localise::FieldParams {
+            z_hit: s.take("z_hit")?,
+            z_rand: s.take("z_rand")?,
+            sigma_hit_m: s.take("sigma_hit_m")?,
+        }),
+        "beam" => localise::Model::Beam(localise::BeamParams {
+            z_hit: s.take("z_hit")?,
+            z_short: s.take("z_short")?,
+            z_max: s.take("z_max")?,
+            z_rand: s.take("z_rand")?,
+            sigma_hit_m: s.take("sigma_hit_m")?,
+            lambda_short_per_m: s.take("lambda_short_per_m")?,
+        }),
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "unknown measurement model {other:?}; known: likelihood_field, beam"
+            )))
+        }
+    };
+    let sensors = localise::Sensors {
+        transducers: poses3(transducers, "transducers")?,
+        beam_width_rad: s.take("beam_width_rad")?,
+        rays_per_beam: s.count("rays_per_beam")?,
+        max_range_m: s.take("max_range_m")?,
+    };
+    localise::MapModel::new(g, slice(occ, "occ")?, slice(dist, "dist")?, model, sensors)
+        .map_err(to_py_err)
+}
+
+/// The log likelihood of one scan (`ranges` (n,) [m], `no_echo` (n,)) at each particle pose
+/// `(N, 3)`, under `model` ("likelihood_field" or "beam") with `settings` (the model's and the
+/// sensors' parameters by name, see `mapbench.localise`).
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+fn mcl_log_likelihood<'py>(
+    py: Python<'py>,
+    spec: SpecTuple,
+    occ: PyReadonlyArray2<'py, u8>,
+    dist: PyReadonlyArray2<'py, f64>,
+    model: &str,
+    settings: std::collections::HashMap<String, f64>,
+    transducers: PyReadonlyArray2<'py, f64>,
+    particles: PyReadonlyArray2<'py, f64>,
+    ranges: PyReadonlyArray1<'py, f64>,
+    no_echo: PyReadonlyArray1<'py, bool>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let mut s = Settings(settings);
+    let map = map_model(spec, &occ, &dist, model, &mut s, &transducers)?;
+    s.done()?;
+    let p = poses3(&particles, "particles")?;
+    let (r, f) = (slice(&ranges, "ranges")?, slice(&no_echo, "no_echo")?);
+    if r.len() != map.n_sensors() || f.len() != map.n_sensors() {
+        return Err(PyValueError::new_err(
+            "one range and one flag per transducer",
+        ));
+    }
+    let out: Vec<f64> = py.detach(|| p.iter().map(|&q| map.log_likelihood(q, r, f)).collect());
+    Ok(PyArray1::from_vec(py, out))
+}
+
+/// Particles `(N, 3)` moved by the odometry motion model from odometry pose `prev` to `cur`
+/// with `noise` (a1, a2, a3, a4): with the given standard normal draws `normals` (N, 3), or
+/// drawn from the streams of `(seed, step, particle index)` when it is None.
+#[pyfunction]
+#[pyo3(signature = (particles, prev, cur, noise, min_translation_m, normals, seed, step))]
+#[allow(clippy::too_many_arguments)]
+fn mcl_motion<'py>(
+    py: Python<'py>,
+    particles: PyReadonlyArray2<'py, f64>,
+    prev: (f64, f64, f64),
+    cur: (f64, f64, f64),
+    noise: (f64, f64, f64, f64),
+    min_translation_m: f64,
+    normals: Option<PyReadonlyArray2<'py, f64>>,
+    seed: u64,
+    step: u64,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let p = poses3(&particles, "particles")?;
+    let z = match &normals {
+        Some(z) => {
+            let z = poses3(z, "normals")?;
+            if z.len() != p.len() {
+                return Err(PyValueError::new_err("one row of normals per particle"));
+            }
+            Some(z)
+        }
+        None => None,
+    };
+    let n = localise::OdometryNoise {
+        a1: noise.0,
+        a2: noise.1,
+        a3: noise.2,
+        a4: noise.3,
+    };
+    let m = localise::odometry_motion(prev, cur, min_translation_m);
+    let sd = localise::motion_std(&m, &n);
+    let out: Vec<localise::Pose> = py.detach(|| {
+        p.iter()
+            .enumerate()
+            .map(|(i, &q)| match &z {
+                Some(z) => localise::apply_motion(q, &m, sd, z[i]),
+                None => {
+                    let mut rng = localise::Stream::new(seed, step, i as u64);
+                    localise::sample_motion(q, &m, sd, &mut rng)
+                }
+            })
+            .collect()
+    });
+    Ok(poses_out(py, &out))
+}
+
+/// The beam model's density (echo) or mass (no echo) of readings `z` (M,) given expected ranges
+/// `z_star` (M,), with `settings` z_hit, z_short, z_max, z_rand, sigma_hit_m,
+/// lambda_short_per_m, max_range_m.
+#[pyfunction]
+fn mcl_beam_probability<'py>(
+    py: Python<'py>,
+    z: PyReadonlyArray1<'py, f64>,
+    no_echo: PyReadonlyArray1<'py, bool>,
+    z_star: PyReadonlyArray1<'py, f64>,
+    settings: std::collections::HashMap<String, f64>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let mut s = Settings(settings);
+    let p = localise::BeamParams {
+        z_hit: s.take("z_hit")?,
+        z_short: s.take("z_short")?,
+        z_max: s.take("z_max")?,
+        z_rand: s.take("z_rand")?,
+        sigma_hit_m: s.take("sigma_hit_m")?,
+        lambda_short_per_m: s.take("lambda_short_per_m")?,
+    };
+    let max = s.take("max_range_m")?;
+    s.done()?;
+    let (z, f, zs) = (
+        slice(&z, "z")?,
+        slice(&no_echo, "no_echo")?,
+        slice(&z_star, "z_star")?,
+    );
+    if z.len() != f.len() || z.len() != zs.len() {
+        return Err(PyValueError::new_err(
+            "z, no_echo and z_star must have the same length",
+        ));
+    }
+    let out = (0..z.len())
+        .map(|i| localise::beam_probability(z[i], f[i], zs[i], &p, max))
+        .collect();
+    Ok(PyArray1::from_vec(py, out))
+}
+
+/// Indices `(n,)` of the low-variance sampler on `weights` with offset `u0` in [0, 1).
+#[pyfunction]
+fn mcl_low_variance<'py>(
+    py: Python<'py>,
+    weights: PyReadonlyArray1<'py, f64>,
+    n: usize,
+    u0: f64,
+) -> PyResult<Bound<'py, PyArray1<i64>>> {
+    let w = slice(&weights, "weights")?;
+    if w.iter().any(|v| !(v.is_finite() && *v >= 0.0)) || w.iter().sum::<f64>() <= 0.0 {
+        return Err(PyValueError::new_err(
+            "weights must be finite, >= 0 and not all 0",
+        ));
+    }
+    if !(0.0..1.0).contains(&u0) {
+        return Err(PyValueError::new_err("u0 must lie in [0, 1)"));
+    }
+    let idx = localise::low_variance_indices(w, n, u0);
+    Ok(PyArray1::from_vec(
+        py,
+        idx.into_iter().map(|i| i as i64).collect(),
+    ))
+}
+
+/// KLD-sampling's particle count for `k` filled bins (Fox 2003, equation 12).
+#[pyfunction]
+fn mcl_kld_bound(k: usize, epsilon: f64, z_quantile: f64) -> f64 {
+    localise::kld_bound(k, epsilon, z_quantile)
+}
+
+/// What `mcl_run` returns: estimates (T, 3), counts (T,), updated (T,), neff (T,), and the
+/// snapshots as (step, particles (N, 3), weights (N,)).
+type RunArrays<'py> = (
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray1<i64>>,
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyArray1<f64>>,
+    Vec<(usize, Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>)>,
+);
+
+/// Monte Carlo localisation over a log: odometry poses `odom` (T, 3), readings `ranges`
+/// (T, n) [m] and `no_echo` (T, n), initial particles (N, 3); `settings` holds the model's,
+/// the sensors' and the filter's parameters by name (see `mapbench.localise`).
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+fn mcl_run<'py>(
+    py: Python<'py>,
+    spec: SpecTuple,
+    occ: PyReadonlyArray2<'py, u8>,
+    dist: PyReadonlyArray2<'py, f64>,
+    model: &str,
+    settings: std::collections::HashMap<String, f64>,
+    transducers: PyReadonlyArray2<'py, f64>,
+    odom: PyReadonlyArray2<'py, f64>,
+    ranges: PyReadonlyArray2<'py, f64>,
+    no_echo: PyReadonlyArray2<'py, bool>,
+    initial: PyReadonlyArray2<'py, f64>,
+    snapshot_steps: Vec<usize>,
+    seed: u64,
+    threads: usize,
+) -> PyResult<RunArrays<'py>> {
+    let mut s = Settings(settings);
+    let map = map_model(spec, &occ, &dist, model, &mut s, &transducers)?;
+    let noise = localise::OdometryNoise {
+        a1: s.take("a1")?,
+        a2: s.take("a2")?,
+        a3: s.take("a3")?,
+        a4: s.take("a4")?,
+    };
+    let kld_on = s.take("kld")? != 0.0;
+    let kld = localise::Kld {
+        epsilon: s.take("kld_epsilon")?,
+        z_quantile: s.take("kld_z_quantile")?,
+        bin_xy_m: s.take("kld_bin_xy_m")?,
+        bin_theta_rad: s.take("kld_bin_theta_rad")?,
+        min_particles: s.count("min_particles")?,
+        max_particles: s.count("max_particles")?,
+    };
+    let params = localise::FilterParams {
+        noise,
+        min_translation_m: s.take("min_translation_m")?,
+        resample_threshold: s.take("resample_threshold")?,
+        kld: kld_on.then_some(kld),
+        update_min_m: s.take("update_min_m")?,
+        update_min_rad: s.take("update_min_rad")?,
+        cluster_xy_m: s.take("cluster_xy_m")?,
+        cluster_theta_rad: s.take("cluster_theta_rad")?,
+        seed,
+        threads,
+    };
+    s.done()?;
+    let odom = poses3(&odom, "odom")?;
+    let init = poses3(&initial, "initial")?;
+    if ranges.shape() != [odom.len(), map.n_sensors()] || no_echo.shape() != ranges.shape() {
+        return Err(PyValueError::new_err(
+            "ranges and no_echo must have one row per step and one column per transducer",
+        ));
+    }
+    let (r, f) = (slice(&ranges, "ranges")?, slice(&no_echo, "no_echo")?);
+    if r.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
+        return Err(PyValueError::new_err("ranges must be finite and >= 0"));
+    }
+    let out = py
+        .detach(|| localise::run(&map, &params, &odom, r, f, init, &snapshot_steps))
+        .map_err(to_py_err)?;
+    let snaps = out
+        .snapshots
+        .iter()
+        .map(|(t, p, w)| (*t, poses_out(py, p), PyArray1::from_vec(py, w.clone())))
+        .collect();
+    Ok((
+        poses_out(py, &out.estimates),
+        PyArray1::from_vec(py, out.counts.iter().map(|&c| c as i64).collect()),
+        PyArray1::from_vec(py, out.updated),
+        PyArray1::from_vec(py, out.neff),
+        snaps,
+    ))
+}
+
+/// Registers the localisation kernels.
+fn register_localise(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(mcl_log_likelihood, m)?)?;
+    m.add_function(wrap_pyfunction!(mcl_motion, m)?)?;
+    m.add_function(wrap_pyfunction!(mcl_beam_probability, m)?)?;
+    m.add_function(wrap_pyfunction!(mcl_low_variance, m)?)?;
+    m.add_function(wrap_pyfunction!(mcl_kld_bound, m)?)?;
+    m.add_function(wrap_pyfunction!(mcl_run, m)?)?;
     Ok(())
 }
