@@ -30,9 +30,12 @@ __all__ = [
     "Localisation",
     "MclSettings",
     "Snapshot",
+    "beam_probability",
     "initial_particles",
     "localise",
+    "log_likelihood",
     "log_odometry_noise",
+    "sample_motion",
 ]
 
 #: The two ways to start: from a known, noisy start pose, or from nothing.
@@ -457,12 +460,9 @@ def localise(
         "cluster_xy_m": s.cluster_xy_m,
         "cluster_theta_rad": s.cluster_theta_rad,
     }
-    occ = np.ascontiguousarray(grid.occupied, np.uint8)
-    dist = np.ascontiguousarray(
-        distance_transform(grid.occupied, resolution_m=grid.resolution_m), np.float64
-    )
+    spec, occ, dist = _kernel_map(grid)
     est, counts, updated, neff, snaps = _core.mcl_run(
-        grid.spec._tuple(),
+        spec,
         occ,
         dist,
         m.kind,
@@ -488,4 +488,92 @@ def localise(
         mode=s.mode,
         seed=seed,
         settings={"filter": s.to_dict(), "model": {"kind": m.kind, **asdict(m)}},
+    )
+
+
+def _kernel_map(
+    grid: OccupancyGrid,
+) -> tuple[tuple[float, float, float, float, int, int], np.ndarray, np.ndarray]:
+    occ = np.ascontiguousarray(grid.occupied, np.uint8)
+    dist = np.ascontiguousarray(
+        distance_transform(grid.occupied, resolution_m=grid.resolution_m), np.float64
+    )
+    return grid.spec._tuple(), occ, dist
+
+
+def _poses(a: Any, name: str) -> np.ndarray:
+    p = np.ascontiguousarray(a, np.float64)
+    if p.ndim != 2 or p.shape[1] != 3 or not np.isfinite(p).all():
+        raise InvalidInputError(f"{name} must be a finite (N, 3) array of (x_m, y_m, theta_rad)")
+    return p
+
+
+def log_likelihood(
+    grid: OccupancyGrid,
+    rig: SensorRig,
+    particles: Any,
+    ranges_m: Any,
+    no_echo: Any,
+    *,
+    model: LikelihoodField | BeamModel | None = None,
+) -> np.ndarray:
+    """``ln p(z | x, m)`` of one scan (one reading per transducer of ``rig``) at each particle
+    pose ``(N, 3)``, under the likelihood field or the beam model (see their classes).
+
+    Returns
+    -------
+    (N,) ndarray of float64
+    """
+    m = model or LikelihoodField()
+    p = _poses(particles, "particles")
+    r = np.ascontiguousarray(ranges_m, np.float64).ravel()
+    f = np.ascontiguousarray(no_echo, np.bool_).ravel()
+    if len(r) != rig.n or len(f) != rig.n or not np.isfinite(r).all() or (r < 0).any():
+        raise InvalidInputError(f"one finite range >= 0 and one flag per transducer ({rig.n})")
+    spec, occ, dist = _kernel_map(grid)
+    return _core.mcl_log_likelihood(
+        spec, occ, dist, m.kind, m.settings(rig), np.ascontiguousarray(rig.poses()), p, r, f
+    )
+
+
+def beam_probability(
+    z_m: Any, z_star_m: Any, *, no_echo: Any, model: BeamModel, max_range_m: float
+) -> np.ndarray:
+    """The beam model's density of echo readings ``z_m`` [1/m] and probability of no-echo ones
+    given the expected ranges ``z_star_m`` (see :class:`BeamModel`), elementwise."""
+    z = np.ascontiguousarray(z_m, np.float64).ravel()
+    zs = np.ascontiguousarray(z_star_m, np.float64).ravel()
+    f = np.ascontiguousarray(np.broadcast_to(no_echo, z.shape), np.bool_)
+    if z.shape != zs.shape or not (np.isfinite(z).all() and np.isfinite(zs).all()):
+        raise InvalidInputError("z_m and z_star_m must be finite and of one length")
+    if (zs < 0).any():
+        raise InvalidInputError("z_star_m must be >= 0")
+    _check_positive("max_range_m", max_range_m)
+    settings = {k: v for k, v in asdict(model).items() if k != "rays_per_beam"}
+    return _core.mcl_beam_probability(z, f, zs, {**settings, "max_range_m": float(max_range_m)})
+
+
+def sample_motion(
+    particles: Any,
+    prev: tuple[float, float, float],
+    cur: tuple[float, float, float],
+    noise: OdometryNoise,
+    *,
+    seed: int = 0,
+    step: int = 0,
+    normals: Any = None,
+    min_translation_m: float = 0.005,
+) -> np.ndarray:
+    """Particles ``(N, 3)`` moved by ``sample_motion_model_odometry`` (Probabilistic Robotics,
+    table 5.6) for the odometry step ``prev -> cur``: the step's rotation, translation and
+    rotation, each corrupted by zero-mean normal noise of the table's variance, drawn from the
+    filter's streams of ``(seed, step, particle)`` or taken from ``normals`` ``(N, 3)``
+    (standard normal draws, scaled here)."""
+    p = _poses(particles, "particles")
+    z = None if normals is None else _poses(normals, "normals")
+    a, b = tuple(float(v) for v in prev), tuple(float(v) for v in cur)
+    if len(a) != 3 or len(b) != 3:
+        raise InvalidInputError("prev and cur are (x_m, y_m, theta_rad)")
+    return _core.mcl_motion(
+        p, a, b, noise.as_tuple(), float(min_translation_m), z, int(seed), int(step)
     )
