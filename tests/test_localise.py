@@ -370,3 +370,37 @@ def test_tracking_without_a_start_is_refused() -> None:
                       ranges_m=log.ranges_m)  # fmt: skip
     with pytest.raises(InvalidInputError, match="needs a start pose"):
         localise(worlds.ideal_map("corridor", resolution_m=RES_M), blind)
+
+
+# -- CLI ----------------------------------------------------------------------------------------
+
+
+def test_cli_localise_prints_json_and_writes_files(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    from mapbench.cli import main
+    from mapbench.logs.carmen import write_carmen
+
+    log = simulate("corridor", seed=2, resolution_m=RES_M, duration_s=20.0)
+    write_carmen(log, tmp_path / "run.log")
+    worlds.ideal_map("corridor", resolution_m=RES_M).write(tmp_path / "map.npz")
+    argv = [str(tmp_path / "map.npz"), str(tmp_path / "run.log"), "--particles", "200",
+            "--min-particles", "100", "--json", "--plot", str(tmp_path / "f.png"),
+            "--tum", str(tmp_path / "t"), "--same-log"]  # fmt: skip
+    assert main(["localise", *argv]) == 0
+    out = json.loads(capsys.readouterr().out)
+    # The map is the ideal itself and the same log and seed drive both runs: no gap at all.
+    assert out["gap"]["ate_position_m"] == 0.0
+    assert out["built"]["ate_position_m"] < 0.3
+    assert out["log"]["localised_with"] == "the log itself"
+    assert (tmp_path / "f.png").stat().st_size > 0
+    t, p = read_tum(tmp_path / "t-map.txt")
+    assert len(t) == log.steps and p.shape == (log.steps, 3)
+
+
+def test_cli_localise_bad_input_is_one_line(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    from mapbench.cli import main
+
+    (tmp_path / "run.log").write_text("")
+    worlds.ideal_map("corridor", resolution_m=RES_M).write(tmp_path / "map.npz")
+    code = main(["localise", str(tmp_path / "map.npz"), str(tmp_path / "run.log")])
+    err = capsys.readouterr().err
+    assert code == 1 and err.startswith("mapbench: error:") and err.count("\n") == 1

@@ -419,6 +419,10 @@ def _parser() -> argparse.ArgumentParser:
     add_run_parsers(sub)
     add_report_parser(sub)
 
+    from mapbench.localise.cli import add_parser as add_localise_parser
+
+    add_localise_parser(sub)
+
     lg = sub.add_parser("log", help="inspect sensor logs")
     lsub = lg.add_subparsers(dest="log_command", required=True, metavar="ACTION")
     info = lsub.add_parser("info", help="steps, duration, sensors, share of reading kinds")
