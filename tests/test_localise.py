@@ -262,10 +262,13 @@ def test_tracking_on_the_ideal_map_with_the_ideal_sonar(office, ideal_sonar_tour
 
 
 def test_global_localisation_converges_in_the_office_for_most_seeds(office) -> None:  # type: ignore[no-untyped-def]
-    settings = MclSettings(mode="global", particles=10_000, min_particles=1000)
+    # 50000 particles over the whole traversable space (the global default), and a broader
+    # likelihood field than tracking's: with sigma_hit 0.15 m the first scans pick a wrong
+    # hypothesis in 4 of 6 seeds (measured), with 0.3 m none.
+    settings = MclSettings(mode="global", min_particles=1000)
     model = LikelihoodField(sigma_hit_m=0.3)
     times = []
-    for seed in range(6):
+    for seed in range(8):
         log = simulate("office", seed=100 + seed, resolution_m=RES_M, duration_s=70.0)
         r = localise(office, log, settings=settings, model=model, seed=seed)
         e = trajectory_errors(r.times_s, r.estimates, log.true_poses)
@@ -348,7 +351,7 @@ def test_fresh_log_is_another_run_of_the_same_world() -> None:
     [
         ({"mode": "lost"}, "mode must be one of"),
         ({"particles": 0}, "particles must be an integer"),
-        ({"min_particles": 5000}, "min_particles 5000 exceeds"),
+        ({"min_particles": 0}, "min_particles must be an integer"),
         ({"resample_threshold": 2.0}, "resample_threshold must lie in"),
     ],
 )

@@ -4,6 +4,7 @@ report the errors on it, on the ideal map, and the gap."""
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 from pathlib import Path
 from typing import Any
@@ -53,11 +54,11 @@ def cmd_localise(args: argparse.Namespace) -> int:
     if run_log.true_poses is None:
         raise MapbenchError(f"{args.log}: the log has no true poses to score against")
     settings = MclSettings(
-        mode=args.mode,
-        particles=args.particles,
-        min_particles=min(args.min_particles, args.particles),
+        mode=args.mode, particles=args.particles, min_particles=args.min_particles
     )
     model = LikelihoodField() if args.model == "likelihood-field" else BeamModel()
+    if args.sigma_hit is not None:
+        model = dataclasses.replace(model, sigma_hit_m=args.sigma_hit)
     snaps = tuple(int(v) for v in np.linspace(0, run_log.steps - 1, 4).round())
     world = args.world or log.meta.get("world")
     ideal = None
@@ -106,7 +107,7 @@ def cmd_localise(args: argparse.Namespace) -> int:
         ("converged", "converged"),
     ]
     src = out["log"]
-    print(f"{args.mode} localisation, {args.particles} particles, seed {args.seed}, "
+    print(f"{args.mode} localisation, {settings.particles} particles, seed {args.seed}, "
           f"{src['localised_with']} ({src['world']} seed {src['seed']}, "
           f"{src['steps']} steps, {src['duration_s']:.0f} s)")  # fmt: skip
     width = max(len(t) for _, t in labels)
@@ -137,7 +138,18 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         help="CARMEN log the map was built from: a fresh run of its world is localised with",
     )
     p.add_argument("--mode", choices=("tracking", "global"), default="tracking")
-    p.add_argument("--particles", type=int, default=2000, metavar="N", help="(default 2000)")
+    p.add_argument(
+        "--particles",
+        type=int,
+        metavar="N",
+        help="initial and largest count (default 2000 tracking, 50000 global)",
+    )
+    p.add_argument(
+        "--sigma-hit",
+        type=float,
+        metavar="M",
+        help="spread of a correct reading [m] (default 0.15; 0.3 suits global localisation)",
+    )
     p.add_argument(
         "--min-particles", type=int, default=300, metavar="N", help="KLD's floor (default 300)"
     )

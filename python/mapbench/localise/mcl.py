@@ -195,10 +195,13 @@ class MclSettings:
         ``init_sigma_xy_m``, ``init_sigma_theta_rad``; global spreads the particles uniformly
         over the map's traversable space (free cells at least the robot's radius from any other
         cell) with uniform headings.
-    particles : int
-        The initial count, and the most KLD-sampling may draw (default 2000).
+    particles : int, optional
+        The initial count, and the most KLD-sampling may draw (default 2000 for tracking,
+        50000 for global: a uniform cloud over an office needs tens of thousands before one
+        particle lies near enough to the true pose for the first scans to pick it; KLD-sampling
+        then shrinks the set within seconds).
     min_particles : int
-        The fewest KLD-sampling may draw (default 300).
+        The fewest KLD-sampling may draw (default 300; ``particles`` when that is fewer).
     kld : bool
         Adapt the count by KLD-sampling (D. Fox, "Adapting the Sample Size in Particle Filters
         Through KLD-Sampling", IJRR 22(12) 2003) with error bound ``kld_epsilon``, confidence
@@ -226,7 +229,7 @@ class MclSettings:
     """
 
     mode: str = "tracking"
-    particles: int = 2000
+    particles: int = None  # type: ignore[assignment]
     min_particles: int = 300
     kld: bool = True
     kld_epsilon: float = 0.05
@@ -247,14 +250,12 @@ class MclSettings:
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise InvalidInputError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}")
+        if self.particles is None:
+            object.__setattr__(self, "particles", 2000 if self.mode == "tracking" else 50_000)
         for name in ("particles", "min_particles"):
             v = getattr(self, name)
             if not (isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 10_000_000):
                 raise InvalidInputError(f"{name} must be an integer in 1..1e7, got {v!r}")
-        if self.kld and self.min_particles > self.particles:
-            raise InvalidInputError(
-                f"min_particles {self.min_particles} exceeds particles {self.particles}"
-            )
         for name in ("kld_epsilon", "kld_bin_xy_m", "kld_bin_theta_rad", "noise_scale",
                      "init_sigma_xy_m", "init_sigma_theta_rad", "cluster_xy_m",
                      "cluster_theta_rad"):  # fmt: skip
