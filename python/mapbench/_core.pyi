@@ -86,3 +86,58 @@ def sonar_scan(
     max_range: float,
     normal_radius: int,
 ) -> tuple[NDArray[np.float64], NDArray[np.uint8], NDArray[np.float64]]: ...
+
+# Monte Carlo localisation (crates/mapbench-core/src/localise.rs); `settings` holds the
+# model's, the sensors' and (for mcl_run) the filter's parameters by name.
+_Spec = tuple[float, float, float, float, int, int]
+
+def mcl_log_likelihood(
+    spec: _Spec,
+    occ: NDArray[np.uint8],
+    dist: NDArray[np.float64],
+    model: str,
+    settings: dict[str, float],
+    transducers: NDArray[np.float64],
+    particles: NDArray[np.float64],
+    ranges: NDArray[np.float64],
+    no_echo: NDArray[np.bool_],
+) -> NDArray[np.float64]: ...
+def mcl_motion(
+    particles: NDArray[np.float64],
+    prev: tuple[float, float, float],
+    cur: tuple[float, float, float],
+    noise: tuple[float, float, float, float],
+    min_translation_m: float,
+    normals: NDArray[np.float64] | None,
+    seed: int,
+    step: int,
+) -> NDArray[np.float64]: ...
+def mcl_beam_probability(
+    z: NDArray[np.float64],
+    no_echo: NDArray[np.bool_],
+    z_star: NDArray[np.float64],
+    settings: dict[str, float],
+) -> NDArray[np.float64]: ...
+def mcl_low_variance(weights: NDArray[np.float64], n: int, u0: float) -> NDArray[np.int64]: ...
+def mcl_kld_bound(k: int, epsilon: float, z_quantile: float) -> float: ...
+def mcl_run(
+    spec: _Spec,
+    occ: NDArray[np.uint8],
+    dist: NDArray[np.float64],
+    model: str,
+    settings: dict[str, float],
+    transducers: NDArray[np.float64],
+    odom: NDArray[np.float64],
+    ranges: NDArray[np.float64],
+    no_echo: NDArray[np.bool_],
+    initial: NDArray[np.float64],
+    snapshot_steps: list[int],
+    seed: int,
+    threads: int,
+) -> tuple[
+    NDArray[np.float64],
+    NDArray[np.int64],
+    NDArray[np.bool_],
+    NDArray[np.float64],
+    list[tuple[int, NDArray[np.float64], NDArray[np.float64]]],
+]: ...

@@ -1,11 +1,13 @@
 """Trajectory metrics of a localisation run against the true poses, and the localisation gap.
 
 Written here rather than taken from ``evo`` (M. Grupp, https://github.com/MichaelGrupp/evo):
-evo's APE and RPE work on SE(3) trajectories and bring pandas, seaborn, scipy, natsort,
-argcomplete and more into the install for what is, in SE(2) with both trajectories already in
-one frame and on one clock, a few lines of numpy. :func:`mapbench.localise.write_tum` exports
-trajectories for evo's own tools (``evo_ape tum truth.txt estimate.txt``), whose APE
-translation RMSE equals :attr:`TrajectoryErrors.ate_position_m` (no alignment).
+evo 1.38 works on SE(3) trajectories and installs, beside what mapbench already has, scipy,
+pandas, seaborn, numexpr, natsort, argcomplete, colorama, Pygments, ruamel.yaml and apsw
+(``pip install --dry-run evo``), for what is, in SE(2) with both trajectories in one frame and
+on one clock, a few lines of numpy, checked against hand-worked trajectories in the tests.
+:func:`mapbench.localise.write_tum` exports trajectories for evo's own tools (``evo_ape tum
+truth.txt estimate.txt``), whose APE translation RMSE without alignment is
+:attr:`TrajectoryErrors.ate_position_m`.
 """
 
 from __future__ import annotations
@@ -106,13 +108,13 @@ def trajectory_errors(
 
     Examples
     --------
-    A constant offset of 0.3 m in x and 0.1 rad in heading:
+    A constant offset of 0.2 m in x and 0.1 rad in heading:
 
     >>> t = np.arange(5.0)
     >>> truth = np.stack([t, np.zeros(5), np.zeros(5)], axis=1)
-    >>> e = trajectory_errors(t, truth + [0.3, 0.0, 0.1], truth, hold_s=1.0)
+    >>> e = trajectory_errors(t, truth + [0.2, 0.0, 0.1], truth, hold_s=1.0)
     >>> round(e.ate_position_m, 6), round(e.ate_heading_rad, 6), e.within_share
-    (0.3, 0.1, 1.0)
+    (0.2, 0.1, 1.0)
     """
     t = np.asarray(times_s, np.float64).ravel()
     est = np.asarray(estimates, np.float64)
