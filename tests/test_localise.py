@@ -407,3 +407,61 @@ def test_cli_localise_bad_input_is_one_line(tmp_path, capsys) -> None:  # type: 
     code = main(["localise", str(tmp_path / "map.npz"), str(tmp_path / "run.log")])
     err = capsys.readouterr().err
     assert code == 1 and err.startswith("mapbench: error:") and err.count("\n") == 1
+
+
+# -- suites -------------------------------------------------------------------------------------
+
+LOCALISE_SUITE = """
+name = "loc"
+seeds = 1
+localisation = ["true"]
+[worlds]
+names = ["corridor"]
+resolution_m = 0.1
+[paradigms]
+names = ["matthies-elfes"]
+[sim]
+duration_s = 30.0
+[localise]
+particles = 200
+min_particles = 100
+"""
+
+
+def test_a_suite_with_a_localise_table_records_the_gap(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from mapbench.bench import loads, run_suite
+    from mapbench.bench.store import flat_metrics
+    from mapbench.bench.suite import expand
+
+    suite = loads(LOCALISE_SUITE)
+    assert suite.localise == {"mode": "tracking", "model": "likelihood_field", "particles": 200,
+                              "min_particles": 100, "sigma_hit_m": 0.15}  # fmt: skip
+    plain = loads(LOCALISE_SUITE.split("[localise]")[0])
+    # The table changes the run ids of its suite only.
+    assert plain.localise is None
+    assert expand(suite)[0].run_id != expand(plain)[0].run_id
+    db = run_suite(suite, jobs=1, output=tmp_path)
+    import sqlite3
+
+    row = sqlite3.connect(db).execute("SELECT status, error, metrics_json FROM runs").fetchone()
+    assert row[0] == "ok", row[1]
+    m = flat_metrics(json.loads(row[2]))
+    assert m["localise_gap_ate_position_m"] == pytest.approx(
+        m["localise_ate_position_m"] - m["localise_ideal_ate_position_m"]
+    )
+    # The fresh run's log sits beside the building log, under the fresh seed.
+    assert len(list((tmp_path / "logs").glob("corridor-*.log.gz"))) == 2
+
+
+@pytest.mark.parametrize(
+    ("table", "key"),
+    [("mode = 'lost'", "localise.mode"), ("particles = 0", "localise.particles"),
+     ("sigma_hit_m = -1", "localise.sigma_hit_m"), ("speed = 1", "localise.speed")],
+)  # fmt: skip
+def test_bad_localise_tables_name_the_key(table: str, key: str) -> None:
+    from mapbench.bench import loads
+    from mapbench.errors import FileFormatError
+
+    text = LOCALISE_SUITE.replace("particles = 200", table)
+    with pytest.raises(FileFormatError, match=key.replace(".", r"\.")):
+        loads(text)

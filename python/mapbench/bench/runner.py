@@ -9,12 +9,14 @@ the cache file and every random draw is seeded, so the rows do not depend on ``j
 
 from __future__ import annotations
 
+import json
 import multiprocessing
 import os
 import uuid
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
+from dataclasses import replace
 from functools import lru_cache
 from pathlib import Path
 from time import perf_counter
@@ -109,6 +111,14 @@ def execute(spec: RunSpec, folder: str | os.PathLike[str]) -> dict[str, Any]:
         result = score(ideal, grid, **cfg["metrics"])
         timings["score"] = perf_counter() - t0
         metrics = scalar_metrics(result.to_dict())
+        if cfg.get("localise") is not None:
+            from mapbench.localise.bench import fresh_seed, stage_metrics
+
+            t0 = perf_counter()
+            fresh = {**cfg, "seed": fresh_seed(cfg["seed"])}
+            log = _log(out, replace(spec, seed=fresh["seed"], config_json=json.dumps(fresh)))
+            metrics["localise"] = stage_metrics(grid, ideal, log, cfg["localise"], cfg["seed"])
+            timings["localise"] = perf_counter() - t0
     except Exception as e:
         error = f"{type(e).__name__}: {e}"
     return _row(spec, error, metrics, timings)

@@ -60,6 +60,9 @@ robot (of ``robot.radius_m``) fits and that it can drive to from the previous on
 from the world's start pose). Every mistake raises :class:`~mapbench.errors.FileFormatError`
 naming the dotted key (``sonar.max_bounces``) and what was expected.
 
+An optional ``[localise]`` table adds the localisation stage to every run (DESIGN section 12;
+its keys and what a run records are in :mod:`mapbench.localise.bench`).
+
 Each run's resolved configuration (:attr:`RunSpec.config`, whose hash is the run id and which the
 results database records) holds every setting above with its default filled in, in the file's
 units; :func:`simulation_arguments` turns it into the arguments of
@@ -132,6 +135,7 @@ _TOP_KEYS = {
     "robot",
     "sonar",
     "metrics",
+    "localise",
 }
 _WORLD_KEYS = {"names", "resolution_m"}
 _PARADIGM_KEYS = {"names", "params"}
@@ -310,6 +314,8 @@ class Suite:
     sonar: dict[str, Any] = field(hash=False)
     metrics: dict[str, float] = field(hash=False)
     source: str = "<default suite>"
+    #: The resolved ``[localise]`` table (see :mod:`mapbench.localise.bench`), None without.
+    localise: dict[str, Any] | None = field(default=None, hash=False)
 
     @property
     def rig(self) -> Any:
@@ -543,6 +549,11 @@ class _Checker:
             "min_branch_m": DEFAULT_MIN_BRANCH_M,
         }
         metrics.update({k: self.number(v, f"metrics.{k}") for k, v in m.items()})
+        localise = None
+        if "localise" in data:
+            from mapbench.localise.bench import LOCALISE_KEYS, resolve
+
+            localise = resolve(self.table(data, "localise", LOCALISE_KEYS), self.fail)
         return Suite(
             name=name,
             output=Path(output),
@@ -557,6 +568,7 @@ class _Checker:
             sonar=sonar,
             metrics=dict(sorted(metrics.items())),
             source=self.source,
+            localise=localise,
         )
 
     def sim(self, s: dict[str, Any], defaults: dict[str, Any]) -> dict[str, Any]:
@@ -755,6 +767,8 @@ def expand(suite: Suite) -> list[RunSpec]:
                         "sonar": suite.sonar,
                         "metrics": suite.metrics,
                         **digest,
+                        # Only when asked for, so suites without it keep their run ids.
+                        **({"localise": suite.localise} if suite.localise is not None else {}),
                     }
                     try:
                         text = _canonical(config)
