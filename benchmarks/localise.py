@@ -34,7 +34,9 @@ def main() -> None:
     rate_hz = (log.steps - 1) / log.duration_s
     print(f"- log: {log.steps} steps x {log.rig.n} sonars at {rate_hz:.0f} Hz, "
           f"{log.duration_s:.0f} s; {PARTICLES} particles, every step updated\n")  # fmt: skip
-    settings = MclSettings(particles=PARTICLES, kld=False, resample_threshold=0.5)
+    settings = MclSettings(
+        particles=PARTICLES, kld=False, resample_threshold=0.5, update_min_m=0.0, update_min_rad=0.0
+    )
     print("| implementation | model | steps/s | x real time | vs numpy |")
     print("|---|---|---|---|---|")
     rng = np.random.default_rng(0)

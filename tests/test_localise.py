@@ -22,7 +22,6 @@ from mapbench.localise import (
     BeamModel,
     LikelihoodField,
     MclSettings,
-    evaluate_map,
     fresh_log,
     localisation_gap,
     localise,
@@ -278,20 +277,26 @@ def test_global_localisation_converges_in_the_office_for_most_seeds(office) -> N
     assert share > 0.5
 
 
-def test_distorted_maps_localise_worse_than_the_ideal(office, short_runs) -> None:  # type: ignore[no-untyped-def]
+def test_distorted_maps_localise_worse_than_the_ideal(office) -> None:  # type: ignore[no-untyped-def]
+    # Whole tours: in 200 s runs the robot need not pass the missing walls (measured: no gap).
     maps = {
+        "ideal": office,
         "blocked_door": distort(office, "blocked_door", 1.0, seed=1),
         "missing_wall": distort(office, "missing_wall", 1.0, seed=1),
     }
     settings = MclSettings(particles=300, min_particles=300)
-    for name, grid in maps.items():
-        built, ideal = [], []
-        for seed, log in enumerate(short_runs):
-            r = evaluate_map(grid, office, log, settings=settings, seed=seed)
-            built.append(r.built_errors)
-            ideal.append(r.ideal_errors)
-        gap = localisation_gap(summarise(built), summarise(ideal))
-        print(f"{name}: gap {json.dumps(gap)}")
+    errors: dict[str, list] = {name: [] for name in maps}
+    for seed in range(3):
+        log = simulate("office", seed=200 + seed, resolution_m=RES_M)
+        for name, grid in maps.items():
+            r = localise(grid, log, settings=settings, seed=seed)
+            errors[name].append(trajectory_errors(r.times_s, r.estimates, log.true_poses))
+    ideal = summarise(errors["ideal"])
+    for name in ("blocked_door", "missing_wall"):
+        gap = localisation_gap(summarise(errors[name]), ideal)
+        print(f"{name}: ATE {summarise(errors[name])['ate_position_m']:.3f} m against "
+              f"{ideal['ate_position_m']:.3f} m, gap {json.dumps(gap)}")  # fmt: skip
+        # Measured: ideal 0.056 m; blocked doors 1.61 m; missing walls 0.069 m.
         assert gap["ate_position_m"] > 0, name
 
 

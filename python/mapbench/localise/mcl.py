@@ -213,7 +213,12 @@ class MclSettings:
         systems", JASA 93 (1998)); 1 resamples after every update.
     update_min_m, update_min_rad : float
         The measurement update waits until the odometry has moved or turned this much since the
-        last one (defaults 0 and 0: every step of the log, the simulator's 10 Hz).
+        last one (defaults 0.2 m and pi/6, ROS amcl's ``update_min_d`` and ``update_min_a``;
+        0 and 0 update at every step of the log). Successive sonar scans from nearly the same
+        pose are far from independent, and weighing every one of them as if they were makes
+        the filter overconfident: on office tours at 0.05 m, updating at every 10 Hz step
+        lost track on one fresh run of two (ATE 0.74 m, 81 % of the time within tolerance),
+        and gating as amcl does kept both (0.078 m and 0.056 m, 99.7 % and 100 %).
     min_translation_m : float
         Steps shorter than this are turns on the spot (default 0.005 m, see the motion model).
     odometry_noise : OdometryNoise, optional
@@ -237,8 +242,8 @@ class MclSettings:
     kld_bin_xy_m: float = 0.5
     kld_bin_theta_rad: float = math.radians(10.0)
     resample_threshold: float = 0.5
-    update_min_m: float = 0.0
-    update_min_rad: float = 0.0
+    update_min_m: float = 0.2
+    update_min_rad: float = math.pi / 6
     min_translation_m: float = 0.005
     odometry_noise: OdometryNoise | None = None
     noise_scale: float = 2.0
