@@ -320,6 +320,18 @@ def test_beam_model_tracks_too(office, short_runs) -> None:  # type: ignore[no-u
     assert e.ate_position_m < 0.3 and e.within_share > 0.9
 
 
+def test_a_laser_rig_localises_the_same_way(office) -> None:  # type: ignore[no-untyped-def]
+    # 37 rays over 180 degrees, 8 m: one exact ray per reading, no cone to sample.
+    beams = tuple(Transducer(0.1, 0.0, math.radians(a)) for a in range(-90, 91, 5))
+    laser = SensorRig("laser37", "laser", beams, 0.0, 0.05, 8.0, robot_radius_m=0.26)
+    log = simulate("office", rig=laser, seed=4, resolution_m=RES_M, duration_s=120.0)
+    for model in (LikelihoodField(), BeamModel()):
+        r = localise(office, log, settings=MclSettings(particles=200, min_particles=200),
+                     model=model, seed=1)  # fmt: skip
+        e = trajectory_errors(r.times_s, r.estimates, log.true_poses)
+        assert e.ate_position_m < 0.1 and e.within_share > 0.99, model.kind
+
+
 def test_the_numpy_reference_tracks_like_the_kernel(office, short_runs) -> None:  # type: ignore[no-untyped-def]
     log = short_runs[2]
     cut = 300  # 30 s
