@@ -198,9 +198,9 @@ class Killer:
 
 
 def test_a_run_that_kills_its_worker_is_recorded_and_the_rest_finish(tmp_path: Path) -> None:
-    # The pool breaks when the Killer's worker dies; every other run still finishes (in the
-    # pool or, once it broke, each in a process of its own) and the Killer's run is recorded
-    # as failed, with the same rows for the others as an inline run.
+    # The Killer's child process dies; every other run still finishes (in the other child
+    # or a new one) and the Killer's run is recorded as failed, with the same rows for the
+    # others as a run with jobs=1.
     text = f"""
         seeds = [0, 1]
         localisation = ["true"]
@@ -218,7 +218,7 @@ def test_a_run_that_kills_its_worker_is_recorded_and_the_rest_finish(tmp_path: P
     assert len(rows) == 6 and len({r["run_id"] for r in rows}) == 6
     killed = [r for r in rows if r["paradigm"].endswith(":Killer")]
     assert [r["status"] for r in killed] == ["failed", "failed"]
-    assert all("worker process died" in r["error"] for r in killed)
+    assert all("the run's process was killed by SIGKILL" in r["error"] for r in killed)
     others = [r for r in rows if not r["paradigm"].endswith(":Killer")]
     assert all(r["status"] == "ok" for r in others)
     inline = loads(text.replace(f'"{__name__}:Killer", ', ""))
@@ -227,6 +227,45 @@ def test_a_run_that_kills_its_worker_is_recorded_and_the_rest_finish(tmp_path: P
         assert sorted(stable(store.rows()), key=lambda r: r["run_id"]) == sorted(
             stable(others), key=lambda r: r["run_id"]
         )
+
+
+class ParentKiller:
+    """A map builder that kills its process's parent (SIGKILL) on its first reading: on Dask
+    the worker that runs the run's child process."""
+
+    def __init__(self, grid, rig, **params):  # type: ignore[no-untyped-def]
+        self.shape = (grid.rows, grid.cols)
+
+    def integrate(self, pose, ranges_m):  # type: ignore[no-untyped-def]
+        os.kill(os.getppid(), signal.SIGKILL)
+        time.sleep(60)  # the kernel or the watchdog ends this child meanwhile
+
+    def occupancy(self):  # type: ignore[no-untyped-def]
+        return np.full(self.shape, 0.5)
+
+
+def test_a_run_that_kills_its_process_on_dask_is_recorded(tmp_path: Path) -> None:
+    # Each run executes in a child of its Dask worker: the Killer kills that child only, its
+    # run is recorded as failed, and the worker carries on with the next run.
+    pytest.importorskip("distributed")
+    text = f"""
+        seeds = [0]
+        localisation = ["true"]
+        [worlds]
+        names = ["corridor"]
+        resolution_m = 0.1
+        [paradigms]
+        names = ["{__name__}:Killer", "konolige"]
+        [sim]
+        duration_s = 5.0
+        """
+    run_suite(loads(text), dask_local=1, output=tmp_path)
+    with Store(tmp_path) as store:
+        rows = {r["paradigm"]: r for r in store.rows()}
+    killed = rows[f"{__name__}:Killer"]
+    assert killed["status"] == "failed"
+    assert "the run's process was killed by SIGKILL" in killed["error"]
+    assert rows["konolige"]["status"] == "ok"
 
 
 def test_a_run_that_kills_its_dask_worker_is_recorded(tmp_path: Path) -> None:
@@ -242,7 +281,7 @@ def test_a_run_that_kills_its_dask_worker_is_recorded(tmp_path: Path) -> None:
         names = ["corridor"]
         resolution_m = 0.1
         [paradigms]
-        names = ["{__name__}:Killer"]
+        names = ["{__name__}:ParentKiller"]
         [sim]
         duration_s = 5.0
         """
@@ -270,14 +309,14 @@ def _suite_text(**changes: str) -> str:
         ('"corridor", "star"', '"nowhere.yaml"', "worlds.names", "not found"),
         ('"konolige", ', '"elfes", ', "paradigms.names", "unknown paradigm 'elfes'"),
         ('"konolige", ', '"no.such.module:Cls", ', "paradigms.names", "no.such.module"),
-        ("seeds = 2", "seeds = 0", "seeds", "a count >= 1"),
-        ("seeds = 2", "seeds = [1, -1]", "seeds", "integers >= 0"),
-        ("seeds = 2", 'seeds = "3"', "seeds", "a count >= 1"),
+        ("seeds = 2", "seeds = 0", "seeds", "a count in 1..10000"),
+        ("seeds = 2", "seeds = [1, -1]", "seeds", "integers in 0..2**63-1"),
+        ("seeds = 2", 'seeds = "3"', "seeds", "a count in 1..10000"),
         ("seeds = 2", "seeds = [1, 1]", "seeds", "distinct"),
         ('"true", "odometry"', '"gps"', "localisation", "expected 'true' or 'odometry'"),
-        ("resolution_m = 0.1", "resolution_m = -0.1", "worlds.resolution_m", "a number > 0"),
-        ("resolution_m = 0.1", "resolution_m = true", "worlds.resolution_m", "a number > 0"),
-        ("duration_s = 15.0", 'duration_s = "long"', "sim.duration_s", "a number > 0"),
+        ("resolution_m = 0.1", "resolution_m = -0.1", "worlds.resolution_m", "in (0, 10]"),
+        ("resolution_m = 0.1", "resolution_m = true", "worlds.resolution_m", "in (0, 10]"),
+        ("duration_s = 15.0", 'duration_s = "long"', "sim.duration_s", "in (0, 86400]"),
         ("duration_s = 15.0", "odometry_noise = [1, 2]", "sim.odometry_noise", "four numbers"),
         ('name = "tiny"', "seed = 3", "seed", "unknown key; expected one of"),
         ("duration_s = 15.0", "speed = 1.0", "sim.speed", "unknown key; expected one of"),
@@ -317,9 +356,9 @@ def _suite_text(**changes: str) -> str:
         ('name = "tiny"', 'name = ""', "name", "a non-empty string"),
         ('name = "tiny"', 'name = "tiny"\noutput = 3', "output", "expected a folder name"),
         # [sim]: the simulator's speeds and rate, waypoints.
-        ("duration_s = 15.0", "speed_mps = 0", "sim.speed_mps", "a number > 0"),
-        ("duration_s = 15.0", "turn_rate_radps = -1", "sim.turn_rate_radps", "a number > 0"),
-        ("duration_s = 15.0", 'rate_hz = "fast"', "sim.rate_hz", "a number > 0"),
+        ("duration_s = 15.0", "speed_mps = 0", "sim.speed_mps", "in [0.01, 10]"),
+        ("duration_s = 15.0", "turn_rate_radps = -1", "sim.turn_rate_radps", "[0.01, 10]"),
+        ("duration_s = 15.0", 'rate_hz = "fast"', "sim.rate_hz", "a number in (0, 100]"),
         ("duration_s = 15.0", "waypoints = [[1, 0.8]]", "sim.waypoints", "at least 2 points"),
         ("duration_s = 15.0", 'waypoints = "here"', "sim.waypoints", "at least 2 points"),
         ("duration_s = 15.0", "waypoints = [[1, 0.8], [2]]", "sim.waypoints", "point 1: exp"),
@@ -339,10 +378,10 @@ def _suite_text(**changes: str) -> str:
         # [robot]: the body and the sonar rig.
         ('name = "tiny"', 'name = "tiny"\nrobot = 3', "robot", "expected a table [robot]"),
         ("[sim]", "[robot]\nsonars = 8\n[sim]", "robot.sonars", "unknown key; expected one of"),
-        ("[sim]", "[robot]\nradius_m = 0\n[sim]", "robot.radius_m", "a number > 0"),
+        ("[sim]", "[robot]\nradius_m = 0\n[sim]", "robot.radius_m", "a number in (0, 10]"),
         ("[sim]", "[robot]\nbeam_width_deg = 0\n[sim]", "robot.beam_width_deg", "in (0, 180]"),
         ("[sim]", "[robot]\nbeam_width_deg = 200\n[sim]", "robot.beam_width_deg", "(0, 180]"),
-        ("[sim]", "[robot]\nmin_range_m = -0.1\n[sim]", "robot.min_range_m", "a number >= 0"),
+        ("[sim]", "[robot]\nmin_range_m = -0.1\n[sim]", "robot.min_range_m", "in [0, 1000]"),
         (
             "[sim]",
             "[robot]\nmax_range_m = 0.05\n[sim]",
@@ -375,8 +414,8 @@ def _suite_text(**changes: str) -> str:
         ("[sim]", "[sonar]\nmax_bounces = 2.0\n[sim]", "sonar.max_bounces", "integer in 0..16"),
         ("[sim]", "[sonar]\nmax_bounces = 17\n[sim]", "sonar.max_bounces", "integer in 0..16"),
         ("[sim]", "[sonar]\nmax_bounces = true\n[sim]", "sonar.max_bounces", "an integer"),
-        ("[sim]", "[sonar]\nnoise_per_m = -0.01\n[sim]", "sonar.noise_per_m", "a number >= 0"),
-        ("[sim]", "[sonar]\nnoise_base_m = inf\n[sim]", "sonar.noise_base_m", "number >= 0"),
+        ("[sim]", "[sonar]\nnoise_per_m = -0.01\n[sim]", "sonar.noise_per_m", "in [0, 100]"),
+        ("[sim]", "[sonar]\nnoise_base_m = inf\n[sim]", "sonar.noise_base_m", "in [0, 100]"),
         (
             "[sim]",
             "[sonar]\ncrosstalk_probability = 1.5\n[sim]",
@@ -387,9 +426,9 @@ def _suite_text(**changes: str) -> str:
             "[sim]",
             "[sonar]\nnormal_radius_cells = 0\n[sim]",
             "sonar.normal_radius_cells",
-            "an integer >= 1, got 0",
+            "an integer in 1..16, got 0",
         ),
-        ("[sim]", "[metrics]\nrobot_radius_m = 0\n[sim]", "metrics.robot_radius_m", "> 0"),
+        ("[sim]", "[metrics]\nrobot_radius_m = 0\n[sim]", "metrics.robot_radius_m", "(0, 10]"),
     ],
 )
 def test_suite_validation_names_the_key(

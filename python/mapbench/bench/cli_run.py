@@ -178,28 +178,30 @@ class _Bar:
 
 def cmd_run(args: argparse.Namespace) -> int:
     from mapbench.bench.runner import run_suite
-    from mapbench.bench.store import Store
+    from mapbench.bench.store import Store, folder_lock
     from mapbench.bench.suite import expand
 
     suite = _suite(args.suite)
     output = suite.output if args.output is None else args.output
     ids = {r.run_id for r in expand(suite)}
-    with Store(output) as store:
-        done = len(store.done_ids() & ids)
-    if done:
-        print(
-            f"resuming in {output}: {done} of {_count(len(ids), 'run')} already done",
-            file=sys.stderr,
-        )
-    with _Bar() as bar:
-        db = run_suite(
-            suite,
-            jobs=args.jobs,
-            output=output,
-            progress=bar,
-            scheduler=args.scheduler,
-            dask_local=args.dask_local,
-        )
+    # Held from the count of runs done to the last run recorded (run_suite takes it again).
+    with folder_lock(output):
+        with Store(output) as store:
+            done = len(store.done_ids() & ids)
+        if done:
+            print(
+                f"resuming in {output}: {done} of {_count(len(ids), 'run')} already done",
+                file=sys.stderr,
+            )
+        with _Bar() as bar:
+            db = run_suite(
+                suite,
+                jobs=args.jobs,
+                output=output,
+                progress=bar,
+                scheduler=args.scheduler,
+                dask_local=args.dask_local,
+            )
     with Store(output) as store:
         rows = [r for r in store.rows() if r["run_id"] in ids]
     print(table(rows))

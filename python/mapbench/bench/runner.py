@@ -1,32 +1,40 @@
 """Running a suite: simulate (cached per world, seed and simulation settings), build, score,
-record; in a local process pool, or inline with ``jobs=1``.
+record; in ``jobs`` local child processes or on a Dask cluster (:mod:`mapbench.bench.executors`).
 
-Workers only compute and write artefact files (under temporary names, then
-:func:`os.replace`, so a file is either whole or absent); the parent alone writes the
-database, one transaction per finished run. Every run builds from the log as read back from
-the cache file and every random draw is seeded, so the rows do not depend on ``jobs``.
+The crash-safety contract:
+
+- Workers only compute and write artefact files (under temporary names, then
+  :func:`os.replace`, so a file is either whole or absent); the parent alone writes the
+  database, one transaction per finished run, so a killed sweep loses no finished run and
+  resumes by skipping the runs recorded ``ok``. An ``ok`` row is final: a later failed attempt
+  of the same run never replaces it.
+- Every run builds from the log as read back from the cache file and every random draw is
+  seeded, so the rows do not depend on ``jobs`` or the executor.
+- Every run executes in a child process, with ``jobs=1`` too: a run that raises (any
+  exception, ``SystemExit``, ``KeyboardInterrupt``), ends its process (``os._exit``, a
+  segfault, the out-of-memory killer) or outlives ``run.timeout_s`` of its suite is recorded
+  as failed with what happened, and the suite goes on. Children exit when the runner does.
+- One runner holds an output folder at a time (:func:`~mapbench.bench.store.folder_lock`): a
+  second one fails at once, naming the holder.
+- A database that cannot be written (a full disk, a read-only folder) stops the suite with one
+  :class:`~mapbench.errors.MapbenchError`; the rows recorded before it are kept.
 """
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 import uuid
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from concurrent.futures.process import BrokenProcessPool
 from functools import lru_cache
 from pathlib import Path
 from time import perf_counter
 from typing import Any
 
-from mapbench.bench.store import Store, make_row, scalar_metrics
+from mapbench.bench.store import Store, folder_lock, make_row, scalar_metrics
 from mapbench.bench.suite import RunSpec, Suite, expand, simulation_arguments, world_key
-from mapbench.errors import InvalidInputError, MapbenchError
+from mapbench.errors import InvalidInputError
 
 __all__ = ["execute", "run_suite"]
-
-_BLAS_THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
 
 #: ``progress(done, failed, total)`` over the runs this call executes.
 Progress = Callable[[int, int, int], None]
@@ -77,8 +85,10 @@ def _log(folder: Path, spec: RunSpec) -> Any:
 
 
 def execute(spec: RunSpec, folder: str | os.PathLike[str]) -> dict[str, Any]:
-    """Carry out one run and return its row (not yet recorded); never raises for a failing
-    run: the row then has status ``failed`` and the error message."""
+    """Carry out one run in this process and return its row (not yet recorded); never raises
+    an :class:`Exception` for a failing run: the row then has status ``failed`` and the error
+    message. (:func:`run_suite` calls this in a child process, which also turns a
+    ``SystemExit``, a ``KeyboardInterrupt``, a crash and a timeout into a failed row.)"""
     from mapbench.builders import build_map
     from mapbench.metrics import score
 
@@ -151,7 +161,8 @@ def run_suite(
     ----------
     suite : Suite
     jobs : int, optional
-        Worker processes (default :func:`os.cpu_count`); 1 runs inline in this process.
+        Child processes that carry out the runs, at most ``jobs`` at a time (default
+        :func:`os.cpu_count`); each run has ``suite.run["timeout_s"]`` of wall clock.
     output : path-like, optional
         The output folder (default ``suite.output``).
     progress : callable(done, failed, total), optional
@@ -162,6 +173,12 @@ def run_suite(
         system they share with this process.
     dask_local : int, optional
         Run on a Dask ``LocalCluster`` of this many single-threaded worker processes.
+
+    Raises
+    ------
+    MapbenchError
+        Another runner holds the output folder, or the folder or its database cannot be
+        written (the rows recorded before stay).
     """
     if jobs is None:
         jobs = os.cpu_count() or 1
@@ -175,7 +192,8 @@ def run_suite(
         raise InvalidInputError(f"dask_local must be an integer >= 1, got {dask_local!r}")
     # Absolute, so that workers with another working folder write to the same place.
     folder = Path(suite.output if output is None else output).resolve()
-    with Store(folder) as store:
+    timeout_s = suite.run["timeout_s"]
+    with folder_lock(folder), Store(folder) as store:
         done = store.done_ids()
         runs = [r for r in expand(suite) if r.run_id not in done]
         # Runs sharing a log one after the other: the cache is mostly hit, not raced.
@@ -194,163 +212,10 @@ def run_suite(
 
         if progress is not None:
             progress(0, 0, len(runs))
+        from mapbench.bench import executors
+
         if scheduler is not None or dask_local is not None:
-            _dask(runs, folder, scheduler, dask_local, finished)
-        elif jobs == 1 or len(runs) <= 1:
-            for r in runs:
-                finished(execute(r, folder))
+            executors.run_dask(runs, folder, scheduler, dask_local, timeout_s, finished)
         else:
-            _pool(runs, folder, jobs, finished)
+            executors.run_local(runs, folder, jobs, timeout_s, finished)
         return store.path
-
-
-def _pool(
-    runs: list[RunSpec], folder: Path, jobs: int, finished: Callable[[dict[str, Any]], None]
-) -> None:
-    """The runs in a pool of ``jobs`` spawned processes. When a worker process dies (killed,
-    out of memory, a crash in native code), the pool breaks and every unfinished run fails
-    with it; those runs are then done again each in a process of its own (``jobs`` at a time),
-    so that the run that kills its process is recorded as failed and the rest finish."""
-    context = multiprocessing.get_context("spawn")
-    left = _pool_until_broken(runs, folder, jobs, finished, context)
-    if left:
-        _isolated(left, folder, jobs, finished, context)
-
-
-def _pool_until_broken(
-    runs: list[RunSpec],
-    folder: Path,
-    jobs: int,
-    finished: Callable[[dict[str, Any]], None],
-    context: Any,
-) -> list[RunSpec]:
-    """The runs in one pool; returns those it did not finish because the pool broke."""
-    ex = ProcessPoolExecutor(max_workers=min(jobs, len(runs)), mp_context=context)
-    done: set[str] = set()
-    try:
-        futures = {ex.submit(execute, r, folder): r for r in runs}
-        for f in as_completed(futures):
-            try:
-                row = f.result()
-            except BrokenProcessPool:
-                continue
-            finished(row)
-            done.add(futures[f].run_id)
-    finally:
-        ex.shutdown(wait=True, cancel_futures=True)
-    return [r for r in runs if r.run_id not in done]
-
-
-def _died(spec: RunSpec, error: str) -> dict[str, Any]:
-    """The failed row of a run whose worker died."""
-    return _row(spec, error, None, {})
-
-
-def _alone(spec: RunSpec, folder: Path, context: Any) -> dict[str, Any]:
-    """One run in a process of its own: its row, or a failed row when the process died."""
-    with ProcessPoolExecutor(max_workers=1, mp_context=context) as ex:
-        try:
-            return ex.submit(execute, spec, folder).result()
-        except BrokenProcessPool as e:
-            return _died(
-                spec,
-                f"the worker process died during this run (killed, out of memory or crashed): {e}",
-            )
-
-
-def _isolated(
-    runs: list[RunSpec],
-    folder: Path,
-    jobs: int,
-    finished: Callable[[dict[str, Any]], None],
-    context: Any,
-) -> None:
-    # Threads only wait on the processes; rows are recorded here, in the calling thread (the
-    # database connection belongs to it).
-    from concurrent.futures import ThreadPoolExecutor
-
-    with ThreadPoolExecutor(max_workers=min(jobs, len(runs))) as threads:
-        futures = [threads.submit(_alone, r, folder, context) for r in runs]
-        for f in as_completed(futures):
-            finished(f.result())
-
-
-def _dask(
-    runs: list[RunSpec],
-    folder: Path,
-    scheduler: str | None,
-    dask_local: int | None,
-    finished: Callable[[dict[str, Any]], None],
-) -> None:
-    import asyncio
-    import gc
-
-    try:
-        from distributed import Client, LocalCluster, as_completed
-    except ImportError:
-        raise MapbenchError(
-            "the Dask executor needs dask.distributed (pip install 'dask[distributed]')"
-        ) from None
-    if not runs:
-        return
-    if scheduler is not None:
-        # The connect timeout is Dask's own setting (distributed.comm.timeouts.connect, 30 s
-        # by default; DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT=5s in the environment).
-        try:
-            client = Client(scheduler)
-        except (OSError, TimeoutError, asyncio.TimeoutError, ValueError) as e:
-            # OSError: refused, unresolvable or timed out (distributed raises OSError("Timed
-            # out trying to connect ...") from the last CommClosedError, an OSError too);
-            # asyncio.TimeoutError (the builtin TimeoutError since 3.11): no handshake reply;
-            # ValueError: a malformed address (unknown scheme, missing or non-numeric port).
-            #
-            # The half-built Client is left to the garbage collector, and its __del__ takes the
-            # lock that every Client holds while it starts its event loop (distributed's
-            # LoopRunner): collected while the next Client starts, the process deadlocks. So
-            # free it here: drop the tracebacks that hold its frames, and collect now.
-            seen: set[int] = set()
-            link: BaseException | None = e
-            while link is not None and id(link) not in seen:
-                seen.add(id(link))
-                link.__traceback__ = None
-                link = link.__cause__ or link.__context__
-            gc.collect()
-            raise MapbenchError(f"cannot reach the Dask scheduler at {scheduler}: {e}") from e
-        cluster = None
-    else:
-        import dask
-
-        # Dask's nanny caps BLAS at one thread per worker; numpy's float64 dot product sums in
-        # an order that depends on the BLAS thread count, so the map score would differ from a
-        # local run in the last bits. Local workers keep this process's BLAS settings instead.
-        environ = {
-            k: v
-            for k, v in dask.config.get("distributed.nanny.pre-spawn-environ", {}).items()
-            if k not in _BLAS_THREAD_VARS
-        }
-        environ.update({k: os.environ[k] for k in _BLAS_THREAD_VARS if k in os.environ})
-        with dask.config.set({"distributed.nanny.pre-spawn-environ": environ}):
-            cluster = LocalCluster(
-                n_workers=dask_local, threads_per_worker=1, processes=True, dashboard_address=None
-            )
-        client = Client(cluster)
-    try:
-        # pure=False: every run is submitted once; its key must not be shared with a
-        # cached result from another client.
-        futures = {client.submit(execute, r, str(folder), pure=False): r for r in runs}
-        for f in as_completed(futures):
-            try:
-                row = f.result()
-            except Exception as e:
-                # execute() returns a failed row for anything a run raises; what arrives here
-                # is Dask's own: a worker that died on this run more often than the
-                # scheduler allows (KilledWorker), a lost connection. Recorded, and the
-                # suite goes on.
-                row = _died(
-                    futures[f], f"the Dask worker failed on this run: {type(e).__name__}: {e}"
-                )
-            finished(row)
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()

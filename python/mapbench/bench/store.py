@@ -7,16 +7,25 @@ Layout of an output folder ``DIR``::
     DIR/worlds/<world>-<resolution>.npz      the ideal maps
     DIR/logs/<world>-<seed>-<hash>.log.gz    the simulation cache, shared between paradigms
 
-Each finished run is written in its own transaction, so a killed sweep loses no finished run.
+Each finished run is written in its own transaction, so a killed sweep loses no finished run;
+an ``ok`` row is final (a later failed attempt of the same run never replaces it). One runner at
+a time holds a folder (:func:`folder_lock`, the file ``DIR/.mapbench-lock``); readers need no
+lock, and read a database in a folder they cannot write (:func:`connect_read_only`). A database
+that cannot be written (disk full, read-only folder) is one :class:`MapbenchError`.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import shutil
 import socket
 import sqlite3
 import subprocess
+import tempfile
+import weakref
+from collections.abc import Iterator
+from contextlib import contextmanager
 from datetime import datetime, timezone
 from functools import cache
 from pathlib import Path
@@ -24,9 +33,21 @@ from typing import Any
 
 from mapbench.errors import MapbenchError
 
-__all__ = ["DB_NAME", "SCHEMA", "Store", "flat_metrics", "flat_row", "git_rev", "scalar_metrics"]
+__all__ = [
+    "DB_NAME",
+    "LOCK_NAME",
+    "SCHEMA",
+    "Store",
+    "connect_read_only",
+    "flat_metrics",
+    "flat_row",
+    "folder_lock",
+    "git_rev",
+    "scalar_metrics",
+]
 
 DB_NAME = "results.sqlite"
+LOCK_NAME = ".mapbench-lock"
 
 SCHEMA = """\
 CREATE TABLE IF NOT EXISTS runs (
@@ -144,13 +165,19 @@ class Store:
 
     @classmethod
     def open_existing(cls, path: str | os.PathLike[str]) -> sqlite3.Connection:
-        """A connection to an existing results file (a folder means its results.sqlite)."""
+        """A read-only connection to an existing results file (a folder means its
+        results.sqlite), also in a folder this process cannot write."""
         p = Path(path)
         if p.is_dir():
             p = p / DB_NAME
         if not p.is_file():
             raise MapbenchError(f"{p}: no such results file")
-        return open_db(p, create=False)
+        try:
+            conn = connect_read_only(p)
+            conn.execute("SELECT run_id, metrics_json FROM runs LIMIT 1").fetchall()
+        except sqlite3.Error as e:
+            raise MapbenchError(f"{p}: not a mapbench results database ({e})") from e
+        return conn
 
     def close(self) -> None:
         self.conn.close()
@@ -166,14 +193,24 @@ class Store:
         return {r[0] for r in self.conn.execute("SELECT run_id FROM runs WHERE status = 'ok'")}
 
     def record(self, row: dict[str, Any]) -> None:
-        """Insert (or replace an earlier failed attempt of) one finished run, in one transaction."""
+        """Insert one finished run, in one transaction: it replaces an earlier failed attempt
+        of the run, never an ``ok`` one (the first ``ok`` row of a run is final).
+
+        Raises
+        ------
+        MapbenchError
+            The database cannot be written (disk full, read-only, locked for longer than the
+            30 s timeout); the rows recorded before are kept.
+        """
         values = [row.get(c) for c in _COLUMNS]
-        with self.conn:
-            self.conn.execute(
-                f"INSERT OR REPLACE INTO runs ({', '.join(_COLUMNS)}) "
-                f"VALUES ({', '.join('?' * len(_COLUMNS))})",
-                values,
-            )
+        try:
+            with self.conn:
+                self.conn.execute(_UPSERT, values)
+        except sqlite3.Error as e:
+            raise MapbenchError(
+                f"{self.path}: cannot record run {row.get('run_id')} ({e}); the runs recorded "
+                f"before are kept, and a new run of the suite resumes after them"
+            ) from e
 
     def rows(self) -> list[dict[str, Any]]:
         return rows(self.conn)
@@ -182,21 +219,134 @@ class Store:
         return self.folder / "runs" / run_id
 
 
-def open_db(path: Path, *, create: bool = True) -> sqlite3.Connection:
+_UPSERT = (
+    f"INSERT INTO runs ({', '.join(_COLUMNS)}) VALUES ({', '.join('?' * len(_COLUMNS))}) "
+    f"ON CONFLICT(run_id) DO UPDATE SET "
+    f"{', '.join(f'{c} = excluded.{c}' for c in _COLUMNS[1:])} "
+    f"WHERE runs.status IS NOT 'ok'"
+)
+
+
+def open_db(path: Path) -> sqlite3.Connection:
+    """A connection to write the results database ``path`` (created when absent)."""
     try:
-        if create:
-            conn = sqlite3.connect(path, timeout=30.0)
-        else:
-            conn = sqlite3.connect(f"file:{path}?mode=rw", uri=True, timeout=30.0)
+        conn = sqlite3.connect(path, timeout=30.0)
         conn.execute("PRAGMA journal_mode=WAL")
         conn.execute("PRAGMA synchronous=NORMAL")
-        if create:
-            with conn:
-                conn.execute(SCHEMA)
+        with conn:
+            conn.execute(SCHEMA)
         conn.execute("SELECT run_id, metrics_json FROM runs LIMIT 1").fetchall()
+    except sqlite3.OperationalError as e:
+        # Not a question of the file's contents: it cannot be opened, created or written
+        # (a read-only folder or file, a full disk, a lock held past the timeout).
+        raise MapbenchError(f"{path}: cannot open the results database to write ({e})") from e
     except sqlite3.Error as e:
         raise MapbenchError(f"{path}: not a mapbench results database ({e})") from e
     return conn
+
+
+def connect_read_only(path: str | os.PathLike[str]) -> sqlite3.Connection:
+    """A read-only connection to the SQLite file ``path``, also where this process cannot write.
+
+    SQLite reads a database in WAL mode through its ``-shm`` index, which it creates beside the
+    file. In a folder this process cannot write, that fails when the index is absent; then a
+    database with no ``-wal`` file is read as immutable (everything is in the main file), and
+    one with a ``-wal`` file (its last writer was killed) is read from a private copy of both,
+    so the runs in the log are not missed.
+
+    Raises
+    ------
+    sqlite3.Error
+        The file cannot be read as a database.
+    """
+    p = Path(path).resolve()
+    try:
+        conn = sqlite3.connect(f"{p.as_uri()}?mode=ro", uri=True, timeout=30.0)
+        conn.execute("SELECT count(*) FROM sqlite_master").fetchall()
+        return conn
+    except sqlite3.OperationalError:
+        if os.access(p.parent, os.W_OK):
+            raise
+    wal = p.with_name(p.name + "-wal")
+    if not wal.exists():
+        return sqlite3.connect(f"{p.as_uri()}?immutable=1", uri=True)
+    tmp = tempfile.mkdtemp(prefix="mapbench-read-")
+    try:
+        copy = Path(tmp) / p.name
+        shutil.copyfile(p, copy)
+        shutil.copyfile(wal, copy.with_name(wal.name))
+        conn = sqlite3.connect(copy, timeout=30.0)
+        conn.execute("SELECT count(*) FROM sqlite_master").fetchall()
+    except (OSError, sqlite3.Error):
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    weakref.finalize(conn, shutil.rmtree, tmp, True)
+    return conn
+
+
+#: The folders this process holds the lock of: folder -> [open lock file, depth].
+_HELD: dict[Path, list[Any]] = {}
+
+
+@contextmanager
+def folder_lock(folder: str | os.PathLike[str]) -> Iterator[None]:
+    """Hold the output folder ``folder`` for one runner: an exclusive ``flock`` of
+    ``folder/.mapbench-lock``, which records the holder's pid, host and start time.
+
+    A second runner does not wait: it fails at once, naming the holder. The lock goes with the
+    process (a killed runner holds nothing), and this process may take it again while it
+    holds it (``mapbench run`` holds it around :func:`~mapbench.bench.run_suite`, which takes
+    it too).
+
+    Raises
+    ------
+    MapbenchError
+        Another process holds the folder, or the lock file cannot be created (a read-only
+        folder, a full disk).
+    """
+    import fcntl
+
+    path = Path(folder).resolve()
+    held = _HELD.get(path)
+    if held is not None:
+        held[1] += 1
+        try:
+            yield
+        finally:
+            held[1] -= 1
+        return
+    lock_file = path / LOCK_NAME
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        f = open(lock_file, "a+", encoding="utf-8")  # noqa: SIM115 (held until released)
+    except OSError as e:
+        raise MapbenchError(f"{path}: cannot lock the output folder: {e.strerror or e}") from e
+    try:
+        try:
+            fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            f.seek(0)
+            holder = f.read(200).strip() or "a process that has not written its name yet"
+            raise MapbenchError(
+                f"{path} is in use by another mapbench run ({holder}); wait for it to finish "
+                f"or give another output folder"
+            ) from None
+        except OSError as e:
+            raise MapbenchError(f"{path}: cannot lock the output folder: {e.strerror or e}") from e
+        started = datetime.now(timezone.utc).isoformat(timespec="seconds")
+        try:
+            f.truncate(0)
+            f.write(f"pid {os.getpid()} on {socket.gethostname()} since {started}\n")
+            f.flush()
+        except OSError as e:
+            raise MapbenchError(f"{path}: cannot lock the output folder: {e.strerror or e}") from e
+        _HELD[path] = [f, 1]
+        try:
+            yield
+        finally:
+            del _HELD[path]
+    finally:
+        f.close()  # releases the flock
 
 
 def rows(conn: sqlite3.Connection) -> list[dict[str, Any]]:

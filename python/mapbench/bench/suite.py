@@ -53,12 +53,38 @@ tables are the defaults, except where a comment says otherwise; leave out any ke
     detect_range_m = 5.0               # sensor range of the worst map; default robot.max_range_m
     min_branch_m = 0.5                 # Voronoi spurs shorter than this are pruned
 
+    [run]                              # how each run is carried out (not part of its config)
+    timeout_s = 3600.0                 # [s] wall clock; a run still going is stopped and
+                                       # recorded as failed
+
 Angles are in degrees in the file (``_deg``) and in radians in the simulator. Integers must be
-written as integers (``max_bounces = 2``, not ``2.0``). Waypoints must be at least 2 points and
-are checked in every world of the suite when it is loaded: each one must be a cell where the
-robot (of ``robot.radius_m``) fits and that it can drive to from the previous one (the first
-from the world's start pose). Every mistake raises :class:`~mapbench.errors.FileFormatError`
-naming the dotted key (``sonar.max_bounces``) and what was expected.
+written as integers (``max_bounces = 2``, not ``2.0``). Waypoints must be at least 2 points.
+Every world of the suite is planned when the suite is loaded, as the simulator will: its ideal
+map at ``worlds.resolution_m`` (for a map file a whole multiple of the map's own resolution),
+the start pose where the robot (of ``robot.radius_m``) fits, and the waypoints, each a cell the
+robot fits in and can drive to from the previous one (the first from the start pose), or else
+the Voronoi tour. Every mistake raises :class:`~mapbench.errors.FileFormatError` naming the
+dotted key (``sonar.max_bounces``) and what was expected.
+
+Limits. A suite is refused at load, naming the key, when a run would not finish or not fit:
+
+- the file: at most :data:`MAX_SUITE_BYTES` of UTF-8 text, arrays and tables nested at most
+  :data:`MAX_DEPTH` deep (checked before parsing), integers within 64 bits (as TOML defines
+  them), at most :data:`MAX_SEEDS` seeds and :data:`MAX_RUNS` runs;
+- every setting within its range in :data:`RANGES` (physical bounds wide enough for any
+  robot a suite simulates: speeds, sensor rate, duration, ranges, noise); ``sonar.ray_step_deg``
+  giving at most :data:`MAX_RAYS_PER_CONE` rays per cone and ``sonar.normal_radius_cells`` at
+  most :data:`MAX_NORMAL_RADIUS_CELLS` (the simulator kernel's own limits), ``robot.transducers``
+  at most :data:`MAX_TRANSDUCERS`;
+- per world and run: at most :data:`MAX_GRID_CELLS` cells at ``worlds.resolution_m``; at most
+  :data:`MAX_READINGS` readings (steps x transducers, the steps from ``sim.duration_s`` or the
+  planned drive's duration, times ``sim.rate_hz``; about 200 bytes each in the simulator);
+  at most :data:`MAX_RAY_CELLS` cells visited by the simulated rays, estimated from above as
+  readings x rays per cone x (1 + ``max_bounces``) x (cells within ``robot.max_range_m`` +
+  cells of the wall-normal window). On a 2-core machine under load about 2.4e8 such cells
+  are simulated per second, so the cap is about an hour of simulation.
+
+What a run does beyond these estimates is bounded by ``run.timeout_s``.
 
 Each run's resolved configuration (:attr:`RunSpec.config`, whose hash is the run id and which the
 results database records) holds every setting above with its default filled in, in the file's
@@ -74,6 +100,9 @@ import hashlib
 import json
 import math
 import os
+import re
+import reprlib
+import stat
 import sys
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -93,6 +122,54 @@ __all__ = [
 ]
 
 LOCALISATIONS = ("true", "odometry")
+
+#: The largest suite file [bytes], checked before it is read.
+MAX_SUITE_BYTES = 1 << 20
+#: The deepest nesting of arrays and tables in a suite file (a waypoint list is 2 deep).
+MAX_DEPTH = 16
+#: The most seeds and runs (worlds x paradigms x localisation x seeds) of one suite.
+MAX_SEEDS = 10_000
+MAX_RUNS = 100_000
+#: Seeds are stored as SQLite integers: 64-bit signed.
+MAX_SEED = 2**63 - 1
+#: The most cells of one world's ideal map at the suite's resolution (4096 x 4096).
+MAX_GRID_CELLS = 1 << 24
+#: The most sonar readings (steps x transducers) of one run.
+MAX_READINGS = 5_000_000
+#: The most grid cells the simulated rays of one run may visit (an upper estimate).
+MAX_RAY_CELLS = 10**12
+#: The simulator kernel's limits (mapbench-core sonar.rs: MAX_RAYS, MAX_NORMAL_RADIUS).
+MAX_RAYS_PER_CONE = 10_001
+MAX_NORMAL_RADIUS_CELLS = 16
+MAX_TRANSDUCERS = 1024
+#: The default of ``run.timeout_s`` [s].
+DEFAULT_TIMEOUT_S = 3600.0
+
+#: The range of every number setting: ``(low, high, low is open)``, in the file's units.
+RANGES: dict[str, tuple[float, float, bool]] = {
+    "worlds.resolution_m": (0.0, 10.0, True),
+    "sim.duration_s": (0.0, 86_400.0, True),
+    "sim.odometry_noise": (0.0, 10.0, False),
+    "sim.speed_mps": (0.01, 10.0, False),
+    "sim.turn_rate_radps": (0.01, 10.0, False),
+    "sim.rate_hz": (0.0, 100.0, True),
+    "sim.waypoints": (-1e6, 1e6, False),
+    "robot.radius_m": (0.0, 10.0, True),
+    "robot.beam_width_deg": (0.0, 180.0, True),
+    "robot.min_range_m": (0.0, 1000.0, False),
+    "robot.max_range_m": (0.0, 1000.0, True),
+    "robot.transducers.xy": (-10.0, 10.0, False),
+    "robot.transducers.yaw": (-360.0, 360.0, False),
+    "sonar.ray_step_deg": (0.0, 180.0, True),
+    "sonar.critical_angle_deg": (0.0, 90.0, False),
+    "sonar.noise_base_m": (0.0, 100.0, False),
+    "sonar.noise_per_m": (0.0, 100.0, False),
+    "sonar.crosstalk_probability": (0.0, 1.0, False),
+    "metrics.robot_radius_m": (0.0, 10.0, True),
+    "metrics.detect_range_m": (0.0, 1000.0, True),
+    "metrics.min_branch_m": (0.0, 1000.0, True),
+    "run.timeout_s": (0.0, 604_800.0, True),
+}
 
 #: The paper's experiment: every built-in world (star first), the three paradigms with and
 #: without linear feature prediction, 5 seeds, true pose and odometry. Every run drives the
@@ -132,6 +209,7 @@ _TOP_KEYS = {
     "robot",
     "sonar",
     "metrics",
+    "run",
 }
 _WORLD_KEYS = {"names", "resolution_m"}
 _PARADIGM_KEYS = {"names", "params"}
@@ -154,6 +232,7 @@ _SONAR_KEYS = {
     "normal_radius_cells",
 }
 _METRIC_KEYS = {"robot_radius_m", "detect_range_m", "min_branch_m"}
+_RUN_KEYS = {"timeout_s"}
 #: The keys of a run's config that decide its simulated log.
 _LOG_KEYS = ("world", "world_digest", "seed", "resolution_m", "sim", "robot", "sonar")
 
@@ -295,6 +374,8 @@ class Suite:
     filled in, in the file's units: degrees, lists); ``metrics`` the resolved metric settings,
     whose ``robot_radius_m`` defaults to ``robot["radius_m"]`` and ``detect_range_m`` to
     ``robot["max_range_m"]``. :attr:`rig` and :attr:`sonar_model` are the simulator's objects.
+    ``run`` holds how each run is carried out (``timeout_s``), which is not part of the runs'
+    configs: changing it changes no run id.
     """
 
     name: str
@@ -310,6 +391,9 @@ class Suite:
     sonar: dict[str, Any] = field(hash=False)
     metrics: dict[str, float] = field(hash=False)
     source: str = "<default suite>"
+    run: dict[str, Any] = field(
+        hash=False, default_factory=lambda: {"timeout_s": DEFAULT_TIMEOUT_S}
+    )
 
     @property
     def rig(self) -> Any:
@@ -386,24 +470,120 @@ def _toml() -> Any:
 
 def load(path: str | os.PathLike[str]) -> Suite:
     """Read and check a suite file; map files are found relative to the file's folder and
-    recorded by absolute path (with the SHA-256 of their bytes in each run's config)."""
+    recorded by absolute path (with the SHA-256 of their bytes in each run's config).
+
+    The file must be a regular file of at most :data:`MAX_SUITE_BYTES` (checked before it is
+    read: a device or a FIFO is refused, not read without end)."""
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        with open(path, "rb") as f:
+            info = os.fstat(f.fileno())
+            if not stat.S_ISREG(info.st_mode):
+                raise FileFormatError(path, "not a regular file")
+            if info.st_size > MAX_SUITE_BYTES:
+                raise FileFormatError(
+                    path, f"{info.st_size} bytes, more than the limit of {MAX_SUITE_BYTES}"
+                )
+            data = f.read(MAX_SUITE_BYTES + 1)
     except OSError as e:
         raise FileFormatError(path, f"cannot read: {e.strerror or e}") from e
+    if len(data) > MAX_SUITE_BYTES:  # grown since the stat
+        raise FileFormatError(path, f"more than the limit of {MAX_SUITE_BYTES} bytes")
+    try:
+        text = data.decode("utf-8")
     except UnicodeDecodeError as e:
         raise FileFormatError(path, f"not UTF-8 text: {e}") from e
     return loads(text, source=os.fspath(path), base=Path(path).parent)
 
 
+#: What opens or closes a level of nesting in TOML, or hides brackets (strings, comments).
+_TOML_TOKEN = re.compile(r"""\"\"\"|'''|["'#\[\]{}]""")
+#: The rest of each string or comment, after its opening token.
+_TOML_REST = {
+    '"""': re.compile(r'(?:[^\\]|\\.)*?"""', re.DOTALL),
+    "'''": re.compile(r".*?'''", re.DOTALL),
+    '"': re.compile(r'(?:[^"\\\n]|\\.)*"'),
+    "'": re.compile(r"[^'\n]*'"),
+    "#": re.compile(r"[^\n]*"),
+}
+
+
+def _nesting_depth(text: str) -> int:
+    """The deepest nesting of ``[`` and ``{`` in TOML ``text`` outside strings and comments (a
+    table header counts as one level). An unterminated string ends the scan: the parser
+    reports it."""
+    depth = deepest = 0
+    at = 0
+    while (m := _TOML_TOKEN.search(text, at)) is not None:
+        token, at = m.group(), m.end()
+        if token in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif token in "]}":
+            depth = max(depth - 1, 0)
+        else:
+            rest = _TOML_REST[token].match(text, at)
+            if rest is None:
+                break
+            at = rest.end()
+    return deepest
+
+
+def _tree_error(data: dict[str, Any]) -> tuple[str, str] | None:
+    """The first ``(dotted key, problem)`` of parsed TOML ``data``: a level deeper than
+    :data:`MAX_DEPTH` (dotted keys nest without brackets) or an integer beyond 64 bits."""
+    stack: list[tuple[str, Any, int]] = [(k, v, 1) for k, v in data.items()]
+    while stack:
+        key, value, depth = stack.pop()
+        if depth > MAX_DEPTH:
+            return key, f"nested more than {MAX_DEPTH} levels deep"
+        if isinstance(value, dict):
+            stack.extend((f"{key}.{k}", v, depth + 1) for k, v in value.items())
+        elif isinstance(value, list):
+            stack.extend((key, v, depth + 1) for v in value)
+        elif isinstance(value, int) and not -(2**63) <= value < 2**63:
+            return key, f"expected an integer within 64 bits, got {_show(value)}"
+    return None
+
+
 def loads(text: str, *, source: str = "<suite>", base: Path | None = None) -> Suite:
-    """Parse and check the TOML text of a suite (``source`` names it in errors)."""
+    """Parse and check the TOML text of a suite (``source`` names it in errors); the limits of
+    the module docstring apply, the text's size and nesting checked before parsing."""
+    size = len(text.encode("utf-8", "surrogatepass"))
+    if size > MAX_SUITE_BYTES:
+        raise FileFormatError(source, f"{size} bytes, more than the limit of {MAX_SUITE_BYTES}")
+    depth = _nesting_depth(text)
+    if depth > MAX_DEPTH:
+        raise FileFormatError(
+            source, f"arrays or tables nested {depth} deep, more than the limit of {MAX_DEPTH}"
+        )
     toml = _toml()
     try:
         data = toml.loads(text)
-    except toml.TOMLDecodeError as e:
-        raise FileFormatError(source, f"not valid TOML: {e}") from e
+    except (ValueError, RecursionError) as e:
+        # TOMLDecodeError is a ValueError; so is the error of an integer of more than 4300
+        # digits (sys.get_int_max_str_digits), which tomllib lets through unwrapped.
+        raise FileFormatError(source, f"not valid TOML: {_cut(str(e))}") from None
+    bad = _tree_error(data)
+    if bad is not None:
+        raise FileFormatError(source, bad[1], field=bad[0])
     return _Checker(source, base or Path.cwd()).suite(data)
+
+
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxdict = 3, 6, 4
+_REPR.maxstring = _REPR.maxother = 60
+
+
+def _show(value: Any) -> str:
+    """``repr(value)`` shortened for a message: a few entries of a list or table, strings cut,
+    an integer of more than 64 bits by its size; a message never holds an unbounded value."""
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 64:
+        return f"an integer of {value.bit_length()} bits"
+    return _REPR.repr(value)
+
+
+def _cut(text: str, limit: int = 200) -> str:
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def default_suite() -> Suite:
@@ -422,7 +602,7 @@ class _Checker:
     def table(self, data: dict[str, Any], key: str, allowed: set[str]) -> dict[str, Any]:
         value = data.get(key, {})
         if not isinstance(value, dict):
-            raise self.fail(key, f"expected a table [{key}], got {value!r}")
+            raise self.fail(key, f"expected a table [{key}], got {_show(value)}")
         for k in value:
             if k not in allowed:
                 raise self.fail(
@@ -430,59 +610,57 @@ class _Checker:
                 )
         return value
 
-    def number(self, value: Any, key: str, *, positive: bool = True) -> float:
+    def number(self, value: Any, key: str, limits: str | None = None) -> float:
+        """A finite number within ``RANGES[limits or key]``."""
+        lo, hi, open_lo = RANGES[limits or key]
         ok = isinstance(value, (int, float)) and not isinstance(value, bool)
-        if not ok or not math.isfinite(value) or (value <= 0 if positive else value < 0):
-            want = "a number > 0" if positive else "a number >= 0"
-            raise self.fail(key, f"expected {want}, got {value!r}")
-        return float(value)
-
-    def within(self, value: Any, key: str, lo: float, hi: float, *, open_lo: bool = False) -> float:
-        """A number in ``[lo, hi]`` (``(lo, hi]`` with ``open_lo``)."""
-        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
-        if (
-            not ok
-            or not math.isfinite(value)
-            or value > hi
-            or value < lo
-            or (open_lo and value == lo)
-        ):
+        if not ok or not math.isfinite(value) or not (lo < value if open_lo else lo <= value):
+            ok = False
+        if not ok or value > hi:
             want = f"{'(' if open_lo else '['}{lo:g}, {hi:g}]"
-            raise self.fail(key, f"expected a number in {want}, got {value!r}")
+            raise self.fail(key, f"expected a number in {want}, got {_show(value)}")
         return float(value)
 
-    def integer(self, value: Any, key: str, lo: int, hi: int | None = None) -> int:
+    def integer(self, value: Any, key: str, lo: int, hi: int) -> int:
         ok = isinstance(value, int) and not isinstance(value, bool)
-        if not ok or value < lo or (hi is not None and value > hi):
-            want = f"an integer >= {lo}" if hi is None else f"an integer in {lo}..{hi}"
-            raise self.fail(key, f"expected {want}, got {value!r}")
+        if not ok or value < lo or value > hi:
+            raise self.fail(key, f"expected an integer in {lo}..{hi}, got {_show(value)}")
         return value
 
-    def points(self, value: Any, key: str, dims: int, what: str, least: int) -> list[list[float]]:
-        """A list of at least ``least`` points of ``dims`` finite numbers each."""
+    def points(
+        self, value: Any, key: str, what: str, least: int, limits: tuple[str, ...]
+    ) -> list[list[float]]:
+        """A list of at least ``least`` points, coordinate ``i`` a number in
+        ``RANGES[limits[i]]``; at most :data:`MAX_TRANSDUCERS` points of a ring."""
         if not (isinstance(value, list) and len(value) >= least):
             raise self.fail(
                 key,
                 f"expected a list of at least {least} point{'s' * (least != 1)} {what}, "
-                f"got {value!r}",
+                f"got {_show(value)}",
             )
         out = []
         for i, v in enumerate(value):
-            ok = isinstance(v, list) and len(v) == dims
+            ok = isinstance(v, list) and len(v) == len(limits)
             ok = ok and all(
                 isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
                 for x in v
             )
             if not ok:
-                raise self.fail(key, f"point {i}: expected {what} (finite numbers), got {v!r}")
+                raise self.fail(key, f"point {i}: expected {what} (finite numbers), got {_show(v)}")
+            for x, name in zip(v, limits, strict=True):
+                lo, hi, _ = RANGES[name]
+                if not lo <= x <= hi:
+                    raise self.fail(
+                        key, f"point {i}: expected {what} within [{lo:g}, {hi:g}], got {_show(v)}"
+                    )
             out.append([float(x) for x in v])
         return out
 
     def strings(self, value: Any, key: str) -> list[str]:
         if not (isinstance(value, list) and value and all(isinstance(v, str) for v in value)):
-            raise self.fail(key, f"expected a non-empty list of strings, got {value!r}")
+            raise self.fail(key, f"expected a non-empty list of strings, got {_show(value)}")
         if len(set(value)) != len(value):
-            raise self.fail(key, f"expected distinct entries, got {value!r}")
+            raise self.fail(key, f"expected distinct entries, got {_show(value)}")
         return value
 
     def suite(self, data: dict[str, Any]) -> Suite:
@@ -491,10 +669,10 @@ class _Checker:
                 raise self.fail(k, f"unknown key; expected one of {', '.join(sorted(_TOP_KEYS))}")
         name = data.get("name", Path(self.source).stem)
         if not isinstance(name, str) or not name:
-            raise self.fail("name", f"expected a non-empty string, got {name!r}")
+            raise self.fail("name", f"expected a non-empty string, got {_show(name)}")
         output = data.get("output", "mapbench-out")
         if not isinstance(output, str) or not output:
-            raise self.fail("output", f"expected a folder name, got {output!r}")
+            raise self.fail("output", f"expected a folder name, got {_show(output)}")
 
         w = self.table(data, "worlds", _WORLD_KEYS)
         if "names" not in w:
@@ -510,26 +688,30 @@ class _Checker:
             self.paradigm(v)
         params = p.get("params", {})
         if not isinstance(params, dict):
-            raise self.fail("paradigms.params", f"expected a table, got {params!r}")
+            raise self.fail("paradigms.params", f"expected a table, got {_show(params)}")
         for k, v in params.items():
             if k not in paradigms:
                 raise self.fail(f"paradigms.params.{k}", "not a paradigm in paradigms.names")
             if not isinstance(v, dict):
-                raise self.fail(f"paradigms.params.{k}", f"expected a table, got {v!r}")
+                raise self.fail(f"paradigms.params.{k}", f"expected a table, got {_show(v)}")
 
         seeds = self.seeds(data.get("seeds", 1))
         loc = self.strings(data.get("localisation", list(LOCALISATIONS)), "localisation")
         for v in loc:
             if v not in LOCALISATIONS:
-                raise self.fail("localisation", f"expected 'true' or 'odometry', got {v!r}")
+                raise self.fail("localisation", f"expected 'true' or 'odometry', got {_show(v)}")
+        n_runs = len(worlds) * len(paradigms) * len(loc) * len(seeds)
+        if n_runs > MAX_RUNS:
+            raise self.fail(
+                "seeds",
+                f"{len(worlds)} worlds x {len(paradigms)} paradigms x {len(loc)} localisations "
+                f"x {len(seeds)} seeds = {n_runs} runs, more than the limit of {MAX_RUNS}",
+            )
 
         defaults = _defaults()
         sim = self.sim(self.table(data, "sim", _SIM_KEYS), defaults["sim"])
         robot = self.robot(self.table(data, "robot", _ROBOT_KEYS), defaults["robot"])
-        sonar = self.sonar(self.table(data, "sonar", _SONAR_KEYS), defaults["sonar"])
-        if sim["waypoints"] is not None:
-            for world in worlds:
-                self.waypoints(world, resolution_m, robot["radius_m"], sim["waypoints"])
+        sonar = self.sonar(self.table(data, "sonar", _SONAR_KEYS), defaults["sonar"], robot)
         for k, v in params.items():
             if ":" not in k:
                 self.preset_params(k, v, _rig(robot), resolution_m)
@@ -543,6 +725,11 @@ class _Checker:
             "min_branch_m": DEFAULT_MIN_BRANCH_M,
         }
         metrics.update({k: self.number(v, f"metrics.{k}") for k, v in m.items()})
+        r = self.table(data, "run", _RUN_KEYS)
+        run = {"timeout_s": self.number(r.get("timeout_s", DEFAULT_TIMEOUT_S), "run.timeout_s")}
+        # Last, as it is the slowest check: every world planned as its runs will drive it.
+        for world in worlds:
+            self.plan(world, resolution_m, sim, robot, sonar)
         return Suite(
             name=name,
             output=Path(output),
@@ -557,6 +744,7 @@ class _Checker:
             sonar=sonar,
             metrics=dict(sorted(metrics.items())),
             source=self.source,
+            run=run,
         )
 
     def sim(self, s: dict[str, Any], defaults: dict[str, Any]) -> dict[str, Any]:
@@ -567,26 +755,20 @@ class _Checker:
         if "odometry_noise" in s:
             v = s["odometry_noise"]
             if not (isinstance(v, list) and len(v) == 4):
-                raise self.fail("sim.odometry_noise", f"expected four numbers a1..a4, got {v!r}")
-            out["odometry_noise"] = [
-                self.number(x, "sim.odometry_noise", positive=False) for x in v
-            ]
+                raise self.fail(
+                    "sim.odometry_noise", f"expected four numbers a1..a4, got {_show(v)}"
+                )
+            out["odometry_noise"] = [self.number(x, "sim.odometry_noise") for x in v]
         if "waypoints" in s:
-            out["waypoints"] = self.points(s["waypoints"], "sim.waypoints", 2, "[x_m, y_m]", 2)
+            xy = ("sim.waypoints", "sim.waypoints")
+            out["waypoints"] = self.points(s["waypoints"], "sim.waypoints", "[x_m, y_m]", 2, xy)
         return out
 
     def robot(self, r: dict[str, Any], defaults: dict[str, Any]) -> dict[str, Any]:
         out = dict(defaults)
-        if "radius_m" in r:
-            out["radius_m"] = self.number(r["radius_m"], "robot.radius_m")
-        if "beam_width_deg" in r:
-            out["beam_width_deg"] = self.within(
-                r["beam_width_deg"], "robot.beam_width_deg", 0, 180, open_lo=True
-            )
-        if "min_range_m" in r:
-            out["min_range_m"] = self.number(r["min_range_m"], "robot.min_range_m", positive=False)
-        if "max_range_m" in r:
-            out["max_range_m"] = self.number(r["max_range_m"], "robot.max_range_m")
+        for k in ("radius_m", "beam_width_deg", "min_range_m", "max_range_m"):
+            if k in r:
+                out[k] = self.number(r[k], f"robot.{k}")
         if not out["max_range_m"] > out["min_range_m"]:
             key = "robot.max_range_m" if "max_range_m" in r else "robot.min_range_m"
             raise self.fail(
@@ -595,8 +777,15 @@ class _Checker:
                 f"{out['min_range_m']:g} and max_range_m {out['max_range_m']:g}",
             )
         if "transducers" in r:
+            ring = r["transducers"]
+            if isinstance(ring, list) and len(ring) > MAX_TRANSDUCERS:
+                raise self.fail(
+                    "robot.transducers",
+                    f"{len(ring)} transducers, more than the limit of {MAX_TRANSDUCERS}",
+                )
+            xy, yaw = "robot.transducers.xy", "robot.transducers.yaw"
             out["transducers"] = self.points(
-                r["transducers"], "robot.transducers", 3, "[x_m, y_m, yaw_deg]", 1
+                ring, "robot.transducers", "[x_m, y_m, yaw_deg]", 1, (xy, xy, yaw)
             )
         try:
             _rig(out)
@@ -604,28 +793,31 @@ class _Checker:
             raise self.fail("robot", str(e)) from e
         return out
 
-    def sonar(self, s: dict[str, Any], defaults: dict[str, Any]) -> dict[str, Any]:
+    def sonar(
+        self, s: dict[str, Any], defaults: dict[str, Any], robot: dict[str, Any]
+    ) -> dict[str, Any]:
         out = dict(defaults)
-        if "ray_step_deg" in s:
-            out["ray_step_deg"] = self.within(
-                s["ray_step_deg"], "sonar.ray_step_deg", 0, 180, open_lo=True
-            )
-        if "critical_angle_deg" in s:
-            out["critical_angle_deg"] = self.within(
-                s["critical_angle_deg"], "sonar.critical_angle_deg", 0, 90
-            )
+        for k in (
+            "ray_step_deg",
+            "critical_angle_deg",
+            "noise_base_m",
+            "noise_per_m",
+            "crosstalk_probability",
+        ):
+            if k in s:
+                out[k] = self.number(s[k], f"sonar.{k}")
         if "max_bounces" in s:
             out["max_bounces"] = self.integer(s["max_bounces"], "sonar.max_bounces", 0, 16)
-        for k in ("noise_base_m", "noise_per_m"):
-            if k in s:
-                out[k] = self.number(s[k], f"sonar.{k}", positive=False)
-        if "crosstalk_probability" in s:
-            out["crosstalk_probability"] = self.within(
-                s["crosstalk_probability"], "sonar.crosstalk_probability", 0, 1
-            )
         if "normal_radius_cells" in s:
             out["normal_radius_cells"] = self.integer(
-                s["normal_radius_cells"], "sonar.normal_radius_cells", 1
+                s["normal_radius_cells"], "sonar.normal_radius_cells", 1, MAX_NORMAL_RADIUS_CELLS
+            )
+        rays = _rays_per_cone(robot["beam_width_deg"], out["ray_step_deg"])
+        if rays > MAX_RAYS_PER_CONE:
+            raise self.fail(
+                "sonar.ray_step_deg",
+                f"{out['ray_step_deg']:g} degrees across a beam of {robot['beam_width_deg']:g} "
+                f"gives {rays} rays per cone, more than the limit of {MAX_RAYS_PER_CONE}",
             )
         try:
             _sonar_model(out)
@@ -633,20 +825,26 @@ class _Checker:
             raise self.fail("sonar", str(e)) from e
         return out
 
-    def waypoints(
-        self, world: str, resolution_m: float, radius_m: float, points: list[list[float]]
+    def plan(
+        self,
+        world: str,
+        resolution_m: float,
+        sim: dict[str, Any],
+        robot: dict[str, Any],
+        sonar: dict[str, Any],
     ) -> None:
-        """The checks :func:`mapbench.sim.simulate` makes, at load: every waypoint is a cell the
-        robot fits in, reachable from the previous one (the first from the start pose)."""
-        from mapbench import worlds
+        """What :func:`mapbench.sim.simulate` will do in ``world``, checked at load: the ideal
+        map at ``resolution_m`` (at most :data:`MAX_GRID_CELLS`), the start pose where the
+        robot fits, the drive (through the waypoints, each a cell the robot fits in and
+        reachable from the previous one, or the Voronoi tour), and the run's cost."""
         from mapbench.kernels import traversable
-        from mapbench.sim.tour import path_between
+        from mapbench.sim.tour import path_between, voronoi_tour
 
-        w = worlds.load(world)
-        ideal = w.rasterise(resolution_m)
+        name = _stem(world)
+        w, ideal = self.ideal(world, resolution_m)
+        radius_m = robot["radius_m"]
         trav = traversable(ideal, robot_radius_m=radius_m)
         spec = ideal.spec
-        name = _stem(world)
         prev = spec.world_to_cell(*w.start[:2])
         if not (spec.contains(*prev) and trav[prev]):
             raise self.fail(
@@ -654,38 +852,120 @@ class _Checker:
                 f"world {name!r}: the start pose is inside a wall or closer to one than the "
                 f"robot radius {radius_m:g} m; expected a smaller radius",
             )
-        for i, (x, y) in enumerate(points):
-            cell = spec.world_to_cell(x, y)
-            if not (spec.contains(*cell) and trav[cell]):
-                raise self.fail(
-                    "sim.waypoints",
-                    f"point {i} ({x:g}, {y:g}): expected a free position in world {name!r} at "
-                    f"least robot.radius_m = {radius_m:g} m from every wall",
-                )
+        if sim["waypoints"] is None:
             try:
-                path_between(trav, prev, cell)
-            except MapbenchError:
+                cells = voronoi_tour(ideal, trav, prev, seed=0, robot_radius_m=radius_m)
+            except MapbenchError as e:
                 raise self.fail(
-                    "sim.waypoints",
-                    f"point {i} ({x:g}, {y:g}): expected a position in world {name!r} that the "
-                    f"robot can drive to from the previous one, found no collision-free path",
-                ) from None
-            prev = cell
+                    "worlds.names", f"world {name!r} at {resolution_m:g} m: no tour: {e}"
+                ) from e
+        else:
+            pieces = [[prev]]
+            for i, (x, y) in enumerate(sim["waypoints"]):
+                cell = spec.world_to_cell(x, y)
+                if not (spec.contains(*cell) and trav[cell]):
+                    raise self.fail(
+                        "sim.waypoints",
+                        f"point {i} ({x:g}, {y:g}): expected a free position in world {name!r} "
+                        f"at least robot.radius_m = {radius_m:g} m from every wall",
+                    )
+                try:
+                    pieces.append(path_between(trav, prev, cell)[1:].tolist())
+                except MapbenchError:
+                    raise self.fail(
+                        "sim.waypoints",
+                        f"point {i} ({x:g}, {y:g}): expected a position in world {name!r} that "
+                        f"the robot can drive to from the previous one, found no collision-free "
+                        f"path",
+                    ) from None
+                prev = cell
+            cells = [c for piece in pieces for c in piece]
+        self.cost(name, spec, _drive_s(cells, spec.resolution_m, sim), sim, robot, sonar)
+
+    def ideal(self, world: str, resolution_m: float) -> tuple[Any, Any]:
+        """The world and its ideal map at ``resolution_m``, whose size is checked before it is
+        made."""
+        from mapbench import worlds
+
+        try:
+            w = worlds.load(world)
+        except MapbenchError as e:
+            raise self.fail("worlds.names", str(e)) from e
+        name = _stem(world)
+        if isinstance(w, worlds.MapWorld):
+            k = max(round(resolution_m / w.resolution_m), 1)
+            cells = math.ceil(w.grid.spec.rows / k) * math.ceil(w.grid.spec.cols / k)
+        else:
+            x0, y0, x1, y1 = w.bounds
+            cells = (math.ceil((x1 - x0) / resolution_m) + 3) * (
+                math.ceil((y1 - y0) / resolution_m) + 3
+            )
+        if cells > MAX_GRID_CELLS:
+            raise self.fail(
+                "worlds.resolution_m",
+                f"world {name!r} at {resolution_m:g} m has about {cells:.3g} cells, more than "
+                f"the limit of {MAX_GRID_CELLS}; expected a coarser resolution",
+            )
+        try:
+            return w, w.rasterise(resolution_m)
+        except MapbenchError as e:  # a map file: not a whole multiple of its resolution
+            raise self.fail("worlds.resolution_m", str(e)) from e
+
+    def cost(
+        self,
+        name: str,
+        spec: Any,
+        drive_s: float,
+        sim: dict[str, Any],
+        robot: dict[str, Any],
+        sonar: dict[str, Any],
+    ) -> None:
+        """The run's readings and ray work, estimated from above, within the limits."""
+        duration_s = sim["duration_s"]
+        seconds = drive_s if duration_s is None else duration_s
+        steps = math.floor(seconds * sim["rate_hz"]) + 1
+        n = len(robot["transducers"])
+        readings = steps * n
+        if readings > MAX_READINGS:
+            what = f"sim.duration_s {duration_s:g}" if duration_s else f"a drive of {seconds:g} s"
+            raise self.fail(
+                "sim.duration_s" if duration_s else "sim.rate_hz",
+                f"world {name!r}: {what} at sim.rate_hz {sim['rate_hz']:g} gives {steps} steps "
+                f"x {n} transducers = {readings} readings per run, more than the limit of "
+                f"{MAX_READINGS}",
+            )
+        res = spec.resolution_m
+        range_cells = min(robot["max_range_m"] / res, math.hypot(spec.rows, spec.cols))
+        window = (2 * sonar["normal_radius_cells"] + 1) ** 2
+        rays = _rays_per_cone(robot["beam_width_deg"], sonar["ray_step_deg"])
+        work = readings * rays * (1 + sonar["max_bounces"]) * (range_cells + window)
+        if work > MAX_RAY_CELLS:
+            raise self.fail(
+                "sonar",
+                f"world {name!r}: the simulated rays of a run would visit up to {work:.3g} "
+                f"cells ({readings} readings x {rays} rays x (1 + {sonar['max_bounces']} "
+                f"bounces) x ({range_cells:.0f} cells of range + {window} of the normal window)), "
+                f"more than the limit of {MAX_RAY_CELLS:.0e}; expected a larger "
+                f"sonar.ray_step_deg, fewer sonar.max_bounces, a shorter robot.max_range_m "
+                f"or fewer readings",
+            )
 
     def world(self, value: str) -> str:
         from mapbench import worlds
 
         if value.lower().endswith(worlds.MAP_SUFFIXES):
             path = self.base / value
+            if not path.exists():
+                raise self.fail("worlds.names", f"map file {_show(value)} not found at {path}")
             if not path.is_file():
-                raise self.fail("worlds.names", f"map file {value!r} not found at {path}")
+                raise self.fail("worlds.names", f"map file {path}: not a regular file")
             # Absolute, so that the run ids (and the workers of a cluster) do not depend on the
             # folder mapbench was started in or on how the suite's path was written.
             return path.resolve().as_posix()
         if value not in worlds.names():
             raise self.fail(
                 "worlds.names",
-                f"unknown world {value!r}; expected one of {', '.join(worlds.names())} "
+                f"unknown world {_show(value)}; expected one of {', '.join(worlds.names())} "
                 f"or a map file ending in {', '.join(worlds.MAP_SUFFIXES)}",
             )
         return value
@@ -700,8 +980,8 @@ class _Checker:
 
         try:
             make(name, GridSpec(resolution_m, rows=4, cols=4), rig, **params)
-        except (MapbenchError, TypeError, ValueError) as e:
-            raise self.fail(f"paradigms.params.{name}", str(e)) from e
+        except (MapbenchError, TypeError, ValueError, OverflowError) as e:
+            raise self.fail(f"paradigms.params.{name}", _cut(str(e))) from e
 
     def paradigm(self, value: str) -> None:
         from mapbench import builders
@@ -714,25 +994,50 @@ class _Checker:
         elif value not in builders.names():
             raise self.fail(
                 "paradigms.names",
-                f"unknown paradigm {value!r}; expected one of {', '.join(builders.names())} "
-                "or 'module:Class'",
+                f"unknown paradigm {_show(value)}; expected one of "
+                f"{', '.join(builders.names())} or 'module:Class'",
             )
 
     def seeds(self, value: Any) -> tuple[int, ...]:
-        def is_int(v: Any) -> bool:
-            return isinstance(v, int) and not isinstance(v, bool)
+        def is_seed(v: Any) -> bool:
+            return isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= MAX_SEED
 
-        if is_int(value):
-            if value < 1:
-                raise self.fail("seeds", f"expected a count >= 1 or a list of seeds, got {value}")
+        if isinstance(value, int) and not isinstance(value, bool):
+            if not 1 <= value <= MAX_SEEDS:
+                raise self.fail(
+                    "seeds",
+                    f"expected a count in 1..{MAX_SEEDS} or a list of seeds, got {_show(value)}",
+                )
             return tuple(range(value))
-        if not (isinstance(value, list) and value and all(is_int(v) and v >= 0 for v in value)):
+        if not (isinstance(value, list) and value and all(is_seed(v) for v in value)):
             raise self.fail(
-                "seeds", f"expected a count >= 1 or a list of integers >= 0, got {value!r}"
+                "seeds",
+                f"expected a count in 1..{MAX_SEEDS} or a list of integers in 0..2**63-1, "
+                f"got {_show(value)}",
             )
+        if len(value) > MAX_SEEDS:
+            raise self.fail("seeds", f"{len(value)} seeds, more than the limit of {MAX_SEEDS}")
         if len(set(value)) != len(value):
-            raise self.fail("seeds", f"expected distinct seeds, got {value!r}")
+            raise self.fail("seeds", f"expected distinct seeds, got {_show(value)}")
         return tuple(value)
+
+
+def _rays_per_cone(beam_width_deg: float, ray_step_deg: float) -> int:
+    """The rays the simulator traces across a cone: every multiple of the step within half the
+    beam either side of the axis (mapbench-core ``SonarParams::ray_offsets``)."""
+    half = beam_width_deg / 2 / ray_step_deg * (1 + 1e-9)
+    return 2 * math.floor(half) + 1 if half < MAX_RAYS_PER_CONE else 2 * MAX_RAYS_PER_CONE + 1
+
+
+def _drive_s(cells: list[Any] | Any, resolution_m: float, sim: dict[str, Any]) -> float:
+    """An upper bound of the time [s] the robot takes to drive through ``cells`` (their
+    centres): the length at ``speed_mps`` and a turn of at most half a circle at each cell at
+    ``turn_rate_radps`` (:func:`mapbench.sim.robot.drive`)."""
+    import numpy as np
+
+    c = np.asarray(cells, np.float64).reshape(-1, 2)
+    length_m = float(np.hypot(*np.diff(c, axis=0).T).sum()) * resolution_m
+    return length_m / sim["speed_mps"] + len(c) * math.pi / sim["turn_rate_radps"]
 
 
 def expand(suite: Suite) -> list[RunSpec]:
