@@ -275,13 +275,18 @@ def connect_read_only(path: str | os.PathLike[str]) -> sqlite3.Connection:
         copy = Path(tmp) / p.name
         shutil.copyfile(p, copy)
         shutil.copyfile(wal, copy.with_name(wal.name))
-        conn = sqlite3.connect(copy, timeout=30.0)
+        conn = sqlite3.connect(copy, timeout=30.0, factory=_CopyConnection)
         conn.execute("SELECT count(*) FROM sqlite_master").fetchall()
     except (OSError, sqlite3.Error):
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     weakref.finalize(conn, shutil.rmtree, tmp, True)
     return conn
+
+
+class _CopyConnection(sqlite3.Connection):
+    """A connection to a private copy (a subclass: ``sqlite3.Connection`` itself cannot be
+    weakly referenced, and the copy is removed when the connection is collected)."""
 
 
 #: The folders this process holds the lock of: folder -> [open lock file, depth].

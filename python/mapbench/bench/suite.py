@@ -475,7 +475,8 @@ def load(path: str | os.PathLike[str]) -> Suite:
     The file must be a regular file of at most :data:`MAX_SUITE_BYTES` (checked before it is
     read: a device or a FIFO is refused, not read without end)."""
     try:
-        with open(path, "rb") as f:
+        # Non-blocking, so that opening a FIFO returns at once (to be refused below).
+        with open(os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0)), "rb") as f:
             info = os.fstat(f.fileno())
             if not stat.S_ISREG(info.st_mode):
                 raise FileFormatError(path, "not a regular file")

@@ -153,7 +153,9 @@ def load_runs(db_path: str | Path) -> list[Run]:
     if not path.is_file():
         raise MapbenchError(f"{path}: no such results database")
     try:
-        con = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
+        from mapbench.bench.store import connect_read_only
+
+        con = connect_read_only(path)  # also in a folder this process cannot write
         try:
             rows = con.execute(f"SELECT {_COLUMNS} FROM runs").fetchall()
         finally:
