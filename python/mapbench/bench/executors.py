@@ -9,15 +9,17 @@ with the exit code or signal. Each of these fails its run only: the next run get
 
 A child is a fresh interpreter (``subprocess``, so Dask's daemonic workers may start one too)
 with the parent's ``sys.path`` and working folder, that reads runs from a socket and answers
-with their rows. It ignores ``SIGINT`` (a Ctrl-C in the terminal stops the runner, which stops
-its children), writes its standard output to the parent's standard error (the results table
-stays alone on standard output), and exits when its parent does: on Linux the kernel kills it
-(``PR_SET_PDEATHSIG``), elsewhere a watchdog thread notices within a second, and an idle child
-also sees its socket close.
+with their rows. It runs in a session of its own (stopping it stops the processes its user
+code started too) and ignores ``SIGINT`` (a Ctrl-C in the terminal stops the runner, which
+stops its children); it writes its standard output to the parent's standard error (the
+results table stays alone on standard output), and exits when its parent does: on Linux the
+kernel kills it (``PR_SET_PDEATHSIG``), elsewhere a watchdog thread notices within a second,
+and an idle child also sees its socket close.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import socket
@@ -59,23 +61,32 @@ def _describe_exit(code: int | None) -> str:
     return f"exited with code {code}"
 
 
+#: The child's first lines: ignore Ctrl-C, take the parent's ``sys.path`` (which may be what
+#: finds mapbench itself), then serve.
+_BOOT = """\
+import signal, sys
+signal.signal(signal.SIGINT, signal.SIG_IGN)
+from multiprocessing.connection import Connection
+conn = Connection(int(sys.argv[1]))
+sys.path[:] = conn.recv()
+from mapbench.bench.executors import _serve
+_serve(conn, int(sys.argv[2]))
+"""
+
+
 class Child:
-    """A child process that carries out runs one at a time (see the module docstring)."""
+    """A child process that carries out runs one at a time (see the module docstring), in a
+    session of its own, so that stopping it stops what its user code started too."""
 
     def __init__(self) -> None:
         parent_end, child_end = socket.socketpair()
         try:
             self.proc = subprocess.Popen(
-                [
-                    sys.executable,
-                    "-c",
-                    "from mapbench.bench.executors import _serve; _serve()",
-                    str(child_end.fileno()),
-                    str(os.getpid()),
-                ],
+                [sys.executable, "-c", _BOOT, str(child_end.fileno()), str(os.getpid())],
                 pass_fds=(child_end.fileno(),),
                 stdin=subprocess.DEVNULL,
                 stdout=sys.stderr.fileno() if _has_fileno(sys.stderr) else None,
+                start_new_session=True,
             )
         finally:
             child_end.close()
@@ -113,9 +124,10 @@ class Child:
         return self.proc.poll() is None
 
     def kill(self) -> None:
-        """Stop the process now and reap it."""
-        if self.proc.poll() is None:
-            self.proc.kill()
+        """Stop the process and its session now, and reap the process."""
+        # Its group outlives it while a process it started is left; gone once all are.
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(self.proc.pid, signal.SIGKILL)
         self.proc.wait()
         self.conn.close()
 
@@ -336,16 +348,9 @@ def _exit_with_parent(parent_pid: int) -> None:
     threading.Thread(target=watch, name="mapbench-parent-watch", daemon=True).start()
 
 
-def _serve() -> None:
-    """The child's main loop: ``sys.path`` first, then runs until ``None`` or EOF."""
-    fd, parent_pid = int(sys.argv[1]), int(sys.argv[2])
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+def _serve(conn: Connection, parent_pid: int) -> None:
+    """The child's main loop (after :data:`_BOOT`): runs until ``None`` or EOF."""
     _exit_with_parent(parent_pid)
-    conn = Connection(fd)
-    try:
-        sys.path[:] = conn.recv()
-    except EOFError:
-        return
     from mapbench.bench.runner import _row, execute
 
     while True:
