@@ -485,24 +485,25 @@ def test_suite_show_prints_every_run(tiny_file: Path, capsys: pytest.CaptureFixt
     assert cmd_suite_show(argparse.Namespace(suite=tiny_file)) == 0
     lines = capsys.readouterr().out.splitlines()
     assert lines[0] == f"suite 'tiny': {TINY_RUNS} runs, output mapbench-out"
-    assert len(lines) == 1 + 4 + TINY_RUNS
-    assert lines[5].split()[1:] == ["corridor", "konolige", "true", "0"]
+    assert len(lines) == 1 + 5 + TINY_RUNS
+    assert lines[6].split()[1:] == ["corridor", "konolige", "true", "0"]
 
 
 def test_suite_show_prints_the_resolved_settings(
     tiny_file: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """One line per table, every resolved setting as key=value: the file's duration, the
-    defaults of the rest, the Pioneer's 16 sonars and the metrics taken from the robot."""
+    defaults of the rest, the Pioneer's 16 sonars, the metrics taken from the robot and the
+    default run timeout."""
     assert cmd_suite_show(argparse.Namespace(suite=tiny_file)) == 0
-    lines = capsys.readouterr().out.splitlines()[1:5]
+    lines = capsys.readouterr().out.splitlines()[1:6]
     suite = load(tiny_file)
     tables = {}
     for line in lines:
         name, *pairs = line.split()
         tables[name] = dict(pair.split("=", 1) for pair in pairs)
-    assert list(tables) == ["[sim]", "[robot]", "[sonar]", "[metrics]"]
-    for name in ("sim", "robot", "sonar", "metrics"):
+    assert list(tables) == ["[sim]", "[robot]", "[sonar]", "[metrics]", "[run]"]
+    for name in ("sim", "robot", "sonar", "metrics", "run"):
         assert list(tables[f"[{name}]"]) == list(getattr(suite, name)), name
     assert tables["[sim]"]["duration_s"] == "15"
     assert tables["[sim]"]["odometry_noise"] == "[0.002,0.001,0.002,0.0005]"
@@ -514,6 +515,7 @@ def test_suite_show_prints_the_resolved_settings(
         "min_branch_m": "0.5",
         "robot_radius_m": "0.26",
     }
+    assert tables["[run]"] == {"timeout_s": "3600"}
 
 
 def test_suite_show_counts_one_run_in_the_singular(
@@ -531,7 +533,7 @@ def test_suite_show_counts_one_run_in_the_singular(
     lines = capsys.readouterr().out.splitlines()
     assert lines[0] == "suite 'tiny': 1 run, output mapbench-out"
     assert "waypoints=3x[x,y]" in lines[1].split()
-    assert len(lines) == 1 + 4 + 1
+    assert len(lines) == 1 + 5 + 1
 
 
 def test_progress_bar_stays_after_the_runs_and_vanishes_on_an_error(

@@ -95,11 +95,11 @@ def _value(key: str, value: Any) -> str:
 
 
 def settings_lines(suite: Any) -> list[str]:
-    """One line per settings table of ``suite``: its resolved ``sim``, ``robot``, ``sonar`` and
-    ``metrics`` settings (defaults filled in), ``key=value`` in the suite's order."""
+    """One line per settings table of ``suite``: its resolved ``sim``, ``robot``, ``sonar``,
+    ``metrics`` and ``run`` settings (defaults filled in), ``key=value`` in the suite's order."""
     return [
         f"[{name}] " + " ".join(f"{k}={_value(k, v)}" for k, v in getattr(suite, name).items())
-        for name in ("sim", "robot", "sonar", "metrics")
+        for name in ("sim", "robot", "sonar", "metrics", "run")
     ]
 
 
