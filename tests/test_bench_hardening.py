@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import math
 import os
 import signal
 import sqlite3
@@ -19,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mapbench import worlds
 from mapbench.bench import Store, expand, load, loads, run_suite
 from mapbench.bench.executors import run_in_child
 from mapbench.bench.store import folder_lock, make_row
@@ -165,6 +167,27 @@ def test_map_world_resolution_must_be_a_multiple_of_the_maps(tmp_path: Path) -> 
     assert info.value.field == "worlds.resolution_m"
     assert "not a whole multiple of the map's native resolution 0.1 m" in info.value.reason
     assert loads(text.replace("resolution_m = 0.1", "resolution_m = 0.2"), base=tmp_path)
+
+
+@pytest.mark.parametrize("world", ["corridor", "star"])
+def test_the_planned_drive_takes_as_long_as_the_simulated_one(world: str) -> None:
+    # The load-time estimate of a whole tour's steps: the simulator's count, up to the turns
+    # of another order of the same edges (the run's tour seed is drawn from its seed).
+    from mapbench.bench.suite import _drive_s, simulation_arguments
+    from mapbench.kernels import traversable
+    from mapbench.sim import simulate
+    from mapbench.sim.tour import voronoi_tour
+
+    suite = loads(_suite_text(**{"duration_s = 15.0": "rate_hz = 1.0"}))
+    (spec,) = [r for r in expand(suite) if r.world == world][:1]
+    log = simulate(**simulation_arguments(spec.config))
+    w = worlds.load(world)
+    ideal = w.rasterise(0.1)
+    trav = traversable(ideal, robot_radius_m=0.26)
+    cells = voronoi_tour(ideal, trav, ideal.spec.world_to_cell(*w.start[:2]), seed=0)
+    drive_s = _drive_s(cells, ideal.spec, w.start, suite.sim)
+    steps = math.floor(drive_s * 1.0) + 1
+    assert abs(len(log.times_s) - steps) <= 0.05 * steps
 
 
 def test_run_timeout_is_a_setting_outside_the_run_ids() -> None:

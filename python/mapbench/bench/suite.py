@@ -837,7 +837,9 @@ class _Checker:
         """What :func:`mapbench.sim.simulate` will do in ``world``, checked at load: the ideal
         map at ``resolution_m`` (at most :data:`MAX_GRID_CELLS`), the start pose where the
         robot fits, the drive (through the waypoints, each a cell the robot fits in and
-        reachable from the previous one, or the Voronoi tour), and the run's cost."""
+        reachable from the previous one, or the Voronoi tour), and the run's cost. (The tour
+        planned is one seed's: another seed changes only the order of its edges, so the turns,
+        by a few percent of the drive's time.)"""
         from mapbench.kernels import traversable
         from mapbench.sim.tour import path_between, voronoi_tour
 
@@ -881,7 +883,7 @@ class _Checker:
                     ) from None
                 prev = cell
             cells = [c for piece in pieces for c in piece]
-        self.cost(name, spec, _drive_s(cells, spec.resolution_m, sim), sim, robot, sonar)
+        self.cost(name, spec, _drive_s(cells, spec, w.start, sim), sim, robot, sonar)
 
     def ideal(self, world: str, resolution_m: float) -> tuple[Any, Any]:
         """The world and its ideal map at ``resolution_m``, whose size is checked before it is
@@ -1030,15 +1032,22 @@ def _rays_per_cone(beam_width_deg: float, ray_step_deg: float) -> int:
     return 2 * math.floor(half) + 1 if half < MAX_RAYS_PER_CONE else 2 * MAX_RAYS_PER_CONE + 1
 
 
-def _drive_s(cells: list[Any] | Any, resolution_m: float, sim: dict[str, Any]) -> float:
-    """An upper bound of the time [s] the robot takes to drive through ``cells`` (their
-    centres): the length at ``speed_mps`` and a turn of at most half a circle at each cell at
-    ``turn_rate_radps`` (:func:`mapbench.sim.robot.drive`)."""
+def _drive_s(cells: Any, spec: Any, start: Any, sim: dict[str, Any]) -> float:
+    """The time [s] the robot takes to drive from ``start`` through the centres of ``cells``
+    (the first is the start's cell), turning on the spot to face each next one, as
+    :func:`mapbench.sim.robot.drive` drives it."""
     import numpy as np
 
-    c = np.asarray(cells, np.float64).reshape(-1, 2)
-    length_m = float(np.hypot(*np.diff(c, axis=0).T).sum()) * resolution_m
-    return length_m / sim["speed_mps"] + len(c) * math.pi / sim["turn_rate_radps"]
+    c = np.asarray(cells, np.int64).reshape(-1, 2)
+    x, y = spec.cell_to_world(c[:, 0], c[:, 1])
+    path = np.stack([np.asarray(x, np.float64), np.asarray(y, np.float64)], axis=1)
+    path[0] = start[:2]
+    step = np.diff(path, axis=0)
+    length = np.hypot(step[:, 0], step[:, 1])
+    moves = length >= 1e-9
+    headings = np.concatenate([[start[2]], np.arctan2(step[moves, 1], step[moves, 0])])
+    turns = np.abs((np.diff(headings) + np.pi) % (2 * np.pi) - np.pi)
+    return float(length[moves].sum() / sim["speed_mps"] + turns.sum() / sim["turn_rate_radps"])
 
 
 def expand(suite: Suite) -> list[RunSpec]:
