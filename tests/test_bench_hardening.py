@@ -521,15 +521,27 @@ def _fill(folder: Path) -> None:
             f.flush()
 
 
-def test_a_really_full_disk_is_one_line(tmpfs: Path, tmp_path: Path) -> None:
+@pytest.mark.parametrize("database_open", [True, False])
+def test_a_really_full_disk_is_one_line(database_open: bool, tmpfs: Path, tmp_path: Path) -> None:
+    # A real full disk (a small tmpfs filled up). With the database open elsewhere (its -wal
+    # and -shm files exist) the run's artefact write fails first, then recording its failed
+    # row; with it closed, SQLite cannot create those files, which it calls a disk I/O error.
     path = tmp_path / "s.toml"
     path.write_text(ONE_RUN.format(names=_names("konolige")))
     out = tmpfs / "out"
     with folder_lock(out), Store(out):
         pass  # the folder, its lock file and the database exist; then the disk fills
-    _fill(tmpfs)
-    line = _one_error_line(_cli("run", str(path), "--jobs", "1", "-o", str(out)))
-    assert str(out) in line
+    with contextlib.ExitStack() as stack:
+        if database_open:
+            stack.enter_context(Store(out))
+        _fill(tmpfs)
+        line = _one_error_line(_cli("run", str(path), "--jobs", "1", "-o", str(out)))
+    db = out / "results.sqlite"
+    if database_open:
+        assert f"{db}: cannot record run " in line and "(database or disk is full;" in line
+    else:
+        assert f"{db}: cannot open the results database to write (disk I/O error;" in line
+    assert "bytes free on its disk" in line
 
 
 def _remount_read_only(mnt: Path) -> None:

@@ -208,8 +208,8 @@ class Store:
                 self.conn.execute(_UPSERT, values)
         except sqlite3.Error as e:
             raise MapbenchError(
-                f"{self.path}: cannot record run {row.get('run_id')} ({e}); the runs recorded "
-                f"before are kept, and a new run of the suite resumes after them"
+                f"{self.path}: cannot record run {row.get('run_id')} ({_why(self.path, e)}); "
+                f"the runs recorded before are kept, and a new run of the suite resumes after them"
             ) from e
 
     def rows(self) -> list[dict[str, Any]]:
@@ -239,10 +239,22 @@ def open_db(path: Path) -> sqlite3.Connection:
     except sqlite3.OperationalError as e:
         # Not a question of the file's contents: it cannot be opened, created or written
         # (a read-only folder or file, a full disk, a lock held past the timeout).
-        raise MapbenchError(f"{path}: cannot open the results database to write ({e})") from e
+        raise MapbenchError(
+            f"{path}: cannot open the results database to write ({_why(path, e)})"
+        ) from e
     except sqlite3.Error as e:
         raise MapbenchError(f"{path}: not a mapbench results database ({e})") from e
     return conn
+
+
+def _why(path: Path, error: sqlite3.Error) -> str:
+    """SQLite's message, and the free space when the disk is (nearly) full: SQLite says "disk
+    I/O error" when it cannot create its ``-wal`` and ``-shm`` files on a full disk."""
+    try:
+        free = shutil.disk_usage(path.parent).free
+    except OSError:
+        return str(error)
+    return f"{error}; {free} bytes free on its disk" if free < 1 << 20 else str(error)
 
 
 def connect_read_only(path: str | os.PathLike[str]) -> sqlite3.Connection:
