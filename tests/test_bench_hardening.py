@@ -271,6 +271,17 @@ class Hanger(_Builder):
             time.sleep(1)
 
 
+class Spawner(_Builder):
+    """Starts a long ``sleep`` on its first reading, marks its pid in ``params["flags"]``,
+    then sleeps for ever."""
+
+    def integrate(self, pose, ranges_m):  # type: ignore[no-untyped-def]
+        sleeper = subprocess.Popen(["sleep", "1000"])
+        (Path(self.params["flags"]) / str(sleeper.pid)).touch()
+        while True:
+            time.sleep(1)
+
+
 def _names(*classes: str) -> str:
     return ", ".join(f'"{c}"' if c == "konolige" else f'"{__name__}:{c}"' for c in classes)
 
@@ -314,6 +325,21 @@ def test_a_run_past_its_timeout_is_stopped_and_recorded(tmp_path: Path) -> None:
         (row,) = store.rows()
     assert row["status"] == "failed"
     assert row["error"] == "the run took longer than its timeout of 2 s (run.timeout_s)"
+
+
+def test_a_timed_out_run_takes_the_processes_it_started_with_it(tmp_path: Path) -> None:
+    flags = tmp_path / "flags"
+    flags.mkdir()
+    suite = loads(
+        ONE_RUN.format(names=_names("Spawner"))
+        + f'[paradigms.params."{__name__}:Spawner"]\nflags = "{flags}"\n[run]\ntimeout_s = 3\n'
+    )
+    run_suite(suite, jobs=1, output=tmp_path / "out")
+    (sleeper,) = (int(p.name) for p in flags.iterdir())
+    deadline = time.monotonic() + 10
+    while _running(sleeper) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not _running(sleeper)
 
 
 def test_run_in_child_times_out_then_carries_on(tmp_path: Path) -> None:

@@ -113,10 +113,7 @@ class Child:
             row: dict[str, Any] = self.conn.recv()
         except (EOFError, OSError):
             self.kill()
-            raise ChildDied(
-                f"the run's process {_describe_exit(self.proc.returncode)} before it finished "
-                f"(os._exit in user code, a crash in native code, out of memory or killed)"
-            ) from None
+            raise ChildDied(_died(self.proc.returncode)) from None
         self.spec = None
         return row
 
@@ -140,6 +137,13 @@ class Child:
             except (OSError, subprocess.TimeoutExpired):
                 pass
         self.kill()
+
+
+def _died(code: int | None) -> str:
+    return (
+        f"the run's process {_describe_exit(code)} before it finished (os._exit in user code, "
+        f"a crash in native code, out of memory or killed)"
+    )
 
 
 def _has_fileno(stream: Any) -> bool:
@@ -175,9 +179,15 @@ def run_local(
     try:
         while pending or any(c.spec is not None for c in children):
             # Start the idle children on the next runs, and new ones up to jobs.
-            for c in children:
+            for c in list(children):
                 if c.spec is None and pending:
-                    c.start(pending.pop(), folder, timeout_s)
+                    spec = pending.pop()
+                    try:
+                        c.start(spec, folder, timeout_s)
+                    except OSError:  # it died while idle: the run goes to a new child
+                        pending.append(spec)
+                        c.kill()
+                        children.remove(c)
             while pending and len(children) < jobs:
                 child = Child()
                 children.append(child)
@@ -190,7 +200,9 @@ def run_local(
             for c in busy:
                 spec = c.spec
                 assert spec is not None
-                if c.conn in ready:
+                # A process that ended has closed its socket too (unless a process it started
+                # holds it open): readable now, though maybe not when wait() returned.
+                if c.conn in ready or (not c.alive() and c.conn.poll(0)):
                     try:
                         row = c.answer()
                     except ChildDied as e:
@@ -198,9 +210,9 @@ def run_local(
                 elif now >= c.deadline:
                     c.kill()
                     row = _timed_out(spec, timeout_s)
-                elif not c.alive():  # gone, though a grandchild may hold its socket open
+                elif not c.alive():
                     c.kill()
-                    row = _failed(spec, f"the run's process {_describe_exit(c.proc.returncode)}")
+                    row = _failed(spec, _died(c.proc.returncode))
                 else:
                     continue
                 if c.spec is not None:  # killed: replaced when a run is waiting
@@ -219,9 +231,15 @@ def run_in_child(spec: RunSpec, folder: str, timeout_s: float) -> dict[str, Any]
     thread; a run that outlives ``timeout_s`` or whose process dies gets a failed row. The
     Dask executor submits this, so that user code and timeouts stop runs, not Dask workers."""
     child: Child | None = getattr(_LOCAL, "child", None)
-    if child is None or not child.alive():
+    try:
+        if child is None:
+            raise OSError
+        child.start(spec, Path(folder), timeout_s)
+    except OSError:  # none yet, or it died while idle
+        if child is not None:
+            child.kill()
         child = _LOCAL.child = Child()
-    child.start(spec, Path(folder), timeout_s)
+        child.start(spec, Path(folder), timeout_s)
     if child.conn.poll(timeout_s):
         try:
             return child.answer()

@@ -923,7 +923,8 @@ class _Checker:
         robot: dict[str, Any],
         sonar: dict[str, Any],
     ) -> None:
-        """The run's readings and ray work, estimated from above, within the limits."""
+        """The run's readings (as its drive gives them) and ray work (estimated from above)
+        within the limits."""
         duration_s = sim["duration_s"]
         seconds = drive_s if duration_s is None else duration_s
         steps = math.floor(seconds * sim["rate_hz"]) + 1
