@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import json
 import math
 import os
 import signal
@@ -19,6 +20,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from mapbench import worlds
 from mapbench.bench import Store, expand, load, loads, run_suite
@@ -135,6 +138,48 @@ def test_brackets_in_strings_and_comments_are_not_nesting() -> None:
     text = TINY.replace('name = "tiny"', 'name = "' + "[{" * 40 + '"  # ' + "[" * 40)
     text += "[paradigms.params.konolige]\n" + "# ]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]\n"
     assert loads(text).name == "[{" * 40
+
+
+_TOML_TEXT = st.text(alphabet="[]{}#'\"\\ab\n=", max_size=12)
+_TOML_VALUES = st.recursive(
+    st.integers(-5, 5) | _TOML_TEXT | st.builds(lambda s: ("'", s), _TOML_TEXT),
+    lambda inner: st.lists(inner, max_size=3),
+    max_leaves=12,
+)
+
+
+def _toml_value(v: object) -> str:
+    """TOML for ``v``: arrays, integers, basic strings (JSON's escapes are TOML's) and, for
+    ``("'", text)``, a literal string when ``text`` can be one (else a multi-line basic one)."""
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, tuple):
+        text = v[1]
+        if "'" not in text and "\n" not in text:
+            return f"'{text}'"
+        return '"""' + json.dumps(text)[1:-1] + '"""'
+    return json.dumps(v)
+
+
+def _plain(v: object) -> object:
+    if isinstance(v, list):
+        return [_plain(x) for x in v]
+    return v[1] if isinstance(v, tuple) else v
+
+
+def _depth(v: object) -> int:
+    return 1 + max(map(_depth, v), default=0) if isinstance(v, list) else 0
+
+
+@given(_TOML_VALUES, _TOML_TEXT)
+def test_nesting_depth_counts_arrays_not_brackets_in_strings_or_comments(
+    value: object, comment: str
+) -> None:
+    from mapbench.bench.suite import _nesting_depth, _toml
+
+    text = f"x = {_toml_value(value)}  # {comment.replace(chr(10), ' ')}\n"
+    assert _toml().loads(text) == {"x": _plain(value)}  # the test's TOML is TOML
+    assert _nesting_depth(text) == _depth(value)
 
 
 def test_values_in_messages_are_cut() -> None:
