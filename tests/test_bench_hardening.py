@@ -220,7 +220,9 @@ def test_the_planned_drive_takes_as_long_as_the_simulated_one(world: str) -> Non
     # of another order of the same edges (the run's tour seed is drawn from its seed).
     from mapbench.bench.suite import _drive_s, simulation_arguments
     from mapbench.kernels import traversable
+    from mapbench.logs import PIONEER_3DX
     from mapbench.sim import simulate
+    from mapbench.sim.simulate import turn_clearance
     from mapbench.sim.tour import voronoi_tour
 
     suite = loads(_suite_text(**{"duration_s = 15.0": "rate_hz = 1.0"}))
@@ -229,7 +231,13 @@ def test_the_planned_drive_takes_as_long_as_the_simulated_one(world: str) -> Non
     w = worlds.load(world)
     ideal = w.rasterise(0.1)
     trav = traversable(ideal, robot_radius_m=0.26)
-    cells = voronoi_tour(ideal, trav, ideal.spec.world_to_cell(*w.start[:2]), seed=0)
+    cells = voronoi_tour(
+        ideal,
+        trav,
+        ideal.spec.world_to_cell(*w.start[:2]),
+        seed=0,
+        turn_clearance_m=turn_clearance(PIONEER_3DX),
+    )
     drive_s = _drive_s(cells, ideal.spec, w.start, suite.sim)
     steps = math.floor(drive_s * 1.0) + 1
     assert abs(len(log.times_s) - steps) <= 0.05 * steps
