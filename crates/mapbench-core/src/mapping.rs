@@ -28,25 +28,58 @@
 //! - `matthies-elfes` (Matthies and Elfes 1988): recursive Bayes in log-odds, `L <- clamp(L +
 //!   logit(p), -l_max, l_max)` with `p` the clamped Gaussian inverse model
 //!   [`models::matthies_elfes`] and the prior 0.5 (`L = 0`).
-//! - `konolige` (Konolige 1997): `L <- L + (1 - w) ln Lambda` with `ln Lambda` of
-//!   [`models::konolige_increment`], clamped to `[-l_max, l_max]`, plus two extensions:
-//!   - pose buckets (`pose_buckets = n > 0`): each cell keeps `n` bins of the bearing of the
-//!     sensor as seen from the cell, `atan2(v_s - v_c, u_s - u_c)`, bin `floor((bearing + pi) n /
-//!     (2 pi))`. Each bin holds the increment of the last reading that fell in it, `L` is the
-//!     sum of the bins, and a new reading replaces its bin's value `b` by `(1 - w) ln Lambda + w
-//!     b` (adding the difference to `L`), so one pose cannot drive a cell past `n` readings' worth
-//!     of evidence. Cells to which a reading gives exactly no evidence (`ln Lambda = 0`, e.g.
-//!     beyond the range where `alpha` vanishes) keep their bin. `L` is clamped only on output.
-//!     The range band of DESIGN 7.3 is not part of the bin (not implemented).
-//!   - dynamic mixture (`mixture = 1`): the reading's model is `(1 - w) p_normal + w
-//!     p_specular`, with the specular model "no information" (increment 0, or the bin's old
-//!     value with buckets). `w` comes from the current map, before the reading: march the beam
-//!     axis from `min_range` to `min(R, max_range)` in steps of 0.5 cells; the first cell with
-//!     `L > logit(mixture_occupied)` is the predicted hit (none: `w = 0`); the surface normal
-//!     there is the Sobel gradient `g` of `p = logistic(L)` over its 3 x 3 neighbourhood (border
+//! - `konolige` (Konolige 1997): `L <- clamp(L + ln Lambda_mix, -l_max, l_max)`, with the
+//!   likelihood ratio of the reading below, in two passes over the cone: first every cell's
+//!   first-return terms and hazard under the map before the reading, then the updates.
+//!   - *Konolige's ingredients* (K. Konolige, "Improved occupancy grids for map building",
+//!     Autonomous Robots 4, 1997): each occupied cell of the cone returns the first echo
+//!     independently, with the Normal range model `p_i(x)` of mass `alpha(z_i)` about its
+//!     range `z_i` ([`models::konolige_range_density`]), the reading being the first return;
+//!     the probability that no earlier return came back, `1 - F_i(D)`, `F_i(D) = integral_0^D
+//!     p_i`; returns from elsewhere at a constant hazard `h` (`hazard`).
+//!   - *Ours (reconstruction)*: the likelihood of a reading `D` given every cell's state `s`,
+//!     with the background's survival `S_h` and each cell's `S_j = 1 - s_j F_j(D)`, is
+//!     `prod_j S_j S_h (h + sum_j s_j p_j(D) / S_j)` (first return: nothing before `D`, then
+//!     a return at `D` from the background or a cell). For cell `i`, occupied against empty,
+//!     with the other cells independent with the map's probabilities `P_j` (`E[S_j] = 1 -
+//!     P_j F_j`, `E[s_j p_j] = P_j p_j`, and `E[prod_j S_j (c + sum_j s_j p_j / S_j)] = prod_j
+//!     E[S_j] (c + sum_j E[s_j p_j] / E[S_j])` for independent cells), the other cells'
+//!     factors cancel and
+//!
+//!     `Lambda_i = (1 - F_i(D)) + p_i(D) / (h + sum_{j != i} P_j p_j(D) / (1 - P_j F_j(D)))`
+//!
+//!     (`hit_credit = 1`, "arc", the default): exact under the map's independent
+//!     probabilities, the form of DESIGN 7.3 (the issue called it mean-field). On an unknown
+//!     arc of `N` cells each cell gets about `1/N` of the echo's credit; a well-seen wall on
+//!     the arc explains the echo away for the others (the Bayesian counterpart of
+//!     Moravec-Elfes's beam-front normalisation). With every other `P_j = 0` it is the
+//!     single-cell form `(1 - F_i(D)) + p_i(D) / h` ([`models::konolige_increment`], `hit_credit
+//!     = 0`, "cell", kept for ablation), which gives every cell of the arc the full credit. A
+//!     no-echo reading has no return to share: `Lambda_i = 1 - F_i(max_range)` in both forms.
+//!   - *Ours*: an angular detection factor `g(a) = 1 - angle_falloff (2a / w)^2` scales each
+//!     cell's detection probability ([`models::konolige_angular`]), and `alpha` has a floor
+//!     `alpha_min` ([`models::konolige_alpha`]).
+//!   - dynamic mixture (`mixture = 1`), in likelihood space: the reading is specular with
+//!     probability `w`, and a mirrored beam does not see the cell, so its likelihood does not
+//!     depend on the cell (with buckets: the bucket keeps its previous reading's evidence
+//!     `b`); `Lambda_mix = (1 - w) Lambda + w exp(b)` ([`models::konolige_mixture`], `b = 0`
+//!     without buckets). A reading with a confidence `c` below 1
+//!     ([`GridBuilder::integrate_weighted`]) is specular with probability `1 - (1 - w) c`.
+//!     `w` comes from the current map, before the reading: march the beam axis from
+//!     `min_range` to `min(R, max_range)` in steps of 0.5 cells; the first cell with `L >
+//!     logit(mixture_occupied)` is the predicted hit (none: `w = 0`); the surface normal there
+//!     is the Sobel gradient `g` of `p = logistic(L)` over its 3 x 3 neighbourhood (border
 //!     cells repeated), the incidence `phi = acos(|dir . g| / |g|)` (`w = 0` when `|g| <
 //!     1e-9`), and `w = smoothstep(incidence_lo, incidence_hi, phi)`. This estimate is a
 //!     reconstruction (the paper's is not public).
+//!   - pose buckets (`pose_buckets = n > 0`, DESIGN 7.3): each cell keeps `n x range_bands`
+//!     bins, by the bearing of the sensor as seen from the cell, `atan2(v_s - v_c, u_s -
+//!     u_c)`, bin `floor((bearing + pi) n / (2 pi))`, and by the range band of the cell,
+//!     `floor(d range_bands / max_range)`. Each bin holds the evidence of the last reading
+//!     that fell in it, `L` is the sum of the bins, and a new reading replaces its bin's value
+//!     by `ln Lambda_mix` (adding the difference to `L`), so one pose cannot drive a cell past
+//!     `n range_bands` readings' worth of evidence. Cells to which a reading gives exactly no
+//!     evidence (`Lambda = 1`) keep their bin. `L` is clamped only on output.
 //! - `log-odds-sonar`, `log-odds-laser` (Thrun, Burgard and Fox, table 9.2): `L <- clamp(L +
 //!   l, -l_max, l_max)` with `l` of [`models::inverse_range_sensor_model`] (prior `l_0 = 0`).
 //!
@@ -74,8 +107,12 @@
 //! | `delta1` | 0.015 | 1, >= 0 | konolige |
 //! | `alpha0` | 0.6 | probability, in [0, 1) | konolige |
 //! | `alpha1` | 0.0125 (0.25 / m) | 1/cells, >= 0 | konolige |
+//! | `alpha_min` | 0.05 | probability, in [0, alpha0] | konolige |
 //! | `hazard` | 0.01 (1 / max_range) | 1/cells, > 0 | konolige |
+//! | `hit_credit` | 1 (arc) | 0 = cell, 1 = arc | konolige |
+//! | `angle_falloff` | 1 | 1, in [0, 1] | konolige |
 //! | `pose_buckets` | 8 | count, integer in 0..=64, 0 = off | konolige |
+//! | `range_bands` | 2 | count, integer in 1..=16 | konolige |
 //! | `mixture` | 1 | switch, 0 or 1 | konolige |
 //! | `incidence_lo`, `incidence_hi` | 0.2618, 0.5236 (15, 30 deg) | rad, 0 <= lo < hi <= pi/2 | konolige |
 //! | `mixture_occupied` | 0.7 | probability, in (0.5, 1) | konolige |
@@ -162,8 +199,12 @@ pub struct Params {
     pub delta1: f64,
     pub alpha0: f64,
     pub alpha1: f64,
+    pub alpha_min: f64,
     pub hazard: f64,
     pub pose_buckets: f64,
+    pub range_bands: f64,
+    pub hit_credit: f64,
+    pub angle_falloff: f64,
     pub mixture: f64,
     pub incidence_lo: f64,
     pub incidence_hi: f64,
@@ -204,8 +245,12 @@ pub fn param_table(kind: Paradigm) -> &'static [(&'static str, f64)] {
             ("delta1", 0.015),
             ("alpha0", 0.6),
             ("alpha1", 0.0125),
+            ("alpha_min", 0.05),
             ("hazard", 0.01),
+            ("hit_credit", 1.0),
+            ("angle_falloff", 1.0),
             ("pose_buckets", 8.0),
+            ("range_bands", 2.0),
             ("mixture", 1.0),
             ("incidence_lo", BEAM / 2.0),
             ("incidence_hi", BEAM),
@@ -250,8 +295,12 @@ impl Params {
             "delta1" => &mut self.delta1,
             "alpha0" => &mut self.alpha0,
             "alpha1" => &mut self.alpha1,
+            "alpha_min" => &mut self.alpha_min,
             "hazard" => &mut self.hazard,
             "pose_buckets" => &mut self.pose_buckets,
+            "range_bands" => &mut self.range_bands,
+            "hit_credit" => &mut self.hit_credit,
+            "angle_falloff" => &mut self.angle_falloff,
             "mixture" => &mut self.mixture,
             "incidence_lo" => &mut self.incidence_lo,
             "incidence_hi" => &mut self.incidence_hi,
@@ -281,8 +330,12 @@ impl Params {
             delta1: 0.015,
             alpha0: 0.6,
             alpha1: 0.0125,
+            alpha_min: 0.05,
             hazard: 0.01,
             pose_buckets: 8.0,
+            range_bands: 2.0,
+            hit_credit: 1.0,
+            angle_falloff: 1.0,
             mixture: 1.0,
             incidence_lo: BEAM / 2.0,
             incidence_hi: BEAM,
@@ -337,7 +390,7 @@ impl Params {
             }
         }
         let used = |n: &str| param_table(kind).iter().any(|&(t, _)| t == n);
-        let rules: [(&str, bool, &str); 20] = [
+        let rules: [(&str, bool, &str); 24] = [
             (
                 "beam_width",
                 self.beam_width > 0.0 && self.beam_width <= PI,
@@ -364,11 +417,31 @@ impl Params {
             ("delta1", self.delta1 >= 0.0, ">= 0"),
             ("alpha0", (0.0..1.0).contains(&self.alpha0), "in [0, 1)"),
             ("alpha1", self.alpha1 >= 0.0, ">= 0 per cell"),
+            (
+                "alpha_min",
+                (0.0..=self.alpha0).contains(&self.alpha_min),
+                "in [0, alpha0]",
+            ),
             ("hazard", self.hazard > 0.0, "> 0 per cell"),
             (
                 "pose_buckets",
                 self.pose_buckets.fract() == 0.0 && (0.0..=64.0).contains(&self.pose_buckets),
                 "an integer in 0..=64",
+            ),
+            (
+                "range_bands",
+                self.range_bands.fract() == 0.0 && (1.0..=16.0).contains(&self.range_bands),
+                "an integer in 1..=16",
+            ),
+            (
+                "hit_credit",
+                self.hit_credit == 0.0 || self.hit_credit == 1.0,
+                "0 (cell) or 1 (arc)",
+            ),
+            (
+                "angle_falloff",
+                (0.0..=1.0).contains(&self.angle_falloff),
+                "in [0, 1]",
             ),
             (
                 "mixture",
@@ -556,9 +629,27 @@ enum State {
     },
     LogOdds {
         l: Vec<f64>,
-        /// Konolige's pose buckets, `pose_buckets` values per cell; empty when off.
-        buckets: Vec<f32>,
     },
+    Konolige {
+        l: Vec<f64>,
+        /// The pose buckets, `pose_buckets x range_bands` values per cell; empty when off.
+        buckets: Vec<f32>,
+        /// Scratch: the cells of the current reading's cone.
+        cone: Vec<ArcCell>,
+    },
+}
+
+/// One cell of a Konolige reading's cone, from the first pass over the cone.
+#[derive(Debug, Clone, Copy)]
+struct ArcCell {
+    index: usize,
+    /// Its pose bucket (0 without buckets).
+    bin: usize,
+    /// `F_i(D)` and `p_i(D)` of [`models::konolige_first_return`].
+    f: f64,
+    dens: f64,
+    /// Its hazard at the reading under the current map, `P_i p_i(D) / (1 - P_i F_i(D))`.
+    hazard: f64,
 }
 
 /// The state of one map being built by one paradigm; see the module documentation.
@@ -586,23 +677,22 @@ impl GridBuilder {
                 occ: vec![0.0; n],
                 front: Vec::new(),
             },
-            _ => {
-                let bins = if kind == Paradigm::Konolige {
-                    params.pose_buckets as usize
-                } else {
-                    0
-                };
+            Paradigm::Konolige => {
+                let bins = params.pose_buckets as usize * params.range_bands as usize;
+                let bins = if params.pose_buckets == 0.0 { 0 } else { bins };
                 let len = n
                     .checked_mul(bins)
                     .filter(|&m| m <= isize::MAX as usize / 4);
                 let len = len.ok_or_else(|| {
                     Error::TooLarge(format!("{bins} pose buckets on {rows} x {cols} cells"))
                 })?;
-                State::LogOdds {
+                State::Konolige {
                     l: vec![0.0; n],
                     buckets: vec![0.0; len],
+                    cone: Vec::new(),
                 }
             }
+            _ => State::LogOdds { l: vec![0.0; n] },
         };
         Ok(GridBuilder {
             kind,
@@ -632,11 +722,40 @@ impl GridBuilder {
     /// When the slices differ in length, or a pose or range is not finite or a range is
     /// negative (the bindings check these first).
     pub fn integrate(&mut self, sensors: &[(f64, f64, f64)], ranges: &[f64], no_echo: &[bool]) {
+        self.integrate_weighted(sensors, ranges, no_echo, None);
+    }
+
+    /// [`GridBuilder::integrate`] with a confidence `weights[i]` in `[0, 1]` per reading (all
+    /// 1 when `None`, which is [`GridBuilder::integrate`]): the reading counts as a reading that
+    /// is specular with probability `1 - weights[i]`. For Konolige's paradigm that is its
+    /// mixture, `w <- 1 - (1 - w) c`; the other paradigms have no specular model and scale the
+    /// reading's evidence by `c`: the log-odds increments (a tempered likelihood), and
+    /// Moravec-Elfes's `pE` and `pO''`. A weight of 0 leaves the map as it is.
+    ///
+    /// # Panics
+    ///
+    /// As [`GridBuilder::integrate`], and when a weight is not in `[0, 1]` or the weights differ
+    /// in length from the readings.
+    pub fn integrate_weighted(
+        &mut self,
+        sensors: &[(f64, f64, f64)],
+        ranges: &[f64],
+        no_echo: &[bool],
+        weights: Option<&[f64]>,
+    ) {
         assert!(
             sensors.len() == ranges.len() && ranges.len() == no_echo.len(),
             "sensors, ranges and no_echo differ in length"
         );
-        for ((&pose, &r), &none) in sensors.iter().zip(ranges).zip(no_echo) {
+        if let Some(w) = weights {
+            assert_eq!(w.len(), ranges.len(), "weights differ in length");
+        }
+        for (k, ((&pose, &r), &none)) in sensors.iter().zip(ranges).zip(no_echo).enumerate() {
+            let c = weights.map_or(1.0, |w| w[k]);
+            assert!(
+                (0.0..=1.0).contains(&c),
+                "weight must be in [0, 1], got {c}"
+            );
             assert!(
                 pose.0.is_finite() && pose.1.is_finite() && pose.2.is_finite(),
                 "pose must be finite, got {pose:?}"
@@ -650,11 +769,13 @@ impl GridBuilder {
             } else {
                 r.min(self.params.max_range)
             };
-            self.reading(pose, r, !none);
+            if c > 0.0 {
+                self.reading(pose, r, !none, c);
+            }
         }
     }
 
-    fn reading(&mut self, pose: (f64, f64, f64), r: f64, echo: bool) {
+    fn reading(&mut self, pose: (f64, f64, f64), r: f64, echo: bool, c: f64) {
         let (rows, cols, kind) = (self.rows, self.cols, self.kind);
         let p = self.params;
         let half = p.beam_width / 2.0;
@@ -664,7 +785,7 @@ impl GridBuilder {
                 front.clear();
                 let mut sum = 0.0;
                 cone_cells::<true>(rows, cols, pose, half, extent, |i, d, a, _, _| {
-                    let pe = models::moravec_elfes_empty(d, a, r, &p);
+                    let pe = c * models::moravec_elfes_empty(d, a, r, &p);
                     if pe > 0.0 {
                         emp[i] += pe - emp[i] * pe;
                     }
@@ -678,12 +799,12 @@ impl GridBuilder {
                 });
                 if sum > 0.0 {
                     for &(i, po) in front.iter() {
-                        let q = po / sum;
+                        let q = c * (po / sum);
                         occ[i] += q - occ[i] * q;
                     }
                 }
             }
-            State::LogOdds { l, buckets } => {
+            State::LogOdds { l } => {
                 let clamp = |x: f64| x.clamp(-p.l_max, p.l_max);
                 match kind {
                     Paradigm::MatthiesElfes => {
@@ -704,59 +825,30 @@ impl GridBuilder {
                             } else {
                                 logit(pm)
                             };
-                            l[i] = clamp(l[i] + inc);
+                            l[i] = clamp(l[i] + c * inc);
                         });
                     }
                     Paradigm::LogOddsSonar => {
                         let extent = (r + p.thickness / 2.0).min(p.max_range);
                         cone_cells::<false>(rows, cols, pose, half, extent, |i, d, a, _, _| {
                             let inc = models::inverse_range_sensor_model(d, a, r, echo, &p);
-                            l[i] = clamp(l[i] + inc);
+                            l[i] = clamp(l[i] + c * inc);
                         });
                     }
                     Paradigm::LogOddsLaser => {
                         let extent = (r + p.thickness / 2.0).min(p.max_range);
                         ray_cells(rows, cols, pose, p.ray_width / 2.0, extent, |i, s| {
                             let inc = models::inverse_range_sensor_model(s, 0.0, r, echo, &p);
-                            l[i] = clamp(l[i] + inc);
+                            l[i] = clamp(l[i] + c * inc);
                         });
                     }
-                    Paradigm::Konolige => {
-                        let w = specular_weight(l, rows, cols, pose, r, &p);
-                        let extent = if echo {
-                            (r + 3.0 * models::konolige_delta(r, &p)).min(p.max_range)
-                        } else {
-                            p.max_range
-                        };
-                        // Beyond 1 / alpha1 a cell never returns an echo (alpha = 0), so the
-                        // increment is ln 1 = 0 there: those cells would be skipped anyway.
-                        let extent = if p.alpha1 > 0.0 {
-                            extent.min(1.0 / p.alpha1)
-                        } else {
-                            extent
-                        };
-                        let bins = p.pose_buckets as usize;
-                        cone_cells::<false>(rows, cols, pose, half, extent, |i, d, a, dx, dy| {
-                            let inc = models::konolige_increment(d, a, r, echo, &p);
-                            if inc == 0.0 {
-                                return;
-                            }
-                            if bins == 0 {
-                                l[i] = clamp(l[i] + (1.0 - w) * inc);
-                            } else {
-                                let bearing = (-dy).atan2(-dx);
-                                let b =
-                                    (((bearing + PI) / TAU * bins as f64) as usize).min(bins - 1);
-                                let slot = &mut buckets[i * bins + b];
-                                let old = *slot as f64;
-                                let new = ((1.0 - w) * inc + w * old) as f32;
-                                l[i] += new as f64 - old;
-                                *slot = new;
-                            }
-                        });
+                    Paradigm::MoravecElfes | Paradigm::Konolige => {
+                        unreachable!("{kind:?} has its own state")
                     }
-                    Paradigm::MoravecElfes => unreachable!("Moravec-Elfes has its own state"),
                 }
+            }
+            State::Konolige { l, buckets, cone } => {
+                konolige_reading(l, buckets, cone, (rows, cols), pose, r, echo, c, &p);
             }
         }
     }
@@ -773,10 +865,108 @@ impl GridBuilder {
                     (0.5 + value / 2.0) as f32
                 })
                 .collect(),
-            State::LogOdds { l, .. } => {
+            State::LogOdds { l } | State::Konolige { l, .. } => {
                 let m = self.params.l_max;
                 l.iter().map(|&x| logistic(x.clamp(-m, m)) as f32).collect()
             }
+        }
+    }
+}
+
+/// One reading of Konolige's paradigm (see the module documentation): the specular weight
+/// from the map, then two passes over the cone, the first-return terms and hazards of every
+/// cell under the map before the reading, then the updates.
+#[allow(clippy::too_many_arguments)]
+fn konolige_reading(
+    l: &mut [f64],
+    buckets: &mut [f32],
+    cone: &mut Vec<ArcCell>,
+    (rows, cols): (usize, usize),
+    pose: (f64, f64, f64),
+    r: f64,
+    echo: bool,
+    c: f64,
+    p: &Params,
+) {
+    let w = 1.0 - (1.0 - specular_weight(l, rows, cols, pose, r, p)) * c;
+    if w >= 1.0 {
+        return; // a reading that is surely specular: every cell keeps its evidence
+    }
+    let extent = if echo {
+        (r + 3.0 * models::konolige_delta(r, p)).min(p.max_range)
+    } else {
+        p.max_range
+    };
+    // Beyond 1 / alpha1 a cell never returns an echo when alpha_min = 0 (alpha = 0), so the
+    // reading gives it no evidence: those cells would be skipped anyway.
+    let extent = if p.alpha1 > 0.0 && p.alpha_min == 0.0 {
+        extent.min(1.0 / p.alpha1)
+    } else {
+        extent
+    };
+    let (bearings, bands) = (p.pose_buckets as usize, p.range_bands as usize);
+    let bins = bearings * bands;
+    let arc = echo && p.hit_credit == 1.0;
+    let half = p.beam_width / 2.0;
+    cone.clear();
+    let mut total = 0.0;
+    {
+        let l = &*l;
+        let mut visit = |index: usize, d: f64, a: f64, dx: f64, dy: f64| {
+            let (f, dens) = models::konolige_first_return(d, a, r, echo, p);
+            if f == 0.0 && dens == 0.0 {
+                return; // Lambda = 1: no evidence
+            }
+            let hazard = if arc {
+                let occ = logistic(l[index].clamp(-p.l_max, p.l_max));
+                occ * dens / (1.0 - occ * f)
+            } else {
+                0.0
+            };
+            total += hazard;
+            let bin = if bins == 0 {
+                0
+            } else {
+                let bearing = (-dy).atan2(-dx);
+                let b = (((bearing + PI) / TAU * bearings as f64) as usize).min(bearings - 1);
+                let band = ((d / p.max_range * bands as f64) as usize).min(bands - 1);
+                b * bands + band
+            };
+            cone.push(ArcCell {
+                index,
+                bin,
+                f,
+                dens,
+                hazard,
+            });
+        };
+        if p.angle_falloff > 0.0 {
+            cone_cells::<true>(rows, cols, pose, half, extent, &mut visit);
+        } else {
+            cone_cells::<false>(rows, cols, pose, half, extent, &mut visit);
+        }
+    }
+    for cell in cone.iter() {
+        // The other cells' hazards: the sum less this cell's own (>= 0 whatever the rounding).
+        let others = if arc {
+            (total - cell.hazard).max(0.0)
+        } else {
+            0.0
+        };
+        let lambda = models::konolige_ratio(cell.f, cell.dens, others, echo, p.hazard);
+        if lambda == 1.0 {
+            continue; // no evidence: the cell (and its bucket) stays as it is
+        }
+        let i = cell.index;
+        if bins == 0 {
+            let inc = models::konolige_mixture(lambda, w, 0.0);
+            l[i] = (l[i] + inc).clamp(-p.l_max, p.l_max);
+        } else {
+            let slot = &mut buckets[i * bins + cell.bin];
+            let old = *slot as f64;
+            let new = models::konolige_mixture(lambda, w, old) as f32;
+            l[i] += new as f64 - old;
+            *slot = new;
         }
     }
 }

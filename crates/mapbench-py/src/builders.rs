@@ -25,9 +25,10 @@ use crate::{slice, to_2d, to_py_err};
 /// - "matthies-elfes": `sigma_range` 1.0 cells, `sigma_angle` 0.1309 rad (7.5 deg),
 ///   `thickness` 2.0 cells, `p_min` 0.1, `p_max` 0.9, `l_max` 4.6 (log-odds clamp);
 /// - "konolige": `delta0` 0.2 cells (0.01 m), `delta1` 0.015, `alpha0` 0.6, `alpha1` 0.0125
-///   per cell (0.25 / m), `hazard` 0.01 per cell, `pose_buckets` 8 (0 = off), `mixture` 1
-///   (0 = off), `incidence_lo` 0.2618 rad (15 deg), `incidence_hi` 0.5236 rad (30 deg),
-///   `mixture_occupied` 0.7, `l_max` 4.6;
+///   per cell (0.25 / m), `alpha_min` 0.05, `hazard` 0.01 per cell, `hit_credit` 1 (0 =
+///   cell, 1 = arc), `angle_falloff` 1, `pose_buckets` 8 (0 = off), `range_bands` 2,
+///   `mixture` 1 (0 = off), `incidence_lo` 0.2618 rad (15 deg), `incidence_hi` 0.5236 rad
+///   (30 deg), `mixture_occupied` 0.7, `l_max` 4.6;
 /// - "log-odds-sonar": `thickness` 2.0 cells, `l_occ` 0.85, `l_free` -0.4, `l_max` 4.6;
 /// - "log-odds-laser": `ray_width` 1.0 cells, `min_range` 0.0 cells, `max_range` 100.0 cells,
 ///   `thickness` 1.0 cells, `l_occ` 0.85, `l_free` -0.4, `l_max` 4.6.
@@ -50,13 +51,16 @@ impl PyGridBuilder {
 
     /// Integrates readings in order: `sensors` (N, 3) float64 of (u, v, heading) (grid-local
     /// cells, radians), `ranges` (N,) float64 [cells], `no_echo` (N,) bool; all C-contiguous
-    /// and finite, ranges >= 0.
+    /// and finite, ranges >= 0. `weights`, optional (N,) float64 in [0, 1]: each reading's
+    /// confidence (see `GridBuilder::integrate_weighted` of the Rust crate); all 1 when None.
+    #[pyo3(signature = (sensors, ranges, no_echo, weights=None))]
     fn integrate(
         &mut self,
         py: Python<'_>,
         sensors: PyReadonlyArray2<'_, f64>,
         ranges: PyReadonlyArray1<'_, f64>,
         no_echo: PyReadonlyArray1<'_, bool>,
+        weights: Option<PyReadonlyArray1<'_, f64>>,
     ) -> PyResult<()> {
         if sensors.shape()[1] != 3 {
             return Err(PyValueError::new_err(
@@ -84,9 +88,25 @@ impl PyGridBuilder {
         if r.iter().any(|x| !(x.is_finite() && *x >= 0.0)) {
             return Err(PyValueError::new_err("ranges must be finite and >= 0"));
         }
+        let w = match &weights {
+            Some(w) => {
+                let w = slice(w, "weights")?;
+                if w.len() != n {
+                    return Err(PyValueError::new_err(format!(
+                        "weights has {} values for {n} readings",
+                        w.len()
+                    )));
+                }
+                if w.iter().any(|x| !(0.0..=1.0).contains(x)) {
+                    return Err(PyValueError::new_err("weights must lie in [0, 1]"));
+                }
+                Some(w)
+            }
+            None => None,
+        };
         let poses: Vec<(f64, f64, f64)> = s.chunks_exact(3).map(|q| (q[0], q[1], q[2])).collect();
         let inner = &mut self.inner;
-        py.detach(|| inner.integrate(&poses, r, e));
+        py.detach(|| inner.integrate_weighted(&poses, r, e, w));
         Ok(())
     }
 

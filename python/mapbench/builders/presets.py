@@ -8,8 +8,10 @@ Each preset is a :class:`RustBuilder` over one of the compiled kernels of
 Parameters reach the kernel as given, in cells and radians, under the kernel's own names
 (``paradigms()`` lists them with their defaults). Two spellings are converted first: a name
 ending in ``_m`` is a length in metres, divided by the grid's resolution and passed without the
-suffix (``range_error_m=0.1`` on a 0.05 m grid is ``range_error=2.0``), and a name ending in
-``_deg`` is an angle in degrees, passed in radians without the suffix. The rig's beam width
+suffix (``range_error_m=0.1`` on a 0.05 m grid is ``range_error=2.0``), a name ending in
+``_deg`` is an angle in degrees, passed in radians without the suffix, and the choices of
+:data:`CHOICES` are given by name (``hit_credit="cell"`` is the kernel's ``hit_credit=0``;
+:func:`paradigms` lists them by name). The rig's beam width
 and minimum and maximum range are passed as ``beam_width`` [rad], ``min_range`` and
 ``max_range`` [cells] when the kernel has parameters of those names and the caller did not
 set them. The kernels' defaults are for 0.05 m cells; on another grid the defaults of the
@@ -36,13 +38,27 @@ if TYPE_CHECKING:
     from mapbench.grid import GridSpec
     from mapbench.logs.sensorlog import SensorRig
 
-__all__ = ["PRESETS", "Preset", "RustBuilder", "kernel_defaults", "make", "names", "paradigms"]
+__all__ = [
+    "CHOICES",
+    "PRESETS",
+    "Preset",
+    "RustBuilder",
+    "kernel_defaults",
+    "make",
+    "names",
+    "paradigms",
+]
 
 #: The cell size [m] the kernels' defaults assume.
 _KERNEL_DEFAULT_CELL_M = 0.05
 #: Kernel parameters that are lengths [cells], and inverse lengths [1 / cells].
 _LENGTHS = ("range_error", "sigma_range", "thickness", "delta0", "ray_width")
 _INVERSE_LENGTHS = ("alpha1", "hazard")
+#: Kernel parameters that choose between named forms, and the kernel's number for each name:
+#: Konolige's ``hit_credit``, the return's evidence shared over the arc with the current map
+#: (``"arc"``, the default) or given in full to every cell of the arc (``"cell"``, for
+#: ablation); see ``crates/mapbench-core/src/mapping.rs``.
+CHOICES: dict[str, dict[str, float]] = {"hit_credit": {"cell": 0.0, "arc": 1.0}}
 
 
 def _kernel_class() -> Any:
@@ -126,17 +142,32 @@ class RustBuilder:
     def integrate(self, pose: tuple[float, float, float], ranges_m: np.ndarray) -> None:
         """Integrate one reading per transducer taken at robot pose ``(x_m, y_m, theta_rad)``;
         NaN readings (none taken, or discarded by a filter) are skipped."""
+        self.integrate_weighted(pose, ranges_m, None)
+
+    def integrate_weighted(
+        self,
+        pose: tuple[float, float, float],
+        ranges_m: np.ndarray,
+        weights: np.ndarray | None,
+    ) -> None:
+        """:meth:`integrate` with a confidence in ``[0, 1]`` per reading (``None``: all 1),
+        which weakens the reading: Konolige's kernel counts it as specular with probability
+        ``1 - weight`` (its mixture), the others scale its evidence by the weight."""
         r = np.asarray(ranges_m, np.float64).ravel()
         if r.shape != (self.rig.n,):
             raise InvalidInputError(
                 f"{self.kind}: expected {self.rig.n} readings (one per transducer), "
                 f"got {r.shape[0]}"
             )
-        self.integrate_steps(np.array([pose], np.float64), r[None, :])
+        w = None if weights is None else np.asarray(weights, np.float64).reshape(1, -1)
+        self.integrate_steps(np.array([pose], np.float64), r[None, :], w)
 
-    def integrate_steps(self, poses: np.ndarray, ranges_m: np.ndarray) -> None:
+    def integrate_steps(
+        self, poses: np.ndarray, ranges_m: np.ndarray, weights: np.ndarray | None = None
+    ) -> None:
         """:meth:`integrate` for many steps at once, in order, with one call of the kernel:
-        ``poses`` ``(T, 3)`` robot poses, ``ranges_m`` ``(T, n)`` readings; NaN readings are
+        ``poses`` ``(T, 3)`` robot poses, ``ranges_m`` ``(T, n)`` readings, ``weights``
+        optional ``(T, n)`` confidences (see :meth:`integrate_weighted`); NaN readings are
         skipped. :meth:`integrate` is this with one step, so the map is the same either way."""
         poses = np.asarray(poses, np.float64).reshape(-1, 3)
         r = np.asarray(ranges_m, np.float64)
@@ -144,6 +175,14 @@ class RustBuilder:
             raise InvalidInputError(
                 f"{self.kind}: expected ({len(poses)}, {self.rig.n}) readings, got {r.shape}"
             )
+        if weights is not None:
+            weights = np.asarray(weights, np.float64)
+            if weights.shape != r.shape:
+                raise InvalidInputError(
+                    f"{self.kind}: expected {r.shape} weights, got {weights.shape}"
+                )
+            if not ((weights >= 0) & (weights <= 1)).all():
+                raise InvalidInputError(f"{self.kind}: weights must lie in [0, 1]")
         x, y, th = (poses[:, k : k + 1] for k in range(3))
         # math.cos / math.sin: numpy's may round differently in the last bit on some CPUs, and
         # the same pose must place a reading the same in every builder and every release.
@@ -159,7 +198,10 @@ class RustBuilder:
         sensors = np.ascontiguousarray(np.stack([u, v, heading], axis=1)[taken], np.float64)
         r = r[taken]
         no_echo = np.ascontiguousarray(r >= self.rig.max_range_m)
-        self._kernel.integrate(sensors, np.ascontiguousarray(r / self.grid.resolution_m), no_echo)
+        w = None if weights is None else np.ascontiguousarray(weights.ravel()[taken])
+        self._kernel.integrate(
+            sensors, np.ascontiguousarray(r / self.grid.resolution_m), no_echo, w
+        )
 
     def occupancy(self) -> np.ndarray:
         """The map so far, ``(rows, cols)`` float32."""
@@ -169,6 +211,13 @@ class RustBuilder:
 def _to_kernel_units(params: dict[str, Any], resolution_m: float) -> dict[str, float]:
     out: dict[str, float] = {}
     for name, value in params.items():
+        if name in CHOICES and isinstance(value, str):
+            if value not in CHOICES[name]:
+                raise InvalidInputError(
+                    f"parameter {name} must be one of {', '.join(CHOICES[name])}, got {value!r}"
+                )
+            out[name] = CHOICES[name][value]
+            continue
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise InvalidInputError(f"parameter {name} must be a number, got {value!r}")
         if not math.isfinite(value):
@@ -320,6 +369,9 @@ def paradigms() -> list[dict[str, Any]]:
         params: dict[str, Any] = (
             dict(sorted(kernel_defaults(kernel).items())) if have_kernels and kernel else {}
         )
+        for choice, named in CHOICES.items():
+            if choice in params:
+                params[choice] = next(k for k, v in named.items() if v == params[choice])
         if p.lfp:
             params |= lfp_defaults
         out.append(

@@ -138,11 +138,15 @@ pub fn konolige_delta(z: f64, p: &Params) -> f64 {
 }
 
 /// Detection probability of Konolige's range model at range `z` [cells]:
-/// `alpha(z) = alpha0 (1 - min(1, alpha1 z))`. The paper's `0.6 (1 - min(1, 0.25 r))` is read
-/// with `r` the range in metres (decision: DESIGN 7.3 leaves open whether `r` is range or
-/// angle), so `alpha1 = 0.25 / m * resolution`.
+/// `alpha(z) = max(alpha_min, alpha0 (1 - min(1, alpha1 z)))`. The paper's `0.6 (1 - min(1,
+/// 0.25 r))` is read with `r` the range in metres (decision: DESIGN 7.3 leaves open whether `r`
+/// is range or angle), so `alpha1 = 0.25 / m * resolution`. That fit vanishes at 4 m; the floor
+/// `alpha_min` is ours (a reconstruction): a rig whose readings reach beyond 4 m (the Pioneer's
+/// reach 5 m) does detect there, and with `alpha = 0` a cell beyond 4 m could never be seen,
+/// neither cleared by a no-echo reading nor credited with an echo. `alpha_min = 0` is the fit
+/// as quoted.
 pub fn konolige_alpha(z: f64, p: &Params) -> f64 {
-    p.alpha0 * (1.0 - (p.alpha1 * z).min(1.0))
+    (p.alpha0 * (1.0 - (p.alpha1 * z).min(1.0))).max(p.alpha_min)
 }
 
 /// The Normal range model of K. Konolige, "Improved Occupancy Grids for Map Building",
@@ -159,17 +163,71 @@ pub fn konolige_range_density(big_d: f64, z: f64, p: &Params) -> f64 {
     konolige_alpha(z, p) / ((2.0 * PI).sqrt() * delta) * (-0.5 * x * x).exp()
 }
 
-/// Log-odds increment of one reading for a cell at range `z` inside the cone, under Konolige's
-/// Normal model (the derivation is a reconstruction: the paper's exact formula is not public).
+/// Konolige's angular detection factor (a parameter of this reconstruction: the paper's beam
+/// pattern is not public): `g(a) = 1 - angle_falloff (2a / w)^2` inside the cone (`w =
+/// beam_width`), 0 outside. `angle_falloff = 0` detects as well at the cone's edge as on its
+/// axis; 1 is Moravec and Elfes's quadratic profile, which vanishes at the edge.
+pub fn konolige_angular(a: f64, p: &Params) -> f64 {
+    if in_cone(a, p) {
+        let x = 2.0 * a / p.beam_width;
+        1.0 - p.angle_falloff * x * x
+    } else {
+        0.0
+    }
+}
+
+/// The first-return terms of one cell at range `z`, angle `a`, for a reading `D`: `(F_z(D),
+/// p_z(D))`, the probability that the cell, if occupied, returned an echo before `D` and the
+/// density of its echo at `D` (0 without an echo, where `F` is taken at `max_range`).
 ///
-/// Let the cell, when occupied, return an echo with the density `p_z(x) =` [`konolige_range_density`]`(x, z)`,
-/// and let returns from the rest of the beam arrive with a constant hazard `h` (`hazard`
-/// [1/cells]: the density of a first return at `D` over the probability of none before it). The
-/// reading is the first return. Then the likelihood ratio of the reading `D` for the cell
-/// occupied against empty is
+/// The cell's detection probability is `alpha(z) g(a)` ([`konolige_alpha`],
+/// [`konolige_angular`]), its echo spread Normally about `z` ([`konolige_range_density`]
+/// scaled by `g(a)`): `F_z(D) = alpha(z) g(a) (Phi((D - z) / delta(z)) - Phi(-z / delta(z)))`.
+/// Both are 0 outside the cone and before `min_range`.
+pub fn konolige_first_return(z: f64, a: f64, big_d: f64, echo: bool, p: &Params) -> (f64, f64) {
+    if !in_cone(a, p) || z < p.min_range {
+        return (0.0, 0.0);
+    }
+    let g = konolige_angular(a, p);
+    let delta = konolige_delta(z, p);
+    let until = if echo { big_d } else { p.max_range };
+    let alpha = konolige_alpha(z, p) * g;
+    let f = alpha * (normal_cdf((until - z) / delta) - normal_cdf(-z / delta));
+    let dens = if echo {
+        g * konolige_range_density(big_d, z, p)
+    } else {
+        0.0
+    };
+    (f, dens)
+}
+
+/// The likelihood ratio `Lambda` of a reading for a cell occupied against empty, given its
+/// first-return terms `(f, dens)` = [`konolige_first_return`], the summed hazard `others` of
+/// the other cells of the cone at the reading (0 when they are taken as empty) and the
+/// background hazard `h`:
 ///
-/// `Lambda = (1 - F_z(D)) + p_z(D) / h`, `F_z(D) = integral_0^D p_z(x) dx = alpha(z) (Phi((D -
-/// z) / delta(z)) - Phi(-z / delta(z)))`,
+/// `Lambda = (1 - F(D)) + p(D) / (h + others)` for an echo, `1 - F(max_range)` without one.
+///
+/// The derivation is in the documentation of [`crate::mapping`] (`hit_credit`).
+pub fn konolige_ratio(f: f64, dens: f64, others: f64, echo: bool, h: f64) -> f64 {
+    if echo {
+        (1.0 - f) + dens / (h + others)
+    } else {
+        1.0 - f
+    }
+}
+
+/// Log-odds increment of one reading for a cell at range `z` inside the cone under
+/// Konolige's Normal model, with every other cell of the cone taken as empty (`hit_credit =
+/// "cell"`; the derivation is a reconstruction: the paper's exact formula is not public).
+///
+/// Let the cell, when occupied, return an echo with the density `p_z(x)` (see
+/// [`konolige_first_return`]), and let returns from the rest of the beam arrive with a constant
+/// hazard `h` (`hazard` [1/cells]: the density of a first return at `D` over the probability of
+/// none before it). The reading is the first return. Then the likelihood ratio of the reading
+/// `D` for the cell occupied against empty is
+///
+/// `Lambda = (1 - F_z(D)) + p_z(D) / h`,
 ///
 /// the first term for "the cell did not return before `D`" (the probability that no earlier
 /// return came back, DESIGN 7.3) and the second for "the return at `D` came from the cell". A
@@ -177,18 +235,29 @@ pub fn konolige_range_density(big_d: f64, z: f64, p: &Params) -> f64 {
 /// increment is `ln Lambda` (0 outside the cone and before `min_range`): negative before the
 /// reading (`ln(1 - alpha(z))` well before it), positive around it, 0 beyond it.
 pub fn konolige_increment(z: f64, a: f64, big_d: f64, echo: bool, p: &Params) -> f64 {
-    if !in_cone(a, p) || z < p.min_range {
-        return 0.0;
-    }
-    let delta = konolige_delta(z, p);
-    let until = if echo { big_d } else { p.max_range };
-    let f = konolige_alpha(z, p) * (normal_cdf((until - z) / delta) - normal_cdf(-z / delta));
-    let hit = if echo {
-        konolige_range_density(big_d, z, p) / p.hazard
+    let (f, dens) = konolige_first_return(z, a, big_d, echo, p);
+    konolige_ratio(f, dens, 0.0, echo, p.hazard).ln()
+}
+
+/// Konolige's dynamic mixture, in likelihood space: the log-odds evidence of a reading whose
+/// normal-model ratio is `lambda` when it is specular with probability `w`.
+///
+/// The specular model: a beam mirrored away by the surface does not see the cell, so the
+/// reading's likelihood is the same whether the cell is occupied or not. With pose buckets, "the
+/// reading does not count" means the bucket keeps the evidence `old` of its previous reading
+/// (`old = 0` without buckets or in an empty bucket), i.e. the specular likelihood ratio is
+/// `exp(old)`. Mixing the likelihoods, `(1 - w) p_normal + w p_specular`, and dividing by the
+/// likelihood with the cell empty:
+///
+/// `ln((1 - w) Lambda + w exp(old))`,
+///
+/// `ln Lambda` for `w = 0`, `old` for `w = 1`.
+pub fn konolige_mixture(lambda: f64, w: f64, old: f64) -> f64 {
+    if w == 0.0 {
+        lambda.ln()
     } else {
-        0.0
-    };
-    (1.0 - f + hit).ln()
+        ((1.0 - w) * lambda + w * old.exp()).ln()
+    }
 }
 
 /// The inverse range sensor model of S. Thrun, W. Burgard and D. Fox, "Probabilistic
@@ -359,9 +428,21 @@ mod tests {
             0.0,
             1e-9
         ));
-        // alpha vanishes from 1 / alpha1 = 80 cells (4 m) on: no evidence at all.
-        assert_eq!(konolige_alpha(90.0, &p), 0.0);
-        assert_eq!(konolige_increment(90.0, 0.0, 95.0, true, &p), 0.0);
+        // From 1 / alpha1 = 80 cells (4 m) on, alpha is the floor alpha_min = 0.05: well
+        // before the reading ln(0.95) = -0.051293.
+        assert_eq!(konolige_alpha(90.0, &p), 0.05);
+        assert!(close(
+            konolige_increment(90.0, 0.0, 99.0, true, &p),
+            -0.051_293,
+            1e-6
+        ));
+        // Without the floor (the fit as quoted) alpha vanishes there: no evidence at all.
+        let quoted = Params {
+            alpha_min: 0.0,
+            ..p
+        };
+        assert_eq!(konolige_alpha(90.0, &quoted), 0.0);
+        assert_eq!(konolige_increment(90.0, 0.0, 95.0, true, &quoted), 0.0);
         assert_eq!(konolige_increment(40.0, 0.3, 40.0, true, &p), 0.0);
     }
 

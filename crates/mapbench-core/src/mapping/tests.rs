@@ -10,7 +10,7 @@ fn one(b: &mut GridBuilder, pose: (f64, f64, f64), r: f64, no_echo: bool) {
 
 fn log_odds(b: &GridBuilder) -> &[f64] {
     match &b.state {
-        State::LogOdds { l, .. } => l,
+        State::LogOdds { l } | State::Konolige { l, .. } => l,
         State::MoravecElfes { .. } => panic!("not a log-odds builder"),
     }
 }
@@ -217,55 +217,160 @@ fn konolige_pose_buckets_cap_one_pose() {
     assert!((p_one as f64 - logistic(inc)).abs() < 1e-6);
 }
 
-/// A horizontal wall on rows 50..54 of an 80 x 100 grid seen head-on from below, then crossed
-/// by `oblique` no-echo readings at 60 degrees of incidence; returns the mean occupancy of the
-/// wall's first row over columns 30..55 after the head-on and after the oblique readings.
-fn wall_after_oblique(mixture: f64, oblique: bool) -> (f64, f64) {
+/// The parameters of the three-cell arc: a constant alpha = 0.6 (no fall-off with range or
+/// angle), delta = 0.01 cells, h = 0.1, no buckets, no mixture, a 1.3 rad (74.5 deg) beam, a
+/// clamp (10) that no increment here reaches.
+const ARC: [(&str, f64); 13] = [
+    ("beam_width", 1.3),
+    ("min_range", 1.0),
+    ("max_range", 20.0),
+    ("delta0", 0.01),
+    ("delta1", 0.0),
+    ("alpha0", 0.6),
+    ("alpha1", 0.0),
+    ("alpha_min", 0.0),
+    ("angle_falloff", 0.0),
+    ("hazard", 0.1),
+    ("pose_buckets", 0.0),
+    ("mixture", 0.0),
+    ("l_max", 10.0),
+];
+
+/// The sensor at the centre of cell [5, 1] of an 11 x 8 grid looking along +u, and the three
+/// cells 5 cells away inside its +-0.65 rad cone: [5, 6] on the axis and [8, 5], [2, 5] at
+/// offsets (4, +-3), 36.9 deg off it.
+const ARC_SENSOR: (f64, f64, f64) = (1.5, 5.5, 0.0);
+const ARC_CELLS: [usize; 3] = [5 * 8 + 6, 8 * 8 + 5, 2 * 8 + 5];
+
+#[test]
+fn konolige_arc_of_three_cells_by_hand() {
+    // An echo at D = 5. The extent D + 3 delta = 5.03 holds no other cell at d >= 5 (the next,
+    // [4, 6] and [6, 6], are 5.099 away); every cell nearer than 5 lies at d <= 4.472, more
+    // than 39 delta before D: F = alpha = 0.6 and p = 0 there, ln(1 - 0.6) = -0.916291 in
+    // either hit credit. On the arc, z = D: F = alpha Phi(0) = 0.3 and p = alpha / (sqrt(2
+    // pi) delta) = 0.6 / 0.0250663 = 23.936537; a cell's hazard under the map is
+    // t = P p / (1 - P F):
+    //   P = 0.5: 11.968268 / 0.85 = 14.080316;
+    //   P = 0.9: 21.542883 / 0.73 = 29.510799;
+    //   P = 0.1:  2.393654 / 0.97 =  2.467684.
+    // L_i = (1 - F) + p / (h + sum of the others' t):
+    // - "cell" (others taken as empty): 0.7 + 23.936537 / 0.1 = 240.065368, ln = 5.480911;
+    // - "arc", all three unknown: 0.7 + 23.936537 / (0.1 + 2 x 14.080316) = 1.546992,
+    //   ln = 0.436313 (about a third of the echo's credit each, and the "no earlier return"
+    //   factor 0.7 takes back part of it);
+    // - "arc", the axis cell a wall (P = 0.9), the two others free (P = 0.1): the wall cell
+    //   0.7 + 23.936537 / (0.1 + 2 x 2.467684) = 5.453681, ln = 1.696291; a free cell
+    //   0.7 + 23.936537 / (0.1 + 29.510799 + 2.467684) = 1.446187, ln = 0.368930: the wall
+    //   explains the echo away.
+    let run = |credit: f64, start: [f64; 3]| {
+        let mut p = ARC.to_vec();
+        p.push(("hit_credit", credit));
+        let mut b = builder(Paradigm::Konolige, 11, 8, &p);
+        if let State::Konolige { l, .. } = &mut b.state {
+            for (&i, &p0) in ARC_CELLS.iter().zip(&start) {
+                l[i] = logit(p0);
+            }
+        }
+        let before = log_odds(&b).to_vec();
+        one(&mut b, ARC_SENSOR, 5.0, false);
+        let after = log_odds(&b).to_vec();
+        let inc: Vec<f64> = after.iter().zip(&before).map(|(a, b)| a - b).collect();
+        (inc, after)
+    };
+    let close = |a: f64, b: f64| (a - b).abs() < 2e-6;
+    let (cell, _) = run(0.0, [0.5; 3]);
+    let (unknown, _) = run(1.0, [0.5; 3]);
+    let (seen, after) = run(1.0, [0.9, 0.1, 0.1]);
+    for &i in &ARC_CELLS {
+        assert!(close(cell[i], 5.480_911), "cell {i}: {}", cell[i]);
+        assert!(close(unknown[i], 0.436_313), "unknown {i}: {}", unknown[i]);
+    }
+    assert!(
+        close(seen[ARC_CELLS[0]], 1.696_291),
+        "{}",
+        seen[ARC_CELLS[0]]
+    );
+    for &i in &ARC_CELLS[1..] {
+        assert!(close(seen[i], 0.368_930), "free {i}: {}", seen[i]);
+    }
+    // Every other touched cell lies before the arc: the same free evidence in both forms.
+    for (i, (&c, &u)) in cell.iter().zip(&unknown).enumerate() {
+        if !ARC_CELLS.contains(&i) && c != 0.0 {
+            assert!(close(c, 0.4f64.ln()) && c == u, "cell {i}: {c} {u}");
+        }
+    }
+    assert!((after[ARC_CELLS[0]] - (logit(0.9) + 1.696_291)).abs() < 2e-6);
+    // No echo: nothing to share, both forms give ln(1 - F(max_range)) = ln 0.4 on the arc.
+    let mut b = builder(Paradigm::Konolige, 11, 8, &ARC);
+    one(&mut b, ARC_SENSOR, 0.0, true);
+    assert!(close(log_odds(&b)[ARC_CELLS[1]], 0.4f64.ln()));
+}
+
+/// A well-seen horizontal wall on rows 50..54 of an 80 x 100 grid (log-odds at the clamp,
+/// 4.6) with unknown space in front of it, after `readings`; returns the mean occupancy of the
+/// wall's first row and of the row in front of it (row 45) over columns 30..55.
+fn wall_after(mixture: f64, readings: &[((f64, f64, f64), f64, bool)]) -> (f64, f64) {
     let p = [("mixture", mixture), ("pose_buckets", 0.0)];
     let mut b = builder(Paradigm::Konolige, 80, 100, &p);
-    for pass in 0..3 {
-        for k in 0..40 {
-            let u = 10.5 + 2.0 * k as f64 + pass as f64 * 0.5;
-            one(&mut b, (u, 30.0, FRAC_PI_2), 20.0, false);
-        }
+    if let State::Konolige { l, .. } = &mut b.state {
+        l[50 * 100..54 * 100].fill(4.6);
     }
-    let mean = |b: &GridBuilder| {
-        let m = b.occupancy();
-        (30..55).map(|c| m[50 * 100 + c] as f64).sum::<f64>() / 25.0
-    };
-    let seen = mean(&b);
-    if oblique {
-        for k in 0..16 {
-            one(&mut b, (10.0 + 2.0 * k as f64, 40.0, deg(30.0)), 0.0, true);
-        }
+    for &(pose, r, none) in readings {
+        one(&mut b, pose, r, none);
     }
-    (seen, mean(&b))
+    let m = b.occupancy();
+    let mean = |row: usize| (30..55).map(|c| m[row * 100 + c] as f64).sum::<f64>() / 25.0;
+    (mean(50), mean(45))
 }
 
 #[test]
 fn konolige_mixture_keeps_a_wall_seen_obliquely() {
-    let (seen, with) = wall_after_oblique(1.0, true);
-    let (seen_without, without) = wall_after_oblique(0.0, true);
-    println!("wall row: seen {seen:.3}; after oblique readings {with:.3} with the mixture, {without:.3} without");
-    assert_eq!(seen, seen_without, "head-on readings are not specular");
-    assert!(seen > 0.95);
-    assert!(with > 0.95, "the mixture keeps the wall: {with}");
+    // 32 no-echo readings crossing the wall at 60 degrees of incidence (w = 1): with the
+    // mixture they are specular and the wall stays as it was; without it they erase it.
+    let oblique: Vec<_> = (0..32)
+        .map(|k| ((10.0 + k as f64, 40.0, deg(30.0)), 0.0, true))
+        .collect();
+    let (with, _) = wall_after(1.0, &oblique);
+    let (without, _) = wall_after(0.0, &oblique);
+    println!(
+        "wall row after oblique no-echo readings: {with:.3} with the mixture, {without:.3} without"
+    );
+    assert_eq!(with, wall_after(1.0, &[]).0, "the mixture keeps the wall");
+    assert!(with > 0.98);
     assert!(without < 0.5, "without it the wall is erased: {without}");
-    // With the mixture, the head-on readings alone give the same wall as with the oblique ones.
-    assert_eq!(wall_after_oblique(1.0, false).1, with);
+}
+
+#[test]
+fn konolige_mixture_clears_free_space_head_on() {
+    // Head-on readings (incidence 0, w = 0) from row 30: echoes at the wall, 20 cells away,
+    // and no-echo readings. Both clear the unknown row 45 in front of the wall whether or not
+    // the mixture is on; the echoes keep the wall, the no-echo readings (nothing there, say
+    // the head-on readings) weaken it, the same with and without the mixture.
+    let head_on = |r: f64, none: bool| -> Vec<_> {
+        (0..40)
+            .map(|k| ((10.5 + 2.0 * k as f64, 30.0, FRAC_PI_2), r, none))
+            .collect()
+    };
+    for (r, none) in [(20.0, false), (0.0, true)] {
+        let (wall, front) = wall_after(1.0, &head_on(r, none));
+        assert_eq!((wall, front), wall_after(0.0, &head_on(r, none)));
+        println!("head-on, no echo {none}: wall {wall:.3}, row in front {front:.3}");
+        assert!(front < 0.2, "row 45: {front}");
+        if none {
+            assert!(wall < 0.98);
+        } else {
+            assert!(wall > 0.98);
+        }
+    }
 }
 
 #[test]
 fn konolige_mixture_weight_from_the_map() {
-    // Incidence 0 on a seen wall: w = 0; 60 degrees: w = 1; nothing predicted: w = 0.
+    // A seen wall on rows 50..54 (p = 0.99): incidence 0 on it, w = 0; 60 degrees, w = 1;
+    // nothing predicted (looking away), w = 0.
     let mut b = builder(Paradigm::Konolige, 80, 100, &[("pose_buckets", 0.0)]);
-    for k in 0..40 {
-        one(
-            &mut b,
-            (10.5 + 2.0 * k as f64, 30.0, FRAC_PI_2),
-            20.0,
-            false,
-        );
+    if let State::Konolige { l, .. } = &mut b.state {
+        l[50 * 100..54 * 100].fill(4.6);
     }
     let (l, p) = (log_odds(&b).to_vec(), b.params);
     assert_eq!(
