@@ -10,7 +10,7 @@
 //! For a cell, `d` is the distance from the sensor to its centre [cells] and `a` the signed
 //! angle of its centre off the beam axis [rad]. A sonar reading touches the cells of its cone,
 //! `|a| <= beam_width / 2` and `d <= extent`, where the extent is where the model's evidence
-//! ends (`min(R + eps, max_range)` for Moravec-Elfes, `R + thickness / 2 + 3 sigma_range` for
+//! ends (`min(R + eps, max_range)` for Moravec-Elfes, `R + thickness + 3 sigma_range` for
 //! Matthies-Elfes, `R + 3 delta(R)` for Konolige, `R + thickness / 2` for the plain model, and
 //! `max_range` for no-echo readings, each capped at `max_range`; Konolige's also at `1 / alpha1`,
 //! where `alpha` and so the evidence vanish); each row of the sector is cut to its span and
@@ -27,7 +27,15 @@
 //!   to `p = 0.5 + value / 2`.
 //! - `matthies-elfes` (Matthies and Elfes 1988): recursive Bayes in log-odds, `L <- clamp(L +
 //!   logit(p), -l_max, l_max)` with `p` the clamped Gaussian inverse model
-//!   [`models::matthies_elfes`] and the prior 0.5 (`L = 0`).
+//!   [`models::matthies_elfes`] and the prior 0.5 (`L = 0`). Ours (`blind_zone = 1`): a
+//!   no-echo reading is also what a sonar gives when a surface lies inside its blind zone
+//!   (nearer than `min_range`: the echo comes back while the receiver is blanked, and the
+//!   surface hides everything behind it), and then it says nothing about the cone. With `b`
+//!   the map's probability of such a surface ([`blind_zone_occupancy`]), the likelihood ratio
+//!   `Lambda = p / (1 - p)` of a no-echo reading is mixed as `(1 - b) Lambda + b`. Without
+//!   it, a robot turning on the spot beside a well-seen wall, its rear transducers a few
+//!   centimetres from it, clears the wall with every no-echo reading (each at the clamp
+//!   `logit(p_min) = -2.2`, against `+1.2` at most for an echo on it).
 //! - `konolige` (Konolige 1997): `L <- clamp(L + ln Lambda_mix, -l_max, l_max)`, with the
 //!   likelihood ratio of the reading below, in two passes over the cone: first every cell's
 //!   first-return terms and hazard under the map before the reading, then the updates.
@@ -103,6 +111,7 @@
 //! | `sigma_angle` | 0.1309 (7.5 deg) | rad, > 0 | matthies-elfes |
 //! | `thickness` | 2.0 (0.1 m); 1.0 for the laser | cells, > 0 | matthies-elfes, log-odds-* |
 //! | `p_min`, `p_max` | 0.1, 0.9 | probability, 0 < p_min <= 0.5 <= p_max < 1 | matthies-elfes |
+//! | `blind_zone` | 1 | switch, 0 or 1 | matthies-elfes |
 //! | `delta0` | 0.2 (0.01 m) | cells, > 0 | konolige |
 //! | `delta1` | 0.015 | 1, >= 0 | konolige |
 //! | `alpha0` | 0.6 | probability, in [0, 1) | konolige |
@@ -195,6 +204,7 @@ pub struct Params {
     pub thickness: f64,
     pub p_min: f64,
     pub p_max: f64,
+    pub blind_zone: f64,
     pub delta0: f64,
     pub delta1: f64,
     pub alpha0: f64,
@@ -235,6 +245,7 @@ pub fn param_table(kind: Paradigm) -> &'static [(&'static str, f64)] {
             ("thickness", 2.0),
             ("p_min", 0.1),
             ("p_max", 0.9),
+            ("blind_zone", 1.0),
             ("l_max", 4.6),
         ],
         Paradigm::Konolige => &[
@@ -291,6 +302,7 @@ impl Params {
             "thickness" => &mut self.thickness,
             "p_min" => &mut self.p_min,
             "p_max" => &mut self.p_max,
+            "blind_zone" => &mut self.blind_zone,
             "delta0" => &mut self.delta0,
             "delta1" => &mut self.delta1,
             "alpha0" => &mut self.alpha0,
@@ -326,6 +338,7 @@ impl Params {
             thickness: 2.0,
             p_min: 0.1,
             p_max: 0.9,
+            blind_zone: 1.0,
             delta0: 0.2,
             delta1: 0.015,
             alpha0: 0.6,
@@ -390,7 +403,7 @@ impl Params {
             }
         }
         let used = |n: &str| param_table(kind).iter().any(|&(t, _)| t == n);
-        let rules: [(&str, bool, &str); 24] = [
+        let rules: [(&str, bool, &str); 25] = [
             (
                 "beam_width",
                 self.beam_width > 0.0 && self.beam_width <= PI,
@@ -412,6 +425,11 @@ impl Params {
                 "p_max",
                 self.p_max >= 0.5 && self.p_max < 1.0,
                 "in [0.5, 1)",
+            ),
+            (
+                "blind_zone",
+                self.blind_zone == 0.0 || self.blind_zone == 1.0,
+                "0 or 1",
             ),
             ("delta0", self.delta0 > 0.0, "> 0 cells"),
             ("delta1", self.delta1 >= 0.0, ">= 0"),
@@ -809,10 +827,18 @@ impl GridBuilder {
                 match kind {
                     Paradigm::MatthiesElfes => {
                         let extent = if echo {
-                            (r + p.thickness / 2.0 + 3.0 * p.sigma_range).min(p.max_range)
+                            (r + p.thickness + 3.0 * p.sigma_range).min(p.max_range)
                         } else {
                             p.max_range
                         };
+                        let blind = if echo || p.blind_zone == 0.0 {
+                            0.0
+                        } else {
+                            blind_zone_occupancy(l, rows, cols, pose, &p)
+                        };
+                        if blind >= 1.0 {
+                            return;
+                        }
                         // The model is clamped to [p_min, p_max] on much of the cone: the
                         // logits of the two ends are worked out once.
                         let (logit_lo, logit_hi) = (logit(p.p_min), logit(p.p_max));
@@ -824,6 +850,11 @@ impl GridBuilder {
                                 logit_hi
                             } else {
                                 logit(pm)
+                            };
+                            let inc = if blind > 0.0 {
+                                ((1.0 - blind) * inc.exp() + blind).ln()
+                            } else {
+                                inc
                             };
                             l[i] = clamp(l[i] + c * inc);
                         });
@@ -871,6 +902,35 @@ impl GridBuilder {
             }
         }
     }
+}
+
+/// The probability, from the current log-odds `l`, that a surface inside the sensor's blind
+/// zone (nearer than `min_range`, where the receiver is blanked while the transducer rings
+/// down) blocks the beam: the largest occupancy of the cells met by marching the beam axis
+/// from the sensor to `min_range` in steps of 0.5 cells, counting only the cells the map holds
+/// as occupied (`p > 0.5`; 0 when there is none): an unseen cell beside the robot's body has
+/// the prior 0.5, which is no evidence of a surface there. Cells off the grid do not count.
+fn blind_zone_occupancy(
+    l: &[f64],
+    rows: usize,
+    cols: usize,
+    pose: (f64, f64, f64),
+    p: &Params,
+) -> f64 {
+    let (s, c) = pose.2.sin_cos();
+    let mut most: f64 = 0.0;
+    let mut t = 0.0;
+    while t <= p.min_range {
+        let (u, v) = (pose.0 + t * c, pose.1 + t * s);
+        t += 0.5;
+        if u >= 0.0 && v >= 0.0 && u < cols as f64 && v < rows as f64 {
+            let occ = logistic(l[v as usize * cols + u as usize].clamp(-p.l_max, p.l_max));
+            if occ > 0.5 {
+                most = most.max(occ);
+            }
+        }
+    }
+    most
 }
 
 /// One reading of Konolige's paradigm (see the module documentation): the specular weight

@@ -101,13 +101,17 @@ pub fn moravec_elfes_occupied(d: f64, a: f64, r: f64, p: &Params) -> f64 {
 /// occupancy in `[p_min, p_max]`.
 ///
 /// The ideal profile is 0 before the reading, 1 on the surface and 0.5 beyond. To give the
-/// surface mass under a convolution it is a band of width `t = thickness` centred on `R`
-/// (reconstruction: the paper's ideal profile is 1 in the cell holding the return): `ideal(x) =
-/// 0` for `x < R - t/2`, 1 for `R - t/2 <= x < R + t/2`, 0.5 beyond. Convolved along the range
-/// with `N(0, sigma_r^2)` (`sigma_r = sigma_range`), with `Phi` the normal distribution function:
+/// surface mass under a convolution it is a band of width `t = thickness` starting at `R`, the
+/// range of the surface, and reaching behind it (reconstruction: the paper's ideal profile is 1
+/// in the cell holding the return): `ideal(x) = 0` for `x < R`, 1 for `R <= x < R + t`, 0.5
+/// beyond. (A band centred on `R`, as this model had it before, puts half the surface in front
+/// of the surface: the cell in front of a wall got `p = 0.66` from every echo, which thickened
+/// every wall toward the robot by a cell or two and closed the corners of rooms even with a
+/// perfect narrow sensor.) Convolved along the range with `N(0, sigma_r^2)` (`sigma_r =
+/// sigma_range`), with `Phi` the normal distribution function:
 ///
-/// `p_conv(d) = Phi(b) - Phi(a') + 0.5 (1 - Phi(b))`, `a' = (R - t/2 - d) / sigma_r`,
-/// `b = (R + t/2 - d) / sigma_r`.
+/// `p_conv(d) = Phi(b) - Phi(a') + 0.5 (1 - Phi(b))`, `a' = (R - d) / sigma_r`,
+/// `b = (R + t - d) / sigma_r`.
 ///
 /// A no-echo reading (`echo == false`, `R` = max range) has no band: `p_conv(d) = 0.5 (1 -
 /// Phi((R - d) / sigma_r))`. The angular Gaussian blends it toward 0.5 off the axis, and the
@@ -121,8 +125,8 @@ pub fn matthies_elfes(d: f64, a: f64, r: f64, echo: bool, p: &Params) -> f64 {
     }
     let s = p.sigma_range;
     let conv = if echo {
-        let lo = normal_cdf((r - p.thickness / 2.0 - d) / s);
-        let hi = normal_cdf((r + p.thickness / 2.0 - d) / s);
+        let lo = normal_cdf((r - d) / s);
+        let hi = normal_cdf((r + p.thickness - d) / s);
         hi - lo + 0.5 * (1.0 - hi)
     } else {
         0.5 * (1.0 - normal_cdf((r - d) / s))
@@ -359,21 +363,29 @@ mod tests {
     fn matthies_elfes_by_hand() {
         let mut p = params(Paradigm::MatthiesElfes);
         (p.sigma_range, p.thickness, p.sigma_angle) = (1.0, 2.0, 0.1);
-        // d = R: a' = -1, b = 1: Phi(1) - Phi(-1) + 0.5 (1 - Phi(1)) = 0.762017.
+        // d = R + 1, the middle of the band [R, R + 2): a' = -1, b = 1: Phi(1) - Phi(-1) +
+        // 0.5 (1 - Phi(1)) = 0.682689 + 0.079328 = 0.762017.
         assert!(close(
-            matthies_elfes(20.0, 0.0, 20.0, true, &p),
+            matthies_elfes(21.0, 0.0, 20.0, true, &p),
             0.762_017,
             1e-6
         ));
-        // d = R - 1: a' = 0, b = 2: 0.488625.
+        // d = R: a' = 0, b = 2: 0.977250 - 0.5 + 0.5 x 0.022750 = 0.488625.
+        assert!(close(
+            matthies_elfes(20.0, 0.0, 20.0, true, &p),
+            0.488_625,
+            1e-6
+        ));
+        // d = R - 1, in front of the surface: a' = 1, b = 3: 0.998650 - 0.841345 + 0.000675 =
+        // 0.157980.
         assert!(close(
             matthies_elfes(19.0, 0.0, 20.0, true, &p),
-            0.488_625,
+            0.157_980,
             1e-6
         ));
         // At a = sigma_a: 0.5 + 0.262017 exp(-1/2) = 0.658921.
         assert!(close(
-            matthies_elfes(20.0, 0.1, 20.0, true, &p),
+            matthies_elfes(21.0, 0.1, 20.0, true, &p),
             0.658_921,
             1e-6
         ));

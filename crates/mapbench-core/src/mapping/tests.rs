@@ -100,17 +100,46 @@ fn matthies_elfes_updates_in_log_odds_and_clamps() {
     let pose = (0.5, 20.5, 0.0);
     one(&mut b, pose, 30.0, false);
     let m = b.occupancy();
-    // On the axis, d = col: at d = R the model gives 0.762017 (see the model's tests), well
-    // before it p_min, far beyond it nothing.
-    assert!((m[20 * 60 + 30] - 0.762_017).abs() < 1e-6);
+    // On the axis, d = col: at d = R + 1 the model gives 0.762017 (see the model's tests),
+    // well before it p_min, far beyond it nothing.
+    assert!((m[20 * 60 + 31] - 0.762_017).abs() < 1e-6);
     assert!((m[20 * 60 + 10] - 0.1).abs() < 1e-6);
     assert_eq!(m[20 * 60 + 50], 0.5);
     for _ in 0..100 {
         one(&mut b, pose, 30.0, false);
     }
     let m = b.occupancy();
-    assert_eq!(m[20 * 60 + 30], logistic(4.6) as f32);
+    assert_eq!(m[20 * 60 + 31], logistic(4.6) as f32);
     assert_eq!(m[20 * 60 + 10], logistic(-4.6) as f32);
+}
+
+#[test]
+fn matthies_elfes_no_echo_from_inside_the_blind_zone() {
+    // A well-seen wall (p = 0.99) on columns 10..14 of a 20 x 30 grid; a sensor 1 cell from it
+    // (inside the 2-cell blind zone) looking into it gets no echo. The march along the axis
+    // meets the wall at t = 1: b = 0.99, so every cell's ratio is mixed as 0.01 Lambda + 0.99
+    // and the wall stays nearly as it was; without the rule the reading clears it. Looking away
+    // from the wall (nothing seen there), the reading counts.
+    let run = |blind: f64, heading: f64| {
+        let mut b = builder(Paradigm::MatthiesElfes, 20, 30, &[("blind_zone", blind)]);
+        if let State::LogOdds { l } = &mut b.state {
+            for r in 0..20 {
+                l[r * 30 + 10..r * 30 + 14].fill(4.6);
+            }
+        }
+        one(&mut b, (9.0, 10.5, heading), 0.0, true);
+        b.occupancy()
+    };
+    let kept = run(1.0, 0.0);
+    let cleared = run(0.0, 0.0);
+    // Cell [10, 12] is 3.5 cells down the axis: p_min there, ln(1/9) = -2.197225; mixed:
+    // ln(0.01 / 9 + 0.99) = -0.008906, so L = 4.6 - 0.008906.
+    assert!((kept[10 * 30 + 12] as f64 - logistic(4.6 - 0.008_906)).abs() < 1e-6);
+    assert!((cleared[10 * 30 + 12] as f64 - logistic(4.6 - 2.197_225)).abs() < 1e-6);
+    // Looking away: the march meets only unknown cells (the sensor's own cell and the one
+    // behind it), which do not count: b = 0, the reading counts in full, ln(1/9).
+    let away = run(1.0, PI);
+    assert!((away[10 * 30 + 5] as f64 - logistic(-2.197_225)).abs() < 1e-6);
 }
 
 #[test]
