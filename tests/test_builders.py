@@ -96,15 +96,17 @@ NOT_A_CLASS = 3
 SPEC = GridSpec(0.1, rows=4, cols=5)
 
 #: Floors of (occupied cells near walls, free cells inside the world that are ideal free) on
-#: the corridor, seed 3, 60 s; measured 0.82 / 0.84, 0.98 / 0.83, 0.58 / 0.80, 0.63 / 0.80,
-#: 0.96 / 0.80, 0.96 / 0.79, 0.94 / 0.79 in this order. Seed 1 gives about the same; seed 2
-#: (a tour that sees the walls more obliquely) 0.35 to 0.77 near walls, 0.79 to 0.85 free.
+#: the corridor, seed 3, 60 s; measured 0.99 / 0.79, 0.93 / 0.80, 0.58 / 0.80, 0.61 / 0.81,
+#: 0.82 / 0.82, 0.96 / 0.79, 0.99 / 0.80 in this order (before Konolige's evidence was shared
+#: over the arc and Matthies-Elfes's band moved behind the surface: konolige 0.82 / 0.84,
+#: matthies-elfes+lfp 0.96 / 0.80). Seed 2 (a tour that sees the walls more obliquely) gave
+#: 0.35 to 0.77 near walls, 0.79 to 0.85 free, with the models of then.
 CORRIDOR_FLOORS = {
-    "konolige": (0.75, 0.75),
-    "konolige+lfp": (0.9, 0.75),
+    "konolige": (0.9, 0.75),
+    "konolige+lfp": (0.85, 0.75),
     "log-odds": (0.5, 0.75),
     "matthies-elfes": (0.55, 0.75),
-    "matthies-elfes+lfp": (0.9, 0.75),
+    "matthies-elfes+lfp": (0.75, 0.75),
     "moravec-elfes": (0.9, 0.75),
     "moravec-elfes+lfp": (0.85, 0.75),
 }
