@@ -43,7 +43,8 @@ from mapbench.logs import (
     read_udacity_sonar,
 )
 from mapbench.mapfiles import read_map
-from mapbench.sim import simulate
+from mapbench.metrics import score
+from mapbench.sim import SonarModel, simulate
 
 
 class MyBuilder:
@@ -606,3 +607,132 @@ def test_real_logs_build_with_presets(shared_data: Path, tmp_path: Path) -> None
         occupied = float(grid.occupied.mean())
         print(f"{stem}: {grid.shape} cells, occupied {occupied:.3f}")
         assert REAL_OCCUPIED_BAND[0] <= occupied <= REAL_OCCUPIED_BAND[1]
+
+
+# --- the ideal sensor -------------------------------------------------------------------------
+
+#: A perfect narrow sonar: the Pioneer's ring with a 4-degree beam, every surface echoing (the
+#: critical angle 90 degrees, no mirror bounces) and no range noise.
+IDEAL_NARROW_RIG = dataclasses.replace(PIONEER_3DX, beam_width_rad=math.radians(4.0))
+IDEAL_SONAR = SonarModel(
+    critical_angle_rad=math.pi / 2, max_bounces=0, noise_base_m=0.0, noise_per_m=0.0
+)
+
+#: The presets held to the ideal-sensor bounds (every sonar preset).
+IDEAL_PRESETS = [
+    "moravec-elfes",
+    "moravec-elfes+lfp",
+    "matthies-elfes",
+    "matthies-elfes+lfp",
+    "konolige",
+    "konolige+lfp",
+    "log-odds",
+]
+
+
+@pytest.fixture(scope="session")
+def ideal_narrow_logs() -> dict[str, tuple[OccupancyGrid, SensorLog]]:
+    """A whole tour of ``office`` and ``maze`` (seed 0, 10 Hz, 0.05 m) with the perfect narrow
+    sonar and their ideal maps, simulated once per session."""
+    out = {}
+    for world in ("office", "maze"):
+        log = simulate(world, rig=IDEAL_NARROW_RIG, seed=0, sonar=IDEAL_SONAR)
+        out[world] = (worlds.ideal_map(world), log)
+    return out
+
+
+@pytest.mark.parametrize("world", ["office", "maze"])
+@pytest.mark.parametrize("name", IDEAL_PRESETS)
+def test_every_preset_maps_a_world_with_a_perfect_narrow_sensor(
+    name: str, world: str, ideal_narrow_logs: dict[str, tuple[OccupancyGrid, SensorLog]]
+) -> None:
+    """With true poses and a perfect narrow sensor every paradigm must map the world almost
+    perfectly for navigation: path analysis's FN and FP rates at most 0.05.
+
+    Measured at seed 0 (FN / FP): office 0 / 0 for every preset; maze 0 / 0 for every preset.
+    Before Konolige's evidence was shared over the arc (and alpha had its floor), konolige
+    missed on FN (office 0.12, maze 0.11); before Matthies-Elfes's band moved behind the surface
+    and its no-echo readings from a blocked blind zone were mixed, matthies-elfes missed on FP
+    (office 0.11, maze 0.42).
+    """
+    ideal, log = ideal_narrow_logs[world]
+    grid = build_map(log, name, spec=ideal.spec)
+    pa = score(ideal, grid).path_analysis
+    print(
+        f"{name} on {world}, ideal narrow sensor: FN {pa.false_negative_rate:.3f} "
+        f"({pa.failed_pair_count} of {pa.pairs}), FP {pa.false_positive_rate:.3f}"
+    )
+    assert pa.pairs > 0 and len(pa.endpoints) > 0
+    assert pa.false_negative_rate <= 0.05
+    assert pa.false_positive_rate <= 0.05
+
+
+def test_konolige_cell_credit_on_the_ideal_sensor_is_reported(
+    ideal_narrow_logs: dict[str, tuple[OccupancyGrid, SensorLog]],
+) -> None:
+    """The single-cell hit credit (the ablation) on the maze log: reported, and it differs from
+    the shared credit. It gives every cell of an echo's arc the echo's full credit, so it
+    leaves more phantom cells (ideal free cells seen with p > 0.5; measured 0.101 shared, 0.186
+    single-cell)."""
+    for world in ("maze",):
+        ideal, log = ideal_narrow_logs[world]
+        shares = {}
+        for credit in ("arc", "cell"):
+            grid = build_map(log, "konolige", spec=ideal.spec, params={"hit_credit": credit})
+            pa = score(ideal, grid).path_analysis
+            seen = ideal.free & (grid.data != 0.5)
+            shares[credit] = float((grid.data[seen] > 0.5).mean())
+            print(
+                f"konolige hit_credit={credit} on {world}: FN {pa.false_negative_rate:.3f}, "
+                f"FP {pa.false_positive_rate:.3f}, phantom share {shares[credit]:.4f}"
+            )
+        assert shares["arc"] < shares["cell"]
+
+
+def test_hit_credit_is_given_by_name() -> None:
+    spec = GridSpec(0.05, rows=30, cols=30)
+    for credit, number in (("arc", 1.0), ("cell", 0.0)):
+        b = make("konolige", spec, PIONEER_3DX, hit_credit=credit)
+        assert b.params()["hit_credit"] == number  # type: ignore[attr-defined]
+    with pytest.raises(InvalidInputError, match="hit_credit must be one of cell, arc"):
+        make("konolige", spec, PIONEER_3DX, hit_credit="all")
+    (konolige,) = [p for p in paradigms() if p["name"] == "konolige"]
+    assert konolige["parameters"]["hit_credit"] == "arc"
+
+
+@pytest.mark.parametrize("name", ["moravec-elfes", "matthies-elfes", "konolige", "log-odds"])
+def test_reading_weights_weaken_readings(name: str, corridor_log: SensorLog) -> None:
+    """Weights 1 give the map of no weights and weights 0 leave the map unknown, over 200
+    steps. One echo between 1.5 and 4 m into the empty map with weight 0.5: the
+    log-odds paradigms add half its increment (logit p halves); Konolige's mixture gives
+    ``ln((Lambda + 1) / 2)`` with ``Lambda = exp(logit p)`` of the full reading (its ``w`` is
+    0 on the empty map); Moravec-Elfes's ``Emp`` halves (``pE -> pE / 2``) where it wins."""
+    ideal = worlds.ideal_map("corridor", resolution_m=0.1)
+    poses, ranges = corridor_log.true_poses[:200], corridor_log.ranges_m[:200]
+
+    def built(p: np.ndarray, r: np.ndarray, weights: np.ndarray | None) -> np.ndarray:
+        b = make(name, ideal.spec, corridor_log.rig)
+        b.integrate_steps(p, r, weights)  # type: ignore[attr-defined]
+        return b.occupancy().astype(np.float64)
+
+    plain = built(poses, ranges, None)
+    np.testing.assert_array_equal(built(poses, ranges, np.ones(ranges.shape)), plain)
+    assert (built(poses, ranges, np.zeros(ranges.shape)) == 0.5).all()
+    k, j = np.argwhere((ranges > 1.5) & (ranges < 4.0))[0]
+    one = np.full((1, ranges.shape[1]), np.nan)
+    one[0, j] = ranges[k, j]
+    full = built(poses[k : k + 1], one, None)
+    half = built(poses[k : k + 1], one, np.full(one.shape, 0.5))
+    touched = full != 0.5
+    assert touched.sum() > 10 and (half[~touched] == 0.5).all()
+    logit = lambda q: np.log(q / (1 - q))  # noqa: E731
+    if name == "konolige":
+        want = np.log((np.exp(logit(full[touched])) + 1) / 2)
+    elif name == "moravec-elfes":
+        free = full < 0.5
+        want = None
+        np.testing.assert_allclose(half[free] - 0.5, (full[free] - 0.5) / 2, atol=1e-6)
+    else:
+        want = logit(full[touched]) / 2
+    if want is not None:
+        np.testing.assert_allclose(logit(half[touched]), want, atol=1e-4)
