@@ -341,6 +341,72 @@ def test_lfp_clip_replaces_a_specular_reading_by_the_prediction() -> None:
     assert not keep[1] and out[1] == pytest.approx(lfp.last.predicted_m[1])
 
 
+def test_lfp_confidence_from_residual_and_incidence() -> None:
+    """Transducer 1 at 40 degrees of incidence (past the critical angle 22.5 by more than the
+    5-degree margin: s = 1), reading 3 m where the wall is predicted at r_pred: agreement
+    exp(-(3 - r_pred)^2 / (2 0.15^2)) = 0 to 1e-30, confidence 1 - (1 - 0) 1 = 0. A reading
+    0.1 m longer than predicted: agreement exp(-0.5 (0.1 / 0.15)^2) = 0.800737, confidence
+    0.800737. Shorter than predicted, or the head-on transducer 0 (incidence 0 on the wall: s
+    = 0): confidence 1. With the critical angle at 40 degrees (s = smoothstep(35, 45, 40) =
+    0.5), the 0.1-m-long reading: 1 - 0.199263 x 0.5 = 0.900368."""
+    lfp = LfpFilter(PIONEER_3DX, refit_every_s=0.1)
+    for pose, ranges in wall_rig_steps():
+        lfp.filter(pose, ranges)
+    base = wall_rig_steps()[-1][1].copy()
+    lfp.filter((3.0, 0.0, 0.0), base)
+    assert lfp.last is not None
+    predicted = lfp.last.predicted_m[1]
+    cases = [(3.0, 0.0), (predicted + 0.1, 0.800737), (predicted - 0.1, 1.0)]
+    for r1, want in cases:
+        ranges = base.copy()
+        ranges[1] = r1
+        lfp.filter((3.0, 0.0, 0.0), ranges)
+        assert lfp.last.confidence[1] == pytest.approx(want, abs=1e-6)
+        assert lfp.last.confidence[0] == 1.0
+    assert lfp.last.agreement[1] == pytest.approx(math.exp(-0.5 * (0.1 / 0.15) ** 2), abs=1e-6)
+    wide = LfpFilter(PIONEER_3DX, refit_every_s=0.1, critical_angle_rad=lfp.last.incidence_rad[1])
+    for pose, ranges in wall_rig_steps():
+        wide.filter(pose, ranges)
+    ranges = base.copy()
+    ranges[1] = predicted + 0.1
+    wide.filter((3.0, 0.0, 0.0), ranges)
+    assert wide.last is not None
+    assert wide.last.confidence[1] == pytest.approx(1 - (1 - 0.800737) * 0.5, abs=1e-5)
+
+
+def test_lfp_weaken_gives_the_builder_the_confidences() -> None:
+    """With action="weaken" no reading is discarded: the builder integrates each with its
+    confidence as weight, which for the built-in kernels is integrate_weighted."""
+    spec = GridSpec(0.05, -1.0, -1.0, rows=120, cols=120)
+    calls: list[tuple[np.ndarray, np.ndarray]] = []
+
+    class Recorder(MyBuilder):
+        def integrate_weighted(self, pose, ranges_m, weights):  # type: ignore[no-untyped-def]
+            calls.append((np.array(ranges_m), np.array(weights)))
+
+    lfp = Lfp(Recorder(spec, PIONEER_3DX), PIONEER_3DX, refit_every_s=0.1, action="weaken")
+    steps = wall_rig_steps()
+    for pose, ranges in steps:
+        lfp.integrate(pose, ranges)
+    ranges = steps[-1][1].copy()
+    ranges[1] = 3.0
+    lfp.integrate((3.0, 0.0, 0.0), ranges)
+    got_ranges, weights = calls[-1]
+    np.testing.assert_array_equal(got_ranges, ranges)
+    assert lfp.filter.last is not None
+    np.testing.assert_array_equal(weights, lfp.filter.last.confidence)
+    assert weights[1] == pytest.approx(0.0, abs=1e-9) and weights[0] == 1.0
+    with pytest.raises(InvalidInputError, match="integrate_weighted"):
+        Lfp(MyBuilder(spec, PIONEER_3DX), PIONEER_3DX, action="weaken")
+    grid = build_map(
+        simulate("corridor", seed=3, duration_s=10),
+        "konolige+lfp",
+        resolution_m=0.1,
+        params={"action": "weaken"},
+    )
+    assert (grid.data > 0.5).any() and (grid.data < 0.5).any()
+
+
 def test_lfp_is_deterministic() -> None:
     log = simulate("star", seed=5, duration_s=20)
     outs = []

@@ -1,5 +1,5 @@
 """Linear feature prediction (LFP): a sonar reading filter that predicts each reading from the
-walls seen so far and discards (or clips) the specular ones.
+walls seen so far and discards, clips or weakens the specular ones.
 
 After O'Sullivan (2003): walls are fitted as line segments to the endpoints of reliable readings
 in a sliding window; each new reading's beam axis is intersected with those segments, giving
@@ -29,15 +29,24 @@ reconstruction of DESIGN section 7.4, every threshold a parameter of :class:`Lfp
    the predicted range ``r_pred`` and the incidence ``phi`` (angle between the axis and the
    wall's normal). Readings that meet no segment (or no segment within the maximum range) get
    no prediction.
-4. *Confidence and decision.* ``confidence = exp(-(r - r_pred)^2 / (2 range_tolerance_m^2))``
-   (1 without a prediction). A reading is *specular* when ``phi > critical_angle_rad``,
-   ``r > r_pred`` and ``confidence < min_confidence``; a no-echo reading counts as ``r =
-   rig.max_range_m``, so it is specular when a wall it meets obliquely is predicted well
-   within range. Specular readings are either discarded (``action="discard"``, as O'Sullivan
-   does: the reading becomes NaN, which every builder skips, see
+4. *Agreement, confidence and decision.* ``agreement = exp(-(r - r_pred)^2 / (2
+   range_tolerance_m^2))`` (1 without a prediction). A reading is *specular* when ``phi >
+   critical_angle_rad``, ``r > r_pred`` and ``agreement < min_confidence``; a no-echo reading
+   counts as ``r = rig.max_range_m``, so it is specular when a wall it meets obliquely is
+   predicted well within range. The reading's *confidence*, the probability that it is not
+   specular, grows from both signs: ``confidence = 1 - (1 - agreement) s(phi)`` for readings
+   longer than predicted, with ``s = smoothstep(critical_angle_rad - incidence_margin_rad,
+   critical_angle_rad + incidence_margin_rad, phi)`` (how far the incidence is past the
+   critical angle), and 1 for the others (shorter than predicted: something nearer, not a
+   mirror; or no prediction). Specular readings are either discarded (``action="discard"``, as
+   O'Sullivan does: the reading becomes NaN, which every builder skips, see
    :class:`~mapbench.builders.protocol.MapBuilder`) or clipped to the predicted wall
    (``action="clip"``: ``r <- r_pred``, so they confirm the wall instead of clearing space
-   behind it). Specular readings never enter the window.
+   behind it); or every reading is kept and weakened by its confidence (``action="weaken"``,
+   O'Sullivan's predictor weighting a reading rather than deciding on it: the builder gets the
+   confidence as the reading's weight, see
+   :meth:`~mapbench.builders.presets.RustBuilder.integrate_weighted`). Specular readings never
+   enter the window.
 
 References
 ----------
@@ -104,11 +113,15 @@ class LfpParams:
     range_tolerance_m : float
         Spread of the confidence's Gaussian in ``r - r_pred`` [m]; > 0.
     min_confidence : float
-        Oblique readings longer than predicted with a confidence below this are specular;
+        Oblique readings longer than predicted with an agreement below this are specular;
         in (0, 1).
-    action : {"discard", "clip"}
+    incidence_margin_rad : float
+        Half width [rad] of the ramp of the confidence's incidence factor about the critical
+        angle; in (0, pi/4]. Default 5 degrees.
+    action : {"discard", "clip", "weaken"}
         What becomes of a specular reading: NaN (no reading, skipped by the builder), or the
-        predicted range.
+        predicted range; or, with ``"weaken"``, every reading goes to the builder weighted by
+        its confidence (the builder must have ``integrate_weighted``).
     seed : int
         Seed of the RANSAC generator.
     """
@@ -128,6 +141,7 @@ class LfpParams:
     critical_angle_rad: float = math.radians(22.5)
     range_tolerance_m: float = 0.15
     min_confidence: float = 0.5
+    incidence_margin_rad: float = math.radians(5.0)
     action: str = "discard"
     seed: int = 0
 
@@ -158,8 +172,18 @@ class LfpParams:
                 object.__setattr__(self, name, value)
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise InvalidInputError(f"lfp: {name} must be an integer >= {low}, got {value!r}")
-        if self.action not in ("discard", "clip"):
-            raise InvalidInputError(f"lfp: action must be 'discard' or 'clip', got {self.action!r}")
+        if not (
+            isinstance(self.incidence_margin_rad, (int, float))
+            and 0 < self.incidence_margin_rad <= math.pi / 4
+        ):
+            raise InvalidInputError(
+                "lfp: incidence_margin_rad must lie in (0, pi/4], "
+                f"got {self.incidence_margin_rad!r}"
+            )
+        if self.action not in ("discard", "clip", "weaken"):
+            raise InvalidInputError(
+                f"lfp: action must be 'discard', 'clip' or 'weaken', got {self.action!r}"
+            )
         if isinstance(self.seed, float) and self.seed.is_integer():
             object.__setattr__(self, "seed", int(self.seed))
         if isinstance(self.seed, bool) or not isinstance(self.seed, int):
@@ -195,14 +219,18 @@ class LfpAssessment:
         Range the line features predict [m], NaN without a prediction.
     incidence_rad : array of float
         Angle between the beam axis and the predicted wall's normal [rad], NaN without one.
-    confidence : array of float
+    agreement : array of float
         Agreement of reading and prediction in [0, 1] (1 without a prediction).
+    confidence : array of float
+        Probability in [0, 1] that the reading is not specular, from the agreement and the
+        incidence (1 without a prediction).
     specular : array of bool
         Readings judged specular.
     """
 
     predicted_m: np.ndarray
     incidence_rad: np.ndarray
+    agreement: np.ndarray
     confidence: np.ndarray
     specular: np.ndarray
 
@@ -287,7 +315,9 @@ class LfpFilter:
         self.last = assessment
         out = r.copy()
         spec = assessment.specular
-        if self.params.action == "discard":
+        if self.params.action == "weaken":
+            pass  # the builder weighs every reading by its confidence
+        elif self.params.action == "discard":
             # Not a no-echo reading: that would clear the whole cone, the very evidence of free
             # space the filter is there to withhold.
             out[spec] = np.nan
@@ -317,16 +347,20 @@ class LfpFilter:
         )
         predicted, incidence = hits[:, 0], hits[:, 1]
         known = np.isfinite(predicted)
-        confidence = np.ones(n)
+        agreement = np.ones(n)
         diff = r[known] - predicted[known]
-        confidence[known] = np.exp(-0.5 * (diff / p.range_tolerance_m) ** 2)
+        agreement[known] = np.exp(-0.5 * (diff / p.range_tolerance_m) ** 2)
         specular = np.zeros(n, bool)
+        phi = incidence[known]
         specular[known] = (
-            (incidence[known] > p.critical_angle_rad)
-            & (diff > 0)
-            & (confidence[known] < p.min_confidence)
+            (phi > p.critical_angle_rad) & (diff > 0) & (agreement[known] < p.min_confidence)
         )
-        return LfpAssessment(predicted, incidence, confidence, specular)
+        lo = p.critical_angle_rad - p.incidence_margin_rad
+        t = np.clip((phi - lo) / (2 * p.incidence_margin_rad), 0.0, 1.0)
+        oblique = t * t * (3 - 2 * t)
+        confidence = np.ones(n)
+        confidence[known] = np.where(diff > 0, 1 - (1 - agreement[known]) * oblique, 1.0)
+        return LfpAssessment(predicted, incidence, agreement, confidence, specular)
 
     def _add_candidates(self, ends: np.ndarray) -> None:
         p = self.params
@@ -386,12 +420,22 @@ class Lfp:
         self.inner = inner
         self.filter = LfpFilter(rig, **params)
         self.discarded = 0
+        if self.filter.params.action == "weaken" and not hasattr(inner, "integrate_weighted"):
+            raise InvalidInputError(
+                "lfp: action='weaken' needs a builder with integrate_weighted (the built-in "
+                f"kernels have it), got {type(inner).__name__}"
+            )
 
     def integrate(self, pose: tuple[float, float, float], ranges_m: np.ndarray) -> None:
-        """Filter, then integrate into the wrapped builder."""
+        """Filter, then integrate into the wrapped builder (weighted by the readings'
+        confidences with ``action="weaken"``)."""
         ranges, keep = self.filter.filter(pose, ranges_m)
         self.discarded += int((~keep).sum())
-        self.inner.integrate(pose, ranges)
+        if self.filter.params.action == "weaken":
+            assert self.filter.last is not None
+            self.inner.integrate_weighted(pose, ranges, self.filter.last.confidence)  # type: ignore[attr-defined]
+        else:
+            self.inner.integrate(pose, ranges)
 
     def occupancy(self) -> np.ndarray:
         """The wrapped builder's map."""
