@@ -10,8 +10,8 @@
 //! For a cell, `d` is the distance from the sensor to its centre [cells] and `a` the signed
 //! angle of its centre off the beam axis [rad]. A sonar reading touches the cells of its cone,
 //! `|a| <= beam_width / 2` and `d <= extent`, where the extent is where the model's evidence
-//! ends (`min(R + eps, max_range)` for Moravec-Elfes, `R + thickness + 3 sigma_range` for
-//! Matthies-Elfes, `R + 3 delta(R)` for Konolige, `R + thickness / 2` for the plain model, and
+//! ends (`min(R + eps, max_range)` for Moravec-Elfes, `R + band_offset + thickness + 3 sigma_range`
+//! for Matthies-Elfes, `R + 3 delta(R)` for Konolige, `R + thickness / 2` for the plain model, and
 //! `max_range` for no-echo readings, each capped at `max_range`; Konolige's also at `1 / alpha1`,
 //! where `alpha` and so the evidence vanish); each row of the sector is cut to its span and
 //! the cells of the span are tested exactly. A laser reading touches the cells whose centres lie
@@ -110,6 +110,7 @@
 //! | `sigma_range` | 1.0 (0.05 m) | cells, > 0 | matthies-elfes |
 //! | `sigma_angle` | 0.1309 (7.5 deg) | rad, > 0 | matthies-elfes |
 //! | `thickness` | 2.0 (0.1 m); 1.0 for the laser | cells, > 0 | matthies-elfes, log-odds-* |
+//! | `band_offset` | 0.0 | cells, in [-thickness, 0] | matthies-elfes |
 //! | `p_min`, `p_max` | 0.1, 0.9 | probability, 0 < p_min <= 0.5 <= p_max < 1 | matthies-elfes |
 //! | `blind_zone` | 1 | switch, 0 or 1 | matthies-elfes |
 //! | `delta0` | 0.2 (0.01 m) | cells, > 0 | konolige |
@@ -202,6 +203,7 @@ pub struct Params {
     pub sigma_range: f64,
     pub sigma_angle: f64,
     pub thickness: f64,
+    pub band_offset: f64,
     pub p_min: f64,
     pub p_max: f64,
     pub blind_zone: f64,
@@ -243,6 +245,7 @@ pub fn param_table(kind: Paradigm) -> &'static [(&'static str, f64)] {
             ("sigma_range", 1.0),
             ("sigma_angle", BEAM / 4.0),
             ("thickness", 2.0),
+            ("band_offset", 0.0),
             ("p_min", 0.1),
             ("p_max", 0.9),
             ("blind_zone", 1.0),
@@ -300,6 +303,7 @@ impl Params {
             "sigma_range" => &mut self.sigma_range,
             "sigma_angle" => &mut self.sigma_angle,
             "thickness" => &mut self.thickness,
+            "band_offset" => &mut self.band_offset,
             "p_min" => &mut self.p_min,
             "p_max" => &mut self.p_max,
             "blind_zone" => &mut self.blind_zone,
@@ -336,6 +340,7 @@ impl Params {
             sigma_range: 1.0,
             sigma_angle: BEAM / 4.0,
             thickness: 2.0,
+            band_offset: 0.0,
             p_min: 0.1,
             p_max: 0.9,
             blind_zone: 1.0,
@@ -403,7 +408,7 @@ impl Params {
             }
         }
         let used = |n: &str| param_table(kind).iter().any(|&(t, _)| t == n);
-        let rules: [(&str, bool, &str); 25] = [
+        let rules: [(&str, bool, &str); 26] = [
             (
                 "beam_width",
                 self.beam_width > 0.0 && self.beam_width <= PI,
@@ -416,6 +421,11 @@ impl Params {
             ("sigma_range", self.sigma_range > 0.0, "> 0 cells"),
             ("sigma_angle", self.sigma_angle > 0.0, "> 0 rad"),
             ("thickness", self.thickness > 0.0, "> 0 cells"),
+            (
+                "band_offset",
+                self.band_offset <= 0.0 && self.band_offset >= -self.thickness,
+                "in [-thickness, 0] cells",
+            ),
             (
                 "p_min",
                 self.p_min > 0.0 && self.p_min <= 0.5,
@@ -827,7 +837,7 @@ impl GridBuilder {
                 match kind {
                     Paradigm::MatthiesElfes => {
                         let extent = if echo {
-                            (r + p.thickness + 3.0 * p.sigma_range).min(p.max_range)
+                            (r + p.band_offset + p.thickness + 3.0 * p.sigma_range).min(p.max_range)
                         } else {
                             p.max_range
                         };

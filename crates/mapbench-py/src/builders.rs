@@ -23,7 +23,8 @@ use crate::{slice, to_2d, to_py_err};
 ///   `max_range` 100.0 cells (5 m);
 /// - "moravec-elfes": `range_error` 2.0 cells (eps);
 /// - "matthies-elfes": `sigma_range` 1.0 cells, `sigma_angle` 0.1309 rad (7.5 deg),
-///   `thickness` 2.0 cells, `p_min` 0.1, `p_max` 0.9, `l_max` 4.6 (log-odds clamp);
+///   `thickness` 2.0 cells, `band_offset` 0.0 cells, `p_min` 0.1, `p_max` 0.9, `blind_zone`
+///   1 (0 = off), `l_max` 4.6 (log-odds clamp);
 /// - "konolige": `delta0` 0.2 cells (0.01 m), `delta1` 0.015, `alpha0` 0.6, `alpha1` 0.0125
 ///   per cell (0.25 / m), `alpha_min` 0.05, `hazard` 0.01 per cell, `hit_credit` 1 (0 =
 ///   cell, 1 = arc), `angle_falloff` 1, `pose_buckets` 8 (0 = off), `range_bands` 2,

@@ -52,7 +52,7 @@ __all__ = [
 #: The cell size [m] the kernels' defaults assume.
 _KERNEL_DEFAULT_CELL_M = 0.05
 #: Kernel parameters that are lengths [cells], and inverse lengths [1 / cells].
-_LENGTHS = ("range_error", "sigma_range", "thickness", "delta0", "ray_width")
+_LENGTHS = ("range_error", "sigma_range", "thickness", "band_offset", "delta0", "ray_width")
 _INVERSE_LENGTHS = ("alpha1", "hazard")
 #: Kernel parameters that choose between named forms, and the kernel's number for each name:
 #: Konolige's ``hit_credit``, the return's evidence shared over the arc with the current map

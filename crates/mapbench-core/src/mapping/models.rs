@@ -101,17 +101,18 @@ pub fn moravec_elfes_occupied(d: f64, a: f64, r: f64, p: &Params) -> f64 {
 /// occupancy in `[p_min, p_max]`.
 ///
 /// The ideal profile is 0 before the reading, 1 on the surface and 0.5 beyond. To give the
-/// surface mass under a convolution it is a band of width `t = thickness` starting at `R`, the
-/// range of the surface, and reaching behind it (reconstruction: the paper's ideal profile is 1
-/// in the cell holding the return): `ideal(x) = 0` for `x < R`, 1 for `R <= x < R + t`, 0.5
-/// beyond. (A band centred on `R`, as this model had it before, puts half the surface in front
-/// of the surface: the cell in front of a wall got `p = 0.66` from every echo, which thickened
-/// every wall toward the robot by a cell or two and closed the corners of rooms even with a
-/// perfect narrow sensor.) Convolved along the range with `N(0, sigma_r^2)` (`sigma_r =
-/// sigma_range`), with `Phi` the normal distribution function:
+/// surface mass under a convolution it is a band of width `t = thickness` starting at
+/// `R_0 = R + band_offset` (reconstruction: the paper's ideal profile is 1 in the cell holding
+/// the return): `ideal(x) = 0` for `x < R_0`, 1 for `R_0 <= x < R_0 + t`, 0.5 beyond. The default
+/// `band_offset = 0` starts it at the surface and reaches behind it; `-t/2` centres it on `R`
+/// (this model's form before), which puts half the surface in front of the surface: the cell in
+/// front of a wall got `p = 0.66` from every echo, which thickened every wall toward the robot
+/// by a cell or two and closed the corners of rooms even with a perfect narrow sensor.
+/// Convolved along the range with `N(0, sigma_r^2)` (`sigma_r = sigma_range`), with `Phi` the
+/// normal distribution function:
 ///
-/// `p_conv(d) = Phi(b) - Phi(a') + 0.5 (1 - Phi(b))`, `a' = (R - d) / sigma_r`,
-/// `b = (R + t - d) / sigma_r`.
+/// `p_conv(d) = Phi(b) - Phi(a') + 0.5 (1 - Phi(b))`, `a' = (R_0 - d) / sigma_r`,
+/// `b = (R_0 + t - d) / sigma_r`.
 ///
 /// A no-echo reading (`echo == false`, `R` = max range) has no band: `p_conv(d) = 0.5 (1 -
 /// Phi((R - d) / sigma_r))`. The angular Gaussian blends it toward 0.5 off the axis, and the
@@ -125,8 +126,9 @@ pub fn matthies_elfes(d: f64, a: f64, r: f64, echo: bool, p: &Params) -> f64 {
     }
     let s = p.sigma_range;
     let conv = if echo {
-        let lo = normal_cdf((r - d) / s);
-        let hi = normal_cdf((r + p.thickness - d) / s);
+        let start = r + p.band_offset;
+        let lo = normal_cdf((start - d) / s);
+        let hi = normal_cdf((start + p.thickness - d) / s);
         hi - lo + 0.5 * (1.0 - hi)
     } else {
         0.5 * (1.0 - normal_cdf((r - d) / s))
@@ -381,6 +383,16 @@ mod tests {
         assert!(close(
             matthies_elfes(19.0, 0.0, 20.0, true, &p),
             0.157_980,
+            1e-6
+        ));
+        // The band centred on R (band_offset = -1): d = R is its middle, 0.762017.
+        let centred = Params {
+            band_offset: -1.0,
+            ..p
+        };
+        assert!(close(
+            matthies_elfes(20.0, 0.0, 20.0, true, &centred),
+            0.762_017,
             1e-6
         ));
         // At a = sigma_a: 0.5 + 0.262017 exp(-1/2) = 0.658921.
