@@ -20,6 +20,7 @@ from mapbench.builders import (
     LfpFilter,
     LfpParams,
     MapBuilder,
+    Preprocess,
     build_map,
     check_occupancy,
     grid_for,
@@ -802,3 +803,48 @@ def test_reading_weights_weaken_readings(name: str, corridor_log: SensorLog) -> 
         want = logit(full[touched]) / 2
     if want is not None:
         np.testing.assert_allclose(logit(half[touched]), want, atol=1e-4)
+
+
+# --- Moravec and Elfes's preprocessing --------------------------------------------------------
+
+
+def test_preprocessing_is_off_by_default_and_rejects_limits(corridor_log: SensorLog) -> None:
+    """Without the options the preset is the bare builder (its maps unchanged); with
+    reject_limits the no-echo readings (and any below min range) are discarded, so the map
+    equals the bare builder's with those readings made NaN."""
+    spec = worlds.ideal_map("corridor", resolution_m=0.1).spec
+    rig = corridor_log.rig
+    assert not isinstance(make("moravec-elfes", spec, rig), Preprocess)
+    poses, ranges = corridor_log.true_poses[:300], corridor_log.ranges_m[:300]
+    rejecting = make("moravec-elfes", spec, rig, reject_limits=True)
+    bare = make("moravec-elfes", spec, rig)
+    masked = np.where((ranges < rig.min_range_m) | (ranges >= rig.max_range_m), np.nan, ranges)
+    assert np.isnan(masked).any()
+    for k in range(len(poses)):
+        rejecting.integrate(tuple(poses[k]), ranges[k])
+        bare.integrate(tuple(poses[k]), masked[k])
+    np.testing.assert_array_equal(rejecting.occupancy(), bare.occupancy())
+    with pytest.raises(InvalidInputError, match="average_pose must be true or false"):
+        make("konolige", spec, rig, average_pose="yes")
+
+
+def test_preprocessing_averages_the_readings_of_one_pose() -> None:
+    """Three steps at one pose with readings 1.0, 1.2 and NaN then 1.4 for transducer 0 give
+    one step of their means (1.2 and 1.2: NaN left out) when the pose changes; a step at a new
+    pose is held until the map is asked for."""
+    spec = GridSpec(0.05, -3.0, -3.0, rows=120, cols=120)
+    b = make("log-odds", spec, PIONEER_3DX, average_pose=True)
+    ref = make("log-odds", spec, PIONEER_3DX)
+    first = [np.full(16, 1.0), np.full(16, 1.2), np.full(16, 1.4)]
+    first[2][0] = np.nan
+    first[1][0] = 1.4
+    for r in first:
+        b.integrate((0.0, 0.0, 0.0), r)
+    assert isinstance(b, Preprocess) and b.pending == 3
+    b.integrate((0.5, 0.0, 0.0), np.full(16, 2.0))
+    assert b.pending == 1
+    mean = np.full(16, 1.2)
+    ref.integrate((0.0, 0.0, 0.0), mean)
+    ref.integrate((0.5, 0.0, 0.0), np.full(16, 2.0))
+    np.testing.assert_array_equal(b.occupancy(), ref.occupancy())
+    assert b.pending == 0

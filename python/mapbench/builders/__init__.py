@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from mapbench.builders.build import build_map, grid_for, paradigm_table, parse_params
 from mapbench.builders.lfp import Lfp, LfpAssessment, LfpFilter, LfpParams
+from mapbench.builders.preprocess import Preprocess
 from mapbench.builders.presets import PRESETS, RustBuilder, make, names, paradigms
 from mapbench.builders.protocol import MapBuilder, check_occupancy, load_class
 
@@ -19,6 +20,7 @@ __all__ = [
     "LfpFilter",
     "LfpParams",
     "MapBuilder",
+    "Preprocess",
     "RustBuilder",
     "build_map",
     "check_occupancy",

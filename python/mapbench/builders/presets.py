@@ -31,6 +31,7 @@ import numpy as np
 
 from mapbench import _core
 from mapbench.builders.lfp import Lfp, LfpParams
+from mapbench.builders.preprocess import Preprocess, split_options
 from mapbench.builders.protocol import MapBuilder, load_class
 from mapbench.errors import InvalidInputError, MapbenchError
 
@@ -312,7 +313,9 @@ def names() -> list[str]:
 
 def make(name: str, grid: GridSpec, rig: SensorRig, **params: Any) -> MapBuilder:
     """A fresh map builder: a preset by name, or a user class ``"module:Class"`` (made as
-    ``Class(grid, rig, **params)``).
+    ``Class(grid, rig, **params)``). A preset also takes Moravec and Elfes's preprocessing
+    options ``reject_limits`` and ``average_pose`` (:mod:`mapbench.builders.preprocess`; off
+    by default), which wrap it in :class:`~mapbench.builders.preprocess.Preprocess`.
 
     Raises
     ------
@@ -347,12 +350,18 @@ def make(name: str, grid: GridSpec, rig: SensorRig, **params: Any) -> MapBuilder
             f"unknown paradigm {name!r}; known: {', '.join(names())} (or 'module:Class')"
         )
     kernel = preset.kernel_for(rig)
+    options, params = split_options(params)
+    builder: MapBuilder
     if not preset.lfp:
-        return RustBuilder(grid, rig, kind=kernel, **params)
-    lfp_names = set(LfpParams.names())
-    lfp_params = {k: v for k, v in params.items() if k in lfp_names}
-    rest = {k: v for k, v in params.items() if k not in lfp_names}
-    return Lfp(RustBuilder(grid, rig, kind=kernel, **rest), rig, **lfp_params)
+        builder = RustBuilder(grid, rig, kind=kernel, **params)
+    else:
+        lfp_names = set(LfpParams.names())
+        lfp_params = {k: v for k, v in params.items() if k in lfp_names}
+        rest = {k: v for k, v in params.items() if k not in lfp_names}
+        builder = Lfp(RustBuilder(grid, rig, kind=kernel, **rest), rig, **lfp_params)
+    if any(options.values()):
+        builder = Preprocess(builder, rig, **options)
+    return builder
 
 
 def paradigms() -> list[dict[str, Any]]:
