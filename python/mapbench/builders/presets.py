@@ -281,7 +281,8 @@ _BASE = [
         "konolige",
         None,
         False,
-        "MURIEL: Normal range model, pose buckets and a dynamic specular mixture",
+        "MURIEL: Normal range model with the return's evidence shared over the arc, pose "
+        "buckets by bearing and range band, and a dynamic specular mixture",
         "K. Konolige, Improved occupancy grids for map building, Autonomous Robots 4, 1997",
     ),
 ]
