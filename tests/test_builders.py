@@ -716,7 +716,8 @@ def test_every_preset_maps_a_world_with_a_perfect_narrow_sensor(
     """With true poses and a perfect narrow sensor every paradigm must map the world almost
     perfectly for navigation: path analysis's FN and FP rates at most 0.05.
 
-    Measured at seed 0 (FN / FP): office 0 / 0 for every preset; maze 0 / 0 for every preset.
+    Measured at seed 0 (FN / FP): office 0 / 0 for every preset but log-odds (0 / 0.04); maze
+    0 / 0 for every preset; seed 1 the same but konolige office 0 / 0.01, log-odds 0 / 0.03.
     Before Konolige's evidence was shared over the arc (and alpha had its floor), konolige
     missed on FN (office 0.12, maze 0.11); before Matthies-Elfes's band moved behind the surface
     and its no-echo readings from a blocked blind zone were mixed, matthies-elfes missed on FP
