@@ -20,6 +20,7 @@ from mapbench.builders import (
     LfpFilter,
     LfpParams,
     MapBuilder,
+    Preprocess,
     build_map,
     check_occupancy,
     grid_for,
@@ -43,7 +44,8 @@ from mapbench.logs import (
     read_udacity_sonar,
 )
 from mapbench.mapfiles import read_map
-from mapbench.sim import simulate
+from mapbench.metrics import score
+from mapbench.sim import SonarModel, simulate
 
 
 class MyBuilder:
@@ -96,18 +98,20 @@ NOT_A_CLASS = 3
 SPEC = GridSpec(0.1, rows=4, cols=5)
 
 #: Floors of (occupied cells near walls, free cells inside the world that are ideal free) on
-#: the corridor, seed 3, 60 s; measured 0.83 / 0.84, 0.92 / 0.85, 0.59 / 0.80, 0.60 / 0.80,
-#: 0.81 / 0.81, 0.74 / 0.79, 0.74 / 0.80 in this order, since the tour turns short of dead
-#: ends (before, when the robot drove into the corridor's end corners and heard their corner
-#: reflections from up close, the Elfes presets had 0.94-0.96 near walls).
+#: the corridor, seed 3, 60 s; measured 0.52 / 0.79, 0.69 / 0.80, 0.59 / 0.80, 0.60 / 0.81,
+#: 0.80 / 0.82, 0.74 / 0.79, 0.74 / 0.80 in this order, with Konolige's evidence shared over
+#: the arc, Matthies-Elfes's band behind the surface and the tour turning short of dead ends.
+#: (With the tour driving into the corridor's end corners, whose corner reflections it heard
+#: from up close, the Elfes presets and konolige had 0.94-0.99 near walls in this first
+#: minute.) A sanity floor on one minute of one tour, not a measure of the paradigms.
 CORRIDOR_FLOORS = {
-    "konolige": (0.75, 0.75),
-    "konolige+lfp": (0.85, 0.75),
+    "konolige": (0.45, 0.75),
+    "konolige+lfp": (0.6, 0.75),
     "log-odds": (0.5, 0.75),
     "matthies-elfes": (0.55, 0.75),
-    "matthies-elfes+lfp": (0.75, 0.75),
-    "moravec-elfes": (0.7, 0.75),
-    "moravec-elfes+lfp": (0.7, 0.75),
+    "matthies-elfes+lfp": (0.7, 0.75),
+    "moravec-elfes": (0.65, 0.75),
+    "moravec-elfes+lfp": (0.65, 0.75),
 }
 
 #: Share of occupied cells in maps of the real logs (measured 0.014, 0.056, 0.022 for the
@@ -337,6 +341,72 @@ def test_lfp_clip_replaces_a_specular_reading_by_the_prediction() -> None:
     ranges[1] = 3.0
     out, keep = lfp.filter((3.0, 0.0, 0.0), ranges)
     assert not keep[1] and out[1] == pytest.approx(lfp.last.predicted_m[1])
+
+
+def test_lfp_confidence_from_residual_and_incidence() -> None:
+    """Transducer 1 at 40 degrees of incidence (past the critical angle 22.5 by more than the
+    5-degree margin: s = 1), reading 3 m where the wall is predicted at r_pred: agreement
+    exp(-(3 - r_pred)^2 / (2 0.15^2)) = 0 to 1e-30, confidence 1 - (1 - 0) 1 = 0. A reading
+    0.1 m longer than predicted: agreement exp(-0.5 (0.1 / 0.15)^2) = 0.800737, confidence
+    0.800737. Shorter than predicted, or the head-on transducer 0 (incidence 0 on the wall: s
+    = 0): confidence 1. With the critical angle at 40 degrees (s = smoothstep(35, 45, 40) =
+    0.5), the 0.1-m-long reading: 1 - 0.199263 x 0.5 = 0.900368."""
+    lfp = LfpFilter(PIONEER_3DX, refit_every_s=0.1)
+    for pose, ranges in wall_rig_steps():
+        lfp.filter(pose, ranges)
+    base = wall_rig_steps()[-1][1].copy()
+    lfp.filter((3.0, 0.0, 0.0), base)
+    assert lfp.last is not None
+    predicted = lfp.last.predicted_m[1]
+    cases = [(3.0, 0.0), (predicted + 0.1, 0.800737), (predicted - 0.1, 1.0)]
+    for r1, want in cases:
+        ranges = base.copy()
+        ranges[1] = r1
+        lfp.filter((3.0, 0.0, 0.0), ranges)
+        assert lfp.last.confidence[1] == pytest.approx(want, abs=1e-6)
+        assert lfp.last.confidence[0] == 1.0
+    assert lfp.last.agreement[1] == pytest.approx(math.exp(-0.5 * (0.1 / 0.15) ** 2), abs=1e-6)
+    wide = LfpFilter(PIONEER_3DX, refit_every_s=0.1, critical_angle_rad=lfp.last.incidence_rad[1])
+    for pose, ranges in wall_rig_steps():
+        wide.filter(pose, ranges)
+    ranges = base.copy()
+    ranges[1] = predicted + 0.1
+    wide.filter((3.0, 0.0, 0.0), ranges)
+    assert wide.last is not None
+    assert wide.last.confidence[1] == pytest.approx(1 - (1 - 0.800737) * 0.5, abs=1e-5)
+
+
+def test_lfp_weaken_gives_the_builder_the_confidences() -> None:
+    """With action="weaken" no reading is discarded: the builder integrates each with its
+    confidence as weight, which for the built-in kernels is integrate_weighted."""
+    spec = GridSpec(0.05, -1.0, -1.0, rows=120, cols=120)
+    calls: list[tuple[np.ndarray, np.ndarray]] = []
+
+    class Recorder(MyBuilder):
+        def integrate_weighted(self, pose, ranges_m, weights):  # type: ignore[no-untyped-def]
+            calls.append((np.array(ranges_m), np.array(weights)))
+
+    lfp = Lfp(Recorder(spec, PIONEER_3DX), PIONEER_3DX, refit_every_s=0.1, action="weaken")
+    steps = wall_rig_steps()
+    for pose, ranges in steps:
+        lfp.integrate(pose, ranges)
+    ranges = steps[-1][1].copy()
+    ranges[1] = 3.0
+    lfp.integrate((3.0, 0.0, 0.0), ranges)
+    got_ranges, weights = calls[-1]
+    np.testing.assert_array_equal(got_ranges, ranges)
+    assert lfp.filter.last is not None
+    np.testing.assert_array_equal(weights, lfp.filter.last.confidence)
+    assert weights[1] == pytest.approx(0.0, abs=1e-9) and weights[0] == 1.0
+    with pytest.raises(InvalidInputError, match="integrate_weighted"):
+        Lfp(MyBuilder(spec, PIONEER_3DX), PIONEER_3DX, action="weaken")
+    grid = build_map(
+        simulate("corridor", seed=3, duration_s=10),
+        "konolige+lfp",
+        resolution_m=0.1,
+        params={"action": "weaken"},
+    )
+    assert (grid.data > 0.5).any() and (grid.data < 0.5).any()
 
 
 def test_lfp_is_deterministic() -> None:
@@ -605,3 +675,178 @@ def test_real_logs_build_with_presets(shared_data: Path, tmp_path: Path) -> None
         occupied = float(grid.occupied.mean())
         print(f"{stem}: {grid.shape} cells, occupied {occupied:.3f}")
         assert REAL_OCCUPIED_BAND[0] <= occupied <= REAL_OCCUPIED_BAND[1]
+
+
+# --- the ideal sensor -------------------------------------------------------------------------
+
+#: A perfect narrow sonar: the Pioneer's ring with a 4-degree beam, every surface echoing (the
+#: critical angle 90 degrees, no mirror bounces) and no range noise.
+IDEAL_NARROW_RIG = dataclasses.replace(PIONEER_3DX, beam_width_rad=math.radians(4.0))
+IDEAL_SONAR = SonarModel(
+    critical_angle_rad=math.pi / 2, max_bounces=0, noise_base_m=0.0, noise_per_m=0.0
+)
+
+#: The presets held to the ideal-sensor bounds (every sonar preset).
+IDEAL_PRESETS = [
+    "moravec-elfes",
+    "moravec-elfes+lfp",
+    "matthies-elfes",
+    "matthies-elfes+lfp",
+    "konolige",
+    "konolige+lfp",
+    "log-odds",
+]
+
+
+@pytest.fixture(scope="session")
+def ideal_narrow_logs() -> dict[str, tuple[OccupancyGrid, SensorLog]]:
+    """A whole tour of ``office`` and ``maze`` (seed 0, 10 Hz, 0.05 m) with the perfect narrow
+    sonar and their ideal maps, simulated once per session."""
+    out = {}
+    for world in ("office", "maze"):
+        log = simulate(world, rig=IDEAL_NARROW_RIG, seed=0, sonar=IDEAL_SONAR)
+        out[world] = (worlds.ideal_map(world), log)
+    return out
+
+
+@pytest.mark.parametrize("world", ["office", "maze"])
+@pytest.mark.parametrize("name", IDEAL_PRESETS)
+def test_every_preset_maps_a_world_with_a_perfect_narrow_sensor(
+    name: str, world: str, ideal_narrow_logs: dict[str, tuple[OccupancyGrid, SensorLog]]
+) -> None:
+    """With true poses and a perfect narrow sensor every paradigm must map the world almost
+    perfectly for navigation: path analysis's FN and FP rates at most 0.05.
+
+    Measured at seed 0 (FN / FP): office 0 / 0 for every preset but log-odds (0 / 0.04); maze
+    0 / 0 for every preset; seed 1 the same but konolige office 0 / 0.01, log-odds 0 / 0.03.
+    Before Konolige's evidence was shared over the arc (and alpha had its floor), konolige
+    missed on FN (office 0.12, maze 0.11); before Matthies-Elfes's band moved behind the surface
+    and its no-echo readings from a blocked blind zone were mixed, matthies-elfes missed on FP
+    (office 0.11, maze 0.42).
+    """
+    ideal, log = ideal_narrow_logs[world]
+    grid = build_map(log, name, spec=ideal.spec)
+    pa = score(ideal, grid).path_analysis
+    print(
+        f"{name} on {world}, ideal narrow sensor: FN {pa.false_negative_rate:.3f} "
+        f"({pa.failed_pair_count} of {pa.pairs}), FP {pa.false_positive_rate:.3f}"
+    )
+    assert pa.pairs > 0 and len(pa.endpoints) > 0
+    assert pa.false_negative_rate <= 0.05
+    assert pa.false_positive_rate <= 0.05
+
+
+def test_konolige_cell_credit_on_the_ideal_sensor_is_reported(
+    ideal_narrow_logs: dict[str, tuple[OccupancyGrid, SensorLog]],
+) -> None:
+    """The single-cell hit credit (the ablation) on the maze log: reported, and it differs from
+    the shared credit. It gives every cell of an echo's arc the echo's full credit, so it
+    leaves more phantom cells (ideal free cells seen with p > 0.5; measured 0.101 shared, 0.186
+    single-cell)."""
+    for world in ("maze",):
+        ideal, log = ideal_narrow_logs[world]
+        shares = {}
+        for credit in ("arc", "cell"):
+            grid = build_map(log, "konolige", spec=ideal.spec, params={"hit_credit": credit})
+            pa = score(ideal, grid).path_analysis
+            seen = ideal.free & (grid.data != 0.5)
+            shares[credit] = float((grid.data[seen] > 0.5).mean())
+            print(
+                f"konolige hit_credit={credit} on {world}: FN {pa.false_negative_rate:.3f}, "
+                f"FP {pa.false_positive_rate:.3f}, phantom share {shares[credit]:.4f}"
+            )
+        assert shares["arc"] < shares["cell"]
+
+
+def test_hit_credit_is_given_by_name() -> None:
+    spec = GridSpec(0.05, rows=30, cols=30)
+    for credit, number in (("arc", 1.0), ("cell", 0.0)):
+        b = make("konolige", spec, PIONEER_3DX, hit_credit=credit)
+        assert b.params()["hit_credit"] == number  # type: ignore[attr-defined]
+    with pytest.raises(InvalidInputError, match="hit_credit must be one of cell, arc"):
+        make("konolige", spec, PIONEER_3DX, hit_credit="all")
+    (konolige,) = [p for p in paradigms() if p["name"] == "konolige"]
+    assert konolige["parameters"]["hit_credit"] == "arc"
+
+
+@pytest.mark.parametrize("name", ["moravec-elfes", "matthies-elfes", "konolige", "log-odds"])
+def test_reading_weights_weaken_readings(name: str, corridor_log: SensorLog) -> None:
+    """Weights 1 give the map of no weights and weights 0 leave the map unknown, over 200
+    steps. One echo between 1.5 and 4 m into the empty map with weight 0.5: the
+    log-odds paradigms add half its increment (logit p halves); Konolige's mixture gives
+    ``ln((Lambda + 1) / 2)`` with ``Lambda = exp(logit p)`` of the full reading (its ``w`` is
+    0 on the empty map); Moravec-Elfes's ``Emp`` halves (``pE -> pE / 2``) where it wins."""
+    ideal = worlds.ideal_map("corridor", resolution_m=0.1)
+    poses, ranges = corridor_log.true_poses[:200], corridor_log.ranges_m[:200]
+
+    def built(p: np.ndarray, r: np.ndarray, weights: np.ndarray | None) -> np.ndarray:
+        b = make(name, ideal.spec, corridor_log.rig)
+        b.integrate_steps(p, r, weights)  # type: ignore[attr-defined]
+        return b.occupancy().astype(np.float64)
+
+    plain = built(poses, ranges, None)
+    np.testing.assert_array_equal(built(poses, ranges, np.ones(ranges.shape)), plain)
+    assert (built(poses, ranges, np.zeros(ranges.shape)) == 0.5).all()
+    k, j = np.argwhere((ranges > 1.5) & (ranges < 4.0))[0]
+    one = np.full((1, ranges.shape[1]), np.nan)
+    one[0, j] = ranges[k, j]
+    full = built(poses[k : k + 1], one, None)
+    half = built(poses[k : k + 1], one, np.full(one.shape, 0.5))
+    touched = full != 0.5
+    assert touched.sum() > 10 and (half[~touched] == 0.5).all()
+    logit = lambda q: np.log(q / (1 - q))  # noqa: E731
+    if name == "konolige":
+        want = np.log((np.exp(logit(full[touched])) + 1) / 2)
+    elif name == "moravec-elfes":
+        free = full < 0.5
+        want = None
+        np.testing.assert_allclose(half[free] - 0.5, (full[free] - 0.5) / 2, atol=1e-6)
+    else:
+        want = logit(full[touched]) / 2
+    if want is not None:
+        np.testing.assert_allclose(logit(half[touched]), want, atol=1e-4)
+
+
+# --- Moravec and Elfes's preprocessing --------------------------------------------------------
+
+
+def test_preprocessing_is_off_by_default_and_rejects_limits(corridor_log: SensorLog) -> None:
+    """Without the options the preset is the bare builder (its maps unchanged); with
+    reject_limits the no-echo readings (and any below min range) are discarded, so the map
+    equals the bare builder's with those readings made NaN."""
+    spec = worlds.ideal_map("corridor", resolution_m=0.1).spec
+    rig = corridor_log.rig
+    assert not isinstance(make("moravec-elfes", spec, rig), Preprocess)
+    poses, ranges = corridor_log.true_poses[:300], corridor_log.ranges_m[:300]
+    rejecting = make("moravec-elfes", spec, rig, reject_limits=True)
+    bare = make("moravec-elfes", spec, rig)
+    masked = np.where((ranges < rig.min_range_m) | (ranges >= rig.max_range_m), np.nan, ranges)
+    assert np.isnan(masked).any()
+    for k in range(len(poses)):
+        rejecting.integrate(tuple(poses[k]), ranges[k])
+        bare.integrate(tuple(poses[k]), masked[k])
+    np.testing.assert_array_equal(rejecting.occupancy(), bare.occupancy())
+    with pytest.raises(InvalidInputError, match="average_pose must be true or false"):
+        make("konolige", spec, rig, average_pose="yes")
+
+
+def test_preprocessing_averages_the_readings_of_one_pose() -> None:
+    """Three steps at one pose with readings 1.0, 1.2 and NaN then 1.4 for transducer 0 give
+    one step of their means (1.2 and 1.2: NaN left out) when the pose changes; a step at a new
+    pose is held until the map is asked for."""
+    spec = GridSpec(0.05, -3.0, -3.0, rows=120, cols=120)
+    b = make("log-odds", spec, PIONEER_3DX, average_pose=True)
+    ref = make("log-odds", spec, PIONEER_3DX)
+    first = [np.full(16, 1.0), np.full(16, 1.2), np.full(16, 1.4)]
+    first[2][0] = np.nan
+    first[1][0] = 1.4
+    for r in first:
+        b.integrate((0.0, 0.0, 0.0), r)
+    assert isinstance(b, Preprocess) and b.pending == 3
+    b.integrate((0.5, 0.0, 0.0), np.full(16, 2.0))
+    assert b.pending == 1
+    mean = np.full(16, 1.2)
+    ref.integrate((0.0, 0.0, 0.0), mean)
+    ref.integrate((0.5, 0.0, 0.0), np.full(16, 2.0))
+    np.testing.assert_array_equal(b.occupancy(), ref.occupancy())
+    assert b.pending == 0
