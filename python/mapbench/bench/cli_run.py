@@ -113,6 +113,9 @@ def cmd_suite_show(args: argparse.Namespace) -> int:
     print(f"suite {suite.name!r}: {_count(len(runs), 'run')}, output {suite.output}")
     for line in settings_lines(suite):
         print(line)
+    if suite.sweep:
+        sizes = " x ".join(f"{k} ({len(v)})" for k, v in suite.sweep.items())
+        print(f"[sweep] {sizes} = {_count(len(suite.variants), 'setting')}")
     width = max(len(r.world) for r in runs)
     pwidth = max(len(r.paradigm) for r in runs)
     for r in runs:

@@ -47,6 +47,9 @@ tables are the defaults, except where a comment says otherwise; leave out any ke
     noise_per_m = 0.015
     crosstalk_probability = 0.0        # chance of a neighbouring sonar's echo, in [0, 1]
     normal_radius_cells = 3            # half width of the wall normal's window (integer >= 1)
+    surface = "mirror"                 # the walls' roughness: "mirror", "smooth", "default",
+                                       # "rough" (mapbench.sim.SURFACES) or the probability in
+                                       # [0, 1] of a diffuse echo at normal incidence
 
     [metrics]                          # mapbench.metrics.score
     robot_radius_m = 0.26              # default: robot.radius_m
@@ -56,6 +59,19 @@ tables are the defaults, except where a comment says otherwise; leave out any ke
     [run]                              # how each run is carried out (not part of its config)
     timeout_s = 3600.0                 # [s] wall clock; a run still going is stopped and
                                        # recorded as failed
+
+    [sweep]                            # optional: settings to vary, each a list of values
+    "sonar.surface" = ["smooth", "default", "rough"]
+    "sim.odometry_noise" = [[0, 0, 0, 0], [0.004, 0.002, 0.004, 0.001]]
+    "paradigms.params.konolige.hazard" = [0.1, 0.3]
+
+A ``[sweep]`` table multiplies the runs: every combination of its values (the product over its
+keys) is a setting of the whole suite, checked at load as if the file said it, and its runs
+hold the values in their configs (``config["sweep"]`` names the swept keys and their values,
+so their ids differ). A key is any dotted setting of ``worlds.resolution_m``, the ``sim``,
+``robot``, ``sonar`` and ``metrics`` tables, or a paradigm parameter
+``paradigms.params.NAME.KEY`` (quoted, as above, or as nested tables: ``[sweep.sonar]``,
+``surface = [...]``); a mistake in a swept value names ``sweep.KEY``.
 
 Angles are in degrees in the file (``_deg``) and in radians in the simulator. Integers must be
 written as integers (``max_bounces = 2``, not ``2.0``). Waypoints must be at least 2 points.
@@ -168,6 +184,7 @@ RANGES: dict[str, tuple[float, float, bool]] = {
     "sonar.noise_base_m": (0.0, 100.0, False),
     "sonar.noise_per_m": (0.0, 100.0, False),
     "sonar.crosstalk_probability": (0.0, 1.0, False),
+    "sonar.surface": (0.0, 1.0, False),
     "metrics.robot_radius_m": (0.0, 10.0, True),
     "metrics.detect_range_m": (0.0, 1000.0, True),
     "metrics.min_branch_m": (0.0, 1000.0, True),
@@ -214,6 +231,7 @@ _TOP_KEYS = {
     "metrics",
     "localise",
     "run",
+    "sweep",
 }
 _WORLD_KEYS = {"names", "resolution_m"}
 _PARADIGM_KEYS = {"names", "params"}
@@ -234,6 +252,7 @@ _SONAR_KEYS = {
     "noise_per_m",
     "crosstalk_probability",
     "normal_radius_cells",
+    "surface",
 }
 _METRIC_KEYS = {"robot_radius_m", "detect_range_m", "min_branch_m"}
 _RUN_KEYS = {"timeout_s"}
@@ -277,6 +296,7 @@ def _defaults() -> dict[str, dict[str, Any]]:
             "noise_per_m": sonar.noise_per_m,
             "crosstalk_probability": sonar.crosstalk_probability,
             "normal_radius_cells": sonar.normal_radius_cells,
+            "surface": sonar.surface,
         },
     }
 
@@ -310,6 +330,7 @@ def _sonar_model(sonar: dict[str, Any]) -> Any:
         noise_per_m=sonar["noise_per_m"],
         crosstalk_probability=sonar["crosstalk_probability"],
         normal_radius_cells=sonar["normal_radius_cells"],
+        surface=sonar.get("surface", "mirror"),
     )
 
 
@@ -400,6 +421,10 @@ class Suite:
     run: dict[str, Any] = field(
         hash=False, default_factory=lambda: {"timeout_s": DEFAULT_TIMEOUT_S}
     )
+    #: The ``[sweep]`` table as dotted keys and their values (empty without one).
+    sweep: dict[str, list[Any]] = field(default_factory=dict, hash=False)
+    #: One suite per combination of the sweep's values, with that combination.
+    variants: tuple[tuple[dict[str, Any], Suite], ...] = field(default=(), hash=False)
 
     @property
     def rig(self) -> Any:
@@ -674,6 +699,8 @@ class _Checker:
         for k in data:
             if k not in _TOP_KEYS:
                 raise self.fail(k, f"unknown key; expected one of {', '.join(sorted(_TOP_KEYS))}")
+        if "sweep" in data:
+            return self.swept(data)
         name = data.get("name", Path(self.source).stem)
         if not isinstance(name, str) or not name:
             raise self.fail("name", f"expected a non-empty string, got {_show(name)}")
@@ -806,6 +833,73 @@ class _Checker:
             raise self.fail("robot", str(e)) from e
         return out
 
+    def swept(self, data: dict[str, Any]) -> Suite:
+        """A suite with a ``[sweep]``: each combination of the swept values set into the file's
+        data and checked as a suite of its own."""
+        import copy
+        import itertools
+
+        table = data["sweep"]
+        if not isinstance(table, dict) or not table:
+            raise self.fail("sweep", f"expected a table of settings, got {_show(table)}")
+        sweep: dict[str, list[Any]] = {}
+        stack = [(k, v) for k, v in table.items()]
+        while stack:
+            key, value = stack.pop(0)
+            if isinstance(value, dict):
+                stack.extend((f"{key}.{k}", v) for k, v in value.items())
+                continue
+            if not (isinstance(value, list) and value):
+                raise self.fail(f"sweep.{key}", f"expected a list of values, got {_show(value)}")
+            sweep[key] = value
+        for key in sweep:
+            path = key.split(".")
+            settable = (
+                (path[0] in ("sim", "robot", "sonar", "metrics") and len(path) == 2)
+                or path == ["worlds", "resolution_m"]
+                or (path[:2] == ["paradigms", "params"] and len(path) == 4)
+            )
+            if not settable:
+                raise self.fail(
+                    f"sweep.{key}",
+                    "expected a setting sim.KEY, robot.KEY, sonar.KEY, metrics.KEY, "
+                    "worlds.resolution_m or paradigms.params.NAME.KEY",
+                )
+        keys = list(sweep)
+        size = math.prod(len(v) for v in sweep.values())
+        if size > MAX_RUNS:
+            raise self.fail("sweep", f"{size} settings, more than the limit of {MAX_RUNS} runs")
+        base = {k: v for k, v in data.items() if k != "sweep"}
+        variants = []
+        for combo in itertools.product(*(sweep[k] for k in keys)):
+            variant = copy.deepcopy(base)
+            for key, value in zip(keys, combo, strict=True):
+                node = variant
+                *parents, leaf = key.split(".")
+                for part in parents:
+                    node = node.setdefault(part, {})
+                    if not isinstance(node, dict):
+                        raise self.fail(f"sweep.{key}", f"{part} is not a table in the file")
+                node[leaf] = copy.deepcopy(value)
+            try:
+                suite = self.suite(variant)
+            except FileFormatError as e:
+                swept = next((k for k in keys if e.field in (k, k.rsplit(".", 1)[0])), None)
+                if swept is None:
+                    raise
+                value = combo[keys.index(swept)]
+                raise self.fail(f"sweep.{swept}", f"value {_show(value)}: {e.reason}") from e
+            variants.append((dict(zip(keys, combo, strict=True)), suite))
+        first = variants[0][1]
+        n_runs = size * len(expand(first))
+        if n_runs > MAX_RUNS:
+            raise self.fail(
+                "sweep",
+                f"{size} settings x {len(expand(first))} runs = {n_runs} runs, more than the "
+                f"limit of {MAX_RUNS}",
+            )
+        return replace(first, sweep=sweep, variants=tuple(variants))
+
     def sonar(
         self, s: dict[str, Any], defaults: dict[str, Any], robot: dict[str, Any]
     ) -> dict[str, Any]:
@@ -825,6 +919,19 @@ class _Checker:
             out["normal_radius_cells"] = self.integer(
                 s["normal_radius_cells"], "sonar.normal_radius_cells", 1, MAX_NORMAL_RADIUS_CELLS
             )
+        if "surface" in s:
+            from mapbench.sim import SURFACES
+
+            v = s["surface"]
+            if isinstance(v, str) and v in SURFACES:
+                out["surface"] = v
+            elif isinstance(v, (int, float)) and not isinstance(v, bool):
+                out["surface"] = self.number(v, "sonar.surface")
+            else:
+                raise self.fail(
+                    "sonar.surface",
+                    f"expected one of {', '.join(SURFACES)} or a number in [0, 1], got {_show(v)}",
+                )
         rays = _rays_per_cone(robot["beam_width_deg"], out["ray_step_deg"])
         if rays > MAX_RAYS_PER_CONE:
             raise self.fail(
@@ -1072,7 +1179,14 @@ def _drive_s(cells: Any, spec: Any, start: Any, sim: dict[str, Any]) -> float:
 
 
 def expand(suite: Suite) -> list[RunSpec]:
-    """Every run of ``suite``, in suite order (world, paradigm, localisation, seed)."""
+    """Every run of ``suite``, in suite order (sweep setting, world, paradigm, localisation,
+    seed)."""
+    if suite.variants:
+        return [r for sweep, v in suite.variants for r in _expand(v, sweep)]
+    return _expand(suite, None)
+
+
+def _expand(suite: Suite, sweep: dict[str, Any] | None) -> list[RunSpec]:
     runs = []
     for world in suite.worlds:
         digest = {"world_digest": world_digest(world)} if is_map_file(world) else {}
@@ -1093,6 +1207,7 @@ def expand(suite: Suite) -> list[RunSpec]:
                         **digest,
                         # Only when asked for, so suites without it keep their run ids.
                         **({"localise": suite.localise} if suite.localise is not None else {}),
+                        **({"sweep": sweep} if sweep is not None else {}),
                     }
                     try:
                         text = _canonical(config)
