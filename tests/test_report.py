@@ -450,3 +450,35 @@ def test_page_in_chromium_driven_by_playwright(report: Path, tmp_path: Path) -> 
             browser.close()
     assert dialogs == []
     assert (tmp_path / "page.png").read_bytes()[:8] == PNG
+
+
+def test_sweep_figures_one_per_swept_setting(tmp_path: Path) -> None:
+    from mapbench.report.page import Run, _sweeps
+
+    runs = []
+    for surface in ("smooth", "rough"):
+        for noise in ([0, 0, 0, 0], [0.002, 0.001, 0.002, 0.0005]):
+            for seed in (0, 1):
+                runs.append(
+                    Run(
+                        run_id=f"{surface}{noise[0]}{seed}",
+                        world="w",
+                        paradigm="p",
+                        seed=seed,
+                        localisation="true",
+                        config={"sweep": {"sonar.surface": surface, "sim.odometry_noise": noise}},
+                        status="ok",
+                        error="",
+                        metrics={"map_score_skill": 0.5, "path_analysis": {"breach_rate": 0.1}},
+                        version="",
+                        git_rev="",
+                        host="",
+                        finished_at="",
+                    )
+                )
+    figs = _sweeps(runs, tmp_path)
+    assert [f["key"] for f in figs] == ["sim.odometry_noise", "sonar.surface"]
+    assert figs[1]["values"] == ["smooth", "rough"]
+    for f in figs:
+        assert (tmp_path / f["img"]).read_bytes()[:8] == PNG
+    assert _sweeps([r for r in runs if False], tmp_path) == []

@@ -483,6 +483,64 @@ def _world_baselines(root: Path, runs: list[Run]) -> list[dict[str, Any]]:
     return _baseline_rows(ideal, runs[0])
 
 
+#: The metrics a sweep figure draws against each swept setting, by label.
+_SWEEP_METRICS = ("skill", "FN", "FP", "breach")
+
+
+def _sweep_label(value: Any) -> str:
+    return json.dumps(value) if isinstance(value, (list, dict)) else str(value)
+
+
+def _sweeps(runs: list[Run], out: Path) -> list[dict[str, Any]]:
+    """One figure per swept setting (the runs' ``config["sweep"]``): each metric of
+    :data:`_SWEEP_METRICS` against the setting's values, one line per paradigm and
+    localisation, the mean over the runs of each value (all worlds, seeds and other swept
+    settings) with a band of one standard deviation."""
+    swept = [r for r in runs if r.ok and isinstance(r.config.get("sweep"), dict)]
+    keys = sorted({k for r in swept for k in r.config["sweep"]})
+    metrics = [m for m in METRICS if m.label in _SWEEP_METRICS]
+    figures = []
+    for ki, key in enumerate(keys):
+        labels: list[str] = []
+        for r in swept:
+            if key in r.config["sweep"]:
+                text = _sweep_label(r.config["sweep"][key])
+                if text not in labels:
+                    labels.append(text)
+        fig = Figure(figsize=(3.2 * len(metrics), 3.2), layout="constrained")
+        FigureCanvasAgg(fig)
+        axes = fig.subplots(1, len(metrics), squeeze=False)[0]
+        groups = sorted({r.group for r in swept})
+        for ax, m in zip(axes, metrics, strict=True):
+            for paradigm, loc in groups:
+                means, lows, highs = [], [], []
+                for label in labels:
+                    vals = [
+                        v
+                        for r in swept
+                        if r.group == (paradigm, loc)
+                        and _sweep_label(r.config["sweep"].get(key)) == label
+                        and (v := m.value(r.metrics)) is not None
+                    ]
+                    stats = _mean_std(vals)
+                    mean, std = stats if stats is not None else (math.nan, math.nan)
+                    means.append(mean)
+                    lows.append(mean - std)
+                    highs.append(mean + std)
+                xs = list(range(len(labels)))
+                (line,) = ax.plot(xs, means, marker="o", ms=3, label=f"{paradigm} ({loc})")
+                ax.fill_between(xs, lows, highs, color=line.get_color(), alpha=0.12)
+            ax.set_xticks(range(len(labels)), labels, rotation=20, fontsize=7)
+            ax.set_title(f"{m.label} {'↑' if m.higher_is_better else '↓'}", fontsize=10)
+            ax.grid(alpha=0.3)
+        axes[-1].legend(fontsize=6, loc="best")
+        fig.suptitle(f"against {key}", fontsize=10)
+        name = f"sweep{ki}.png"
+        _save(fig, out / name)
+        figures.append({"key": key, "values": labels, "img": name})
+    return figures
+
+
 def _figure_run(runs: list[Run]) -> Run:
     """The run whose map represents a paradigm in a world: true pose if present, first seed."""
     return min(runs, key=lambda r: (r.localisation != "true", r.seed, r.localisation, r.run_id))
@@ -641,6 +699,7 @@ def write_report(db_path: str | Path, out_dir: str | Path) -> Path:
             per_world=per_world,
             rankings=_rankings(rows),
             worlds=_worlds(db.parent, out, runs),
+            sweeps=_sweeps(runs, out),
             failed=[r for r in runs if not r.ok],
             settings=_settings(runs),
         )
