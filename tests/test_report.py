@@ -482,3 +482,35 @@ def test_sweep_figures_one_per_swept_setting(tmp_path: Path) -> None:
     for f in figs:
         assert (tmp_path / f["img"]).read_bytes()[:8] == PNG
     assert _sweeps([r for r in runs if False], tmp_path) == []
+
+
+def test_localisation_columns_appear_only_with_the_stage() -> None:
+    from mapbench.report.page import LOCALISE_METRICS, METRICS, Run, _columns, _table
+
+    def run(seed: int, with_stage: bool) -> Run:
+        metrics: dict = {"cross_correlation": 0.5}
+        if with_stage:
+            metrics["localise"] = {"ate_position_m": 0.1 + seed, "gap_ate_position_m": 0.05}
+        return Run(
+            run_id=f"r{seed}",
+            world="w",
+            paradigm="p",
+            seed=seed,
+            localisation="true",
+            config={},
+            status="ok",
+            error="",
+            metrics=metrics,
+            version="",
+            git_rev="",
+            host="",
+            finished_at="",
+        )
+
+    assert _columns([run(0, False)])[0] == METRICS
+    runs = [run(0, True), run(1, True)]
+    metrics, families = _columns(runs)
+    assert metrics == METRICS + LOCALISE_METRICS and "localisation" in families
+    rows = _table(runs, [("p", "true")], metrics)
+    ate = [m.label for m in metrics].index("ATE")
+    assert rows[0]["cells"][ate]["text"] == "0.600 ± 0.707"

@@ -24,7 +24,15 @@ from matplotlib.figure import Figure
 
 from mapbench.errors import FileFormatError, MapbenchError
 
-__all__ = ["METRICS", "Metric", "add_parser", "cmd_report", "load_runs", "write_report"]
+__all__ = [
+    "LOCALISE_METRICS",
+    "METRICS",
+    "Metric",
+    "add_parser",
+    "cmd_report",
+    "load_runs",
+    "write_report",
+]
 
 
 @dataclass(frozen=True)
@@ -93,11 +101,51 @@ METRICS: tuple[Metric, ...] = (
     ),
 )
 
+#: The localisation stage's columns (DESIGN section 12), shown when some run has them: the
+#: error on the built map and the gap to the same robot localising on the ideal map.
+LOCALISE_METRICS: tuple[Metric, ...] = (
+    Metric(
+        "localise.ate_position_m", "ATE", "localisation", False, "absolute trajectory error [m]"
+    ),
+    Metric(
+        "localise.gap_ate_position_m",
+        "ATE gap",
+        "localisation",
+        False,
+        "ATE on the built map minus on the ideal map [m]",
+    ),
+    Metric(
+        "localise.within_share",
+        "within",
+        "localisation",
+        True,
+        "share of time within 0.3 m and 10 degrees",
+    ),
+    Metric(
+        "localise.gap_within_share",
+        "within gap",
+        "localisation",
+        True,
+        "time within tolerance on the built map minus on the ideal map",
+    ),
+)
+
 #: The metrics each family's ranking averages over (DESIGN section 9).
 FAMILIES: dict[str, tuple[str, ...]] = {
     "cellwise": ("C", "NMS"),
     "paths": ("FN", "FP", "breach"),
 }
+#: The localisation family, ranked when its columns are shown.
+LOCALISE_FAMILY: dict[str, tuple[str, ...]] = {"localisation": ("ATE gap", "within gap")}
+
+
+def _columns(runs: list[Run]) -> tuple[tuple[Metric, ...], dict[str, tuple[str, ...]]]:
+    """The table's metrics and ranked families for these runs: the localisation stage's only
+    when some run has it."""
+    if any(isinstance(r.metrics.get("localise"), dict) for r in runs):
+        return METRICS + LOCALISE_METRICS, FAMILIES | LOCALISE_FAMILY
+    return METRICS, FAMILIES
+
 
 #: ``score`` keyword arguments that may be recorded in a run's metric settings.
 _SCORE_SETTINGS = (
@@ -225,14 +273,16 @@ def _mean_std(values: list[float]) -> tuple[float, float] | None:
 _DIGITS = 3
 
 
-def _table(runs: list[Run], groups: list[tuple[str, str]]) -> list[dict[str, Any]]:
+def _table(
+    runs: list[Run], groups: list[tuple[str, str]], metrics: tuple[Metric, ...] = METRICS
+) -> list[dict[str, Any]]:
     """One row per (paradigm, localisation): the cells with mean, std, n; the best marks are
     set by :func:`_significance`."""
     rows = []
     for paradigm, loc in groups:
         mine = [r for r in runs if r.group == (paradigm, loc)]
         cells = []
-        for m in METRICS:
+        for m in metrics:
             vals = [v for r in mine if (v := m.value(r.metrics)) is not None]
             cells.append({"stats": _mean_std(vals), "n": len(vals), "best": False})
         rows.append({"paradigm": paradigm, "localisation": loc, "runs": len(mine), "cells": cells})
@@ -244,7 +294,9 @@ def _table(runs: list[Run], groups: list[tuple[str, str]]) -> list[dict[str, Any
     return rows
 
 
-def _comparisons(runs: list[Run], localisation: str) -> dict[str, Any]:
+def _comparisons(
+    runs: list[Run], localisation: str, metrics: tuple[Metric, ...] = METRICS
+) -> dict[str, Any]:
     """Per metric label, the paired comparison of the paradigms run with ``localisation``
     (:func:`mapbench.stats.compare_groups`); runs pair by world and seed, so two paradigms'
     runs on the same log are compared."""
@@ -252,7 +304,7 @@ def _comparisons(runs: list[Run], localisation: str) -> dict[str, Any]:
 
     mine = [r for r in runs if r.localisation == localisation]
     out = {}
-    for m in METRICS:
+    for m in metrics:
         values: dict[str, dict[tuple[str, int], float | None]] = {}
         for r in mine:
             values.setdefault(r.paradigm, {})[(r.world, r.seed)] = m.value(r.metrics)
@@ -260,7 +312,12 @@ def _comparisons(runs: list[Run], localisation: str) -> dict[str, Any]:
     return out
 
 
-def _significance(runs: list[Run], rows: list[dict[str, Any]]) -> dict[str, Any]:
+def _significance(
+    runs: list[Run],
+    rows: list[dict[str, Any]],
+    metrics: tuple[Metric, ...] = METRICS,
+    families: dict[str, tuple[str, ...]] = FAMILIES,
+) -> dict[str, Any]:
     """Marks a cell best only where its paradigm is significantly better than every other of
     the same localisation (Wilcoxon signed-rank over the paired runs, Holm over the pairs);
     returns what the page says of it: per localisation and metric the best or "tied", and the
@@ -270,9 +327,9 @@ def _significance(runs: list[Run], rows: list[dict[str, Any]]) -> dict[str, Any]
     summary = []
     matrices = []
     for loc in sorted({row["localisation"] for row in rows}):
-        comps = _comparisons(runs, loc)
+        comps = _comparisons(runs, loc, metrics)
         cells = []
-        for j, m in enumerate(METRICS):
+        for j, m in enumerate(metrics):
             comp = comps[m.label]
             for row in rows:
                 if row["localisation"] == loc and row["paradigm"] == comp.best:
@@ -296,7 +353,7 @@ def _significance(runs: list[Run], rows: list[dict[str, Any]]) -> dict[str, Any]
             }
         )
         names = sorted({row["paradigm"] for row in rows if row["localisation"] == loc})
-        for family, labels in FAMILIES.items():
+        for family, labels in families.items():
             grid = [
                 [
                     ""
@@ -326,7 +383,9 @@ def _cell_text(stats: tuple[float, float] | None, n: int, runs: int) -> str:
     return text if n == runs else f"{text} ({runs - n} n/a)"
 
 
-def _baseline_rows(ideal: Any, run: Run) -> list[dict[str, Any]]:
+def _baseline_rows(
+    ideal: Any, run: Run, metrics: tuple[Metric, ...] = METRICS
+) -> list[dict[str, Any]]:
     """The trivial maps of :func:`mapbench.metrics.baselines`, scored with ``run``'s settings,
     as rows of a world's table (never marked best)."""
     from mapbench.metrics import BASELINES, baselines
@@ -335,7 +394,7 @@ def _baseline_rows(ideal: Any, run: Run) -> list[dict[str, Any]]:
     for name, result in baselines(ideal, **_score_kwargs(run)).items():
         d = result.to_dict()
         cells = []
-        for m in METRICS:
+        for m in metrics:
             v = m.value(d)
             text = "n/a" if v is None else f"{v:.{_DIGITS}f}"
             cells.append({"text": text, "n": int(v is not None), "best": False, "mean": v})
@@ -351,18 +410,22 @@ def _baseline_rows(ideal: Any, run: Run) -> list[dict[str, Any]]:
     return rows
 
 
-def _rankings(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+def _rankings(
+    rows: list[dict[str, Any]],
+    metrics: tuple[Metric, ...] = METRICS,
+    families: dict[str, tuple[str, ...]] = FAMILIES,
+) -> list[dict[str, Any]]:
     """Per family: the rows ordered by their mean rank over the family's metrics (rank 1 the
     best; ties share the better rank; a metric a row lacks counts as last)."""
-    index = {m.label: j for j, m in enumerate(METRICS)}
+    index = {m.label: j for j, m in enumerate(metrics)}
     out = []
-    for family, labels in FAMILIES.items():
+    for family, labels in families.items():
         entries = []
         for row in rows:
             ranks = []
             for label in labels:
                 j = index[label]
-                sign = 1.0 if METRICS[j].higher_is_better else -1.0
+                sign = 1.0 if metrics[j].higher_is_better else -1.0
                 mine = row["cells"][j]["mean"]
                 if mine is None:
                     ranks.append(len(rows))
@@ -471,7 +534,9 @@ def _run_figure(ideal: Any, run: Run, generated: Any, path: Path) -> str:
     )
 
 
-def _world_baselines(root: Path, runs: list[Run]) -> list[dict[str, Any]]:
+def _world_baselines(
+    root: Path, runs: list[Run], metrics: tuple[Metric, ...] = METRICS
+) -> list[dict[str, Any]]:
     """The baseline rows of one world's table, scored with the settings of its first run (none
     when its ideal map cannot be read: the world's section says why)."""
     from mapbench.mapfiles import read_map
@@ -480,7 +545,7 @@ def _world_baselines(root: Path, runs: list[Run]) -> list[dict[str, Any]]:
         ideal = read_map(_world_map_path(root, runs[0]))
     except (MapbenchError, OSError):
         return []
-    return _baseline_rows(ideal, runs[0])
+    return _baseline_rows(ideal, runs[0], metrics)
 
 
 #: The metrics a sweep figure draws against each swept setting, by label.
@@ -670,16 +735,17 @@ def write_report(db_path: str | Path, out_dir: str | Path) -> Path:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     ok = [r for r in runs if r.ok]
+    metrics, families = _columns(ok)
     groups = sorted({r.group for r in ok})
     per_world = []
     for world in sorted({r.world for r in ok}):
         mine = [r for r in ok if r.world == world]
-        entry = {"name": world, "rows": _table(mine, sorted({r.group for r in mine}))}
-        entry["significance"] = _significance(mine, entry["rows"])
-        entry["baselines"] = _world_baselines(db.parent, mine)
+        entry = {"name": world, "rows": _table(mine, sorted({r.group for r in mine}), metrics)}
+        entry["significance"] = _significance(mine, entry["rows"], metrics, families)
+        entry["baselines"] = _world_baselines(db.parent, mine, metrics)
         per_world.append(entry)
-    rows = _table(ok, groups)
-    significance = _significance(ok, rows)
+    rows = _table(ok, groups, metrics)
+    significance = _significance(ok, rows, metrics, families)
     page = (
         _environment()
         .get_template("report.html.j2")
@@ -693,11 +759,11 @@ def write_report(db_path: str | Path, out_dir: str | Path) -> Path:
             finished=_finished_range(runs),
             worlds_count=len({r.world for r in runs}),
             seeds=sorted({r.seed for r in runs}),
-            metrics=METRICS,
+            metrics=metrics,
             rows=rows,
             significance=significance,
             per_world=per_world,
-            rankings=_rankings(rows),
+            rankings=_rankings(rows, metrics, families),
             worlds=_worlds(db.parent, out, runs),
             sweeps=_sweeps(runs, out),
             failed=[r for r in runs if not r.ok],
