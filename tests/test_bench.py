@@ -665,6 +665,7 @@ def test_defaults_are_resolved_into_the_config() -> None:
         "noise_per_m": 0.015,
         "crosstalk_probability": 0.0,
         "normal_radius_cells": 3,
+        "surface": "mirror",
     }
     assert config["metrics"] == {"detect_range_m": 5.0, "min_branch_m": 0.5, "robot_radius_m": 0.26}
     # What the runner passes to simulate(): the simulator's own defaults, exactly.
