@@ -110,4 +110,4 @@ def test_surface_setting() -> None:
 def test_the_robustness_suite_loads_with_its_size() -> None:
     suite = load(ROOT / "suites" / "robustness.toml")
     assert len(suite.variants) == 9
-    assert len(expand(suite)) == 9 * 6 * 6 * 2 * 2
+    assert len(expand(suite)) == 9 * 6 * 6 * 2
