@@ -66,7 +66,8 @@ def _page(name: str) -> str:
         exports = [
             (n, home)
             for n in getattr(module, "__all__", ())
-            if (home := _home(f"{name}.{n}")) and not home.startswith(f"{name}.{n.split('.')[0]}")
+            if (home := _home(f"{name}.{n}"))
+            and not home.startswith(f"{name}.{n.split('.')[0]}")
             and home.rsplit(".", 1)[0] != name
         ]
         if exports:
