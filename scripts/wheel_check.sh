@@ -1,11 +1,13 @@
 #!/usr/bin/env bash
 # The wheel a user without Rust installs: builds mapbench's abi3 wheel, installs it (binary
 # packages only, so nothing is compiled) in a new venv whose PATH has no cargo or rustc, and
-# runs, from a folder outside the checkout, the commands of the README's "without Rust" list:
-# describe a world, then a short simulate, build and score. Fails on the first failure.
+# runs there, from a folder outside the checkout, what the README says needs no Rust: the
+# mapbench commands (describe a world, then a short simulate, build and score). Fails on the
+# first failure.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
+started=$SECONDS
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 python=.venv/bin/python
@@ -15,7 +17,7 @@ echo "== wheel: build"
 "$python" -m pip wheel . --no-deps --quiet --wheel-dir "$work/dist"
 wheel=$(echo "$work"/dist/mapbench-*.whl)
 case "$(basename "$wheel")" in
-  *-abi3-*) echo "built $(basename "$wheel")" ;;
+  *-abi3-*) echo "built $(basename "$wheel") in $((SECONDS - started)) s" ;;
   *) echo "wheel_check: $(basename "$wheel") is not an abi3 wheel" >&2; exit 1 ;;
 esac
 
@@ -35,9 +37,12 @@ if command -v cargo >/dev/null || command -v rustc >/dev/null; then
   echo "wheel_check: cargo is still on the PATH: $PATH" >&2
   exit 1
 fi
+t=$SECONDS
 python -m pip install --quiet --only-binary=:all: "$wheel"
+echo "installed in $((SECONDS - t)) s"
 
 echo "== wheel: run"
+t=$SECONDS
 mkdir "$work/run"
 cd "$work/run"
 python - "$work/venv" <<'PY'
@@ -59,4 +64,5 @@ mapbench simulate star --duration 60 -o star.log
 mapbench build log-odds star.log -o star-log-odds.yaml
 mapbench score star star-log-odds.yaml --plot star-log-odds.png
 test -s star-log-odds.png
-echo "wheel_check: the wheel installs and runs without Rust"
+echo "ran in $((SECONDS - t)) s"
+echo "wheel_check: the wheel installs and runs without Rust ($((SECONDS - started)) s in all)"

@@ -90,8 +90,9 @@ def forget_modules_from(folder: Path) -> None:
             del sys.modules[name]
 
 
-def run_console(block: str, where: str) -> list[str]:
-    """Runs the ``$ mapbench`` commands of one console block; returns the mismatches."""
+def run_console(block: str, where: str, folder: Path) -> list[str]:
+    """Runs the ``$ mapbench`` commands of one console block in ``folder`` (the working
+    folder, holding nothing but what the page made); returns the mismatches."""
     problems = []
     commands: list[tuple[str, list[str]]] = []
     for line in block.splitlines():
@@ -115,7 +116,7 @@ def run_console(block: str, where: str) -> list[str]:
             problems.append(f"{where}: {command!r}: console blocks run mapbench commands only")
             continue
         out, err = io.StringIO(), io.StringIO()
-        forget_modules_from(Path.cwd())
+        forget_modules_from(folder)
         folders = env["PYTHONPATH"].split(os.pathsep) if "PYTHONPATH" in env else []
         with (
             import_path(*folders),
@@ -143,7 +144,7 @@ def run_page(path: Path) -> list[str]:
     report: list[str] = []
     for kind, line, piece in segments(text, markdown=path.suffix == ".md"):
         if kind == "console":
-            problems += run_console(piece, f"{path.name}:{line}")
+            problems += run_console(piece, f"{path.name}:{line}", Path.cwd())
             continue
         test = parser.get_doctest(piece, globs, path.name, str(path), line)
         with import_path(""):  # as in an interpreter started here
@@ -178,11 +179,30 @@ def test_the_api_reference_lists_every_module() -> None:
     )
 
 
-def test_console_blocks_are_checked() -> None:
-    """The checker itself: a wrong output, a failing command shown as success and a
-    non-mapbench command are all reported."""
-    assert run_console("$ mapbench worlds\ncorridor  ...\n...", "t") == []
-    assert run_console("$ mapbench worlds\nno such world", "t")
-    assert run_console("$ mapbench worlds --describe nowhere\n...", "t")
-    assert run_console("$ mapbench worlds --describe nowhere\nmapbench: error: ...", "t") == []
-    assert run_console("$ ls\n", "t")
+def test_console_blocks_are_checked(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The checker itself: a wrong output, a failing command shown as success, a
+    non-mapbench command and a module imported from the folder without ``PYTHONPATH=.`` are
+    all reported."""
+    monkeypatch.chdir(tmp_path)
+    assert run_console("$ mapbench worlds\n...\ncorridor  one long ...\n...", "t", tmp_path) == []
+    assert run_console("$ mapbench worlds\nno such world", "t", tmp_path)
+    assert run_console("$ mapbench worlds --describe nowhere\n...", "t", tmp_path)
+    failed = "$ mapbench worlds --describe nowhere\nmapbench: error: ..."
+    assert run_console(failed, "t", tmp_path) == []
+    assert run_console("$ ls\n", "t", tmp_path)
+    assert run_console("$ HOME=. mapbench worlds\n...", "t", tmp_path)
+    (tmp_path / "blank_builder.py").write_text(
+        "import numpy as np\n"
+        "class Blank:\n"
+        "    def __init__(self, grid, rig): self.shape = grid.shape\n"
+        "    def integrate(self, pose, ranges_m): pass\n"
+        "    def occupancy(self): return np.full(self.shape, 0.5, np.float32)\n"
+    )
+    main(["simulate", "corridor", "--duration", "2", "-o", "c.log"])
+    build = "mapbench build blank_builder:Blank c.log -o b.yaml\nwrote b.yaml: ..."
+    with import_path(""):
+        importlib.import_module("blank_builder")  # as a page's Python would have
+    problems = run_console(f"$ {build}", "t", tmp_path)
+    assert len(problems) == 1 and "No module named 'blank_builder'" in problems[0]
+    assert run_console(f"$ PYTHONPATH=. {build}", "t", tmp_path) == []
+    forget_modules_from(tmp_path)
