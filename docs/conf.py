@@ -63,12 +63,11 @@ def _page(name: str) -> str:
     lines = [name, "=" * len(name), "", f".. automodule:: {name}"]
     if hasattr(module, "__path__"):
         lines.append("   :ignore-module-all:")
+        # What the package exports from its modules (constants have no home of their own).
         exports = [
             (n, home)
             for n in getattr(module, "__all__", ())
-            if (home := _home(f"{name}.{n}"))
-            and not home.startswith(f"{name}.{n.split('.')[0]}")
-            and home.rsplit(".", 1)[0] != name
+            if (home := _home(f"{name}.{n}")) and home.rsplit(".", 1)[0] != name
         ]
         if exports:
             lines += ["", "Exports", "-------", ""]
@@ -91,7 +90,8 @@ def _home(name: str) -> str | None:
     ``module.qualname`` (a module's own name for a module); ``None`` when it imports
     nowhere."""
     parts = name.split(".")
-    for cut in range(len(parts), 0, -1):
+    # Attributes first: a package's ``simulate`` is the function it exports, not its module.
+    for cut in [*range(len(parts) - 1, 0, -1), len(parts)]:
         try:
             obj: Any = importlib.import_module(".".join(parts[:cut]))
         except ImportError:
