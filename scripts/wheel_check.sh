@@ -38,7 +38,7 @@ if command -v cargo >/dev/null || command -v rustc >/dev/null; then
   exit 1
 fi
 t=$SECONDS
-python -m pip install --quiet --only-binary=:all: "$wheel"
+python -m pip install --quiet --no-compile --only-binary=:all: "$wheel"
 echo "installed in $((SECONDS - t)) s"
 
 echo "== wheel: run"
