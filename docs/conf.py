@@ -23,7 +23,7 @@ release = version = mapbench.__version__
 extensions = ["sphinx.ext.autodoc", "numpydoc"]
 
 root_doc = "index"
-exclude_patterns = ["_build", "README.md"]
+exclude_patterns = ["_build"]
 html_theme = "alabaster"
 html_title = f"mapbench {release}"
 html_theme_options = {"description": "benchmarking occupancy-grid map building"}
