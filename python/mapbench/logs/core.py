@@ -18,16 +18,16 @@ through these functions, so a limit holds for all of them:
 
 The ranges (the validation layer of the logs, one place):
 
-=====================  ==================  ===================================================
-quantity               limit               why
-=====================  ==================  ===================================================
-pose ``x``, ``y``      ``|v| <= 1e9`` m    UTM northings are below 1e7 m
-pose ``theta``         ``|v| <= 1e9`` rad  unwrapped headings of long runs
-timestamp              ``|t| <= 1e12`` s   Unix time is about 1.8e9 s; differences stay finite
-range reading          ``0 <= r <= 1e6`` m  no-return values are 50 to 82 m in real logs
-sensor mounting        ``|v| <= 1e3``      a sensor on the robot [m, rad]
+=====================  ====================  ===================================================
+quantity               limit                 why
+=====================  ====================  ===================================================
+pose ``x``, ``y``      ``|v| <= 1e9`` m      UTM northings are below 1e7 m
+pose ``theta``         ``|v| <= 1e9`` rad    unwrapped headings of long runs
+timestamp              ``|t| <= 1e12`` s     Unix time is about 1.8e9 s; differences stay finite
+range reading          ``0 <= r <= 1e6`` m   no-return values are 50 to 82 m in real logs
+sensor mounting        ``|v| <= 1e3``        a sensor on the robot [m, rad]
 beam width             ``0 <= w <= 2 pi``
-=====================  ==================  ===================================================
+=====================  ====================  ===================================================
 """
 
 from __future__ import annotations
