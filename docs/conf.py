@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib
 import re
+import sys
 import types
 from pathlib import Path
 from typing import Any
@@ -120,8 +121,9 @@ def _resolve(app: Any, env: Any, node: Any, contnode: Any) -> Any:
     """A Python reference Sphinx did not find: one that names an object by where it is
     exported (``mapbench.metrics.score``, as users write it) links to where it is
     documented; one that names a real object outside the reference (private, or not in its
-    module's ``__all__``) is shown as code, unlinked; one whose name imports nowhere (renamed
-    or deleted) stays unresolved and fails the build."""
+    module's ``__all__``, or an instance attribute of the class it is written in) is shown as
+    code, unlinked; one whose name exists nowhere in mapbench (renamed or deleted) stays
+    unresolved and fails the build."""
     if node.get("refdomain") != "py":
         return None
     target = node["reftarget"].lstrip("~.")
@@ -142,6 +144,16 @@ def _resolve(app: Any, env: Any, node: Any, contnode: Any) -> Any:
             return domain.resolve_any_xref(env, node["refdoc"], app.builder, home, node, contnode)[
                 0
             ][1]
+        return contnode
+    # A docstring re-exported into another module's page is read in that module's context:
+    # a bare name of its own module is found among the package's modules.
+    if "." not in target and any(
+        name.startswith("mapbench.") and hasattr(module, target)
+        for name, module in list(sys.modules.items())
+    ):
+        return contnode
+    # An instance attribute (set in __init__) cannot be looked up on its class.
+    if node["reftype"] == "attr" and klass:
         return contnode
     return None
 

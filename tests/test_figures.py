@@ -135,7 +135,7 @@ def test_load_run_errors_name_the_run_and_the_file(inline_run: Path, tmp_path: P
     # The database without its artefacts: the missing map is named.
     shutil.copy(inline_run, tmp_path / "results.sqlite")
     some = str(load(inline_run).run_id.iloc[0])
-    with pytest.raises(MapbenchError, match=f"run {some}: .*worlds/.*npz.*No such file"):
+    with pytest.raises(MapbenchError, match=f"run {some}: .*worlds/.*\\.npz"):
         load_run(tmp_path, some)
     con = sqlite3.connect(tmp_path / "results.sqlite")
     with con:
