@@ -633,7 +633,7 @@ def voronoi_graph(
     ----------
     .. [1] H. Choset and J. Burdick, "Sensor-Based Exploration: The Hierarchical Generalized
        Voronoi Graph", IJRR 19(2) (2000) 96-125.
-    .. [2] J. Pudney, "Distance-Ordered Homotopic Thinning", CVIU 72(3) (1998) 404-413.
+    .. [2] C. Pudney, "Distance-Ordered Homotopic Thinning", CVIU 72(3) (1998) 404-413.
     .. [3] W. H. Hesselink and J. B. T. M. Roerdink, "Euclidean Skeletons of Digital Image and
        Volume Data in Linear Time by the Integer Medial Axis Transform", IEEE TPAMI 30(12)
        (2008) 2204-2217.
