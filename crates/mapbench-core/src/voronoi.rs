@@ -15,7 +15,7 @@
 //!    of a digitised oblique wall, whose nearest cell jumps by a few cells, from seeding branches
 //!    in the middle of a room; it also drops the GVD's branches into corners of more than 120
 //!    degrees.
-//! 3. Distance-ordered homotopic thinning (J. Pudney, "Distance-Ordered Homotopic Thinning: A
+//! 3. Distance-ordered homotopic thinning (C. Pudney, "Distance-Ordered Homotopic Thinning: A
 //!    Skeletonization Algorithm for 3D Digital Images", CVIU 72(3) (1998) 404-413) of the
 //!    traversable cells: cells are peeled in order of increasing clearance while they are simple
 //!    (removing them changes neither the 8-connected foreground nor the 4-connected background)
