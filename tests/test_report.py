@@ -9,6 +9,7 @@ import sqlite3
 import subprocess
 from html.parser import HTMLParser
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -220,25 +221,34 @@ def test_every_world_table_ends_with_its_baselines_never_marked_best(report: Pat
         assert blank[heads.index("FN")][0] == "1.000"
 
 
-def test_an_undefined_figure_is_counted_not_averaged() -> None:
-    from mapbench.report.page import METRICS, Run, _table
+def _synthetic_run(paradigm: str, seed: int, metrics: dict, **fields: object) -> Any:
+    """A finished run of world "w" with these metrics (no maps: for the table functions)."""
+    from mapbench.report.page import Run
 
-    def run(seed: int, cc: float | None) -> Run:
-        return Run(
-            run_id=f"r{seed}",
-            world="w",
-            paradigm="p",
-            seed=seed,
-            localisation="true",
-            config={},
-            status="ok",
-            error="",
-            metrics={"cross_correlation": cc, "map_score_normalised": 0.5},
-            version="",
-            git_rev="",
-            host="",
-            finished_at="",
-        )
+    row = {
+        "run_id": f"{paradigm}{seed}",
+        "world": "w",
+        "paradigm": paradigm,
+        "seed": seed,
+        "localisation": "true",
+        "config": {},
+        "status": "ok",
+        "error": "",
+        "metrics": metrics,
+        "version": "",
+        "git_rev": "",
+        "host": "",
+        "finished_at": "",
+    }
+    row.update(fields)
+    return Run(**row)  # type: ignore[arg-type]
+
+
+def test_an_undefined_figure_is_counted_not_averaged() -> None:
+    from mapbench.report.page import METRICS, _table
+
+    def run(seed: int, cc: float | None):  # type: ignore[no-untyped-def]
+        return _synthetic_run("p", seed, {"cross_correlation": cc, "map_score_normalised": 0.5})
 
     # Two of three runs have C (0.2 and 0.4): their mean 0.300, std 0.141, and one n/a.
     rows = _table([run(0, 0.2), run(1, None), run(2, 0.4)], [("p", "true")])
@@ -309,31 +319,12 @@ def _runs(severities: dict[str, float], seeds: int) -> list:  # type: ignore[typ
     """Synthetic runs: per paradigm, C = 1 - severity plus seeded noise of sd 0.01."""
     import numpy as np
 
-    from mapbench.report.page import Run
-
     rng = np.random.default_rng(5)
-    out = []
-    for paradigm, sev in severities.items():
-        for seed in range(seeds):
-            c = 1.0 - sev + float(rng.normal(0, 0.01))
-            out.append(
-                Run(
-                    run_id=f"{paradigm}{seed}",
-                    world="w",
-                    paradigm=paradigm,
-                    seed=seed,
-                    localisation="true",
-                    config={},
-                    status="ok",
-                    error="",
-                    metrics={"cross_correlation": c},
-                    version="",
-                    git_rev="",
-                    host="",
-                    finished_at="",
-                )
-            )
-    return out
+    return [
+        _synthetic_run(p, seed, {"cross_correlation": 1.0 - sev + float(rng.normal(0, 0.01))})
+        for p, sev in severities.items()
+        for seed in range(seeds)
+    ]
 
 
 def test_best_is_marked_only_when_significantly_better_than_every_other() -> None:
@@ -453,29 +444,21 @@ def test_page_in_chromium_driven_by_playwright(report: Path, tmp_path: Path) -> 
 
 
 def test_sweep_figures_one_per_swept_setting(tmp_path: Path) -> None:
-    from mapbench.report.page import Run, _sweeps
+    from mapbench.report.page import _sweeps
 
-    runs = []
-    for surface in ("smooth", "rough"):
-        for noise in ([0, 0, 0, 0], [0.002, 0.001, 0.002, 0.0005]):
-            for seed in (0, 1):
-                runs.append(
-                    Run(
-                        run_id=f"{surface}{noise[0]}{seed}",
-                        world="w",
-                        paradigm="p",
-                        seed=seed,
-                        localisation="true",
-                        config={"sweep": {"sonar.surface": surface, "sim.odometry_noise": noise}},
-                        status="ok",
-                        error="",
-                        metrics={"map_score_skill": 0.5, "path_analysis": {"breach_rate": 0.1}},
-                        version="",
-                        git_rev="",
-                        host="",
-                        finished_at="",
-                    )
-                )
+    metrics = {"map_score_skill": 0.5, "path_analysis": {"breach_rate": 0.1}}
+    runs = [
+        _synthetic_run(
+            "p",
+            seed,
+            metrics,
+            run_id=f"{surface}{noise[0]}{seed}",
+            config={"sweep": {"sonar.surface": surface, "sim.odometry_noise": noise}},
+        )
+        for surface in ("smooth", "rough")
+        for noise in ([0, 0, 0, 0], [0.002, 0.001, 0.002, 0.0005])
+        for seed in (0, 1)
+    ]
     figs = _sweeps(runs, tmp_path)
     assert [f["key"] for f in figs] == ["sim.odometry_noise", "sonar.surface"]
     assert figs[1]["values"] == ["smooth", "rough"]
@@ -485,27 +468,13 @@ def test_sweep_figures_one_per_swept_setting(tmp_path: Path) -> None:
 
 
 def test_localisation_columns_appear_only_with_the_stage() -> None:
-    from mapbench.report.page import LOCALISE_METRICS, METRICS, Run, _columns, _table
+    from mapbench.report.page import LOCALISE_METRICS, METRICS, _columns, _table
 
-    def run(seed: int, with_stage: bool) -> Run:
+    def run(seed: int, with_stage: bool):  # type: ignore[no-untyped-def]
         metrics: dict = {"cross_correlation": 0.5}
         if with_stage:
             metrics["localise"] = {"ate_position_m": 0.1 + seed, "gap_ate_position_m": 0.05}
-        return Run(
-            run_id=f"r{seed}",
-            world="w",
-            paradigm="p",
-            seed=seed,
-            localisation="true",
-            config={},
-            status="ok",
-            error="",
-            metrics=metrics,
-            version="",
-            git_rev="",
-            host="",
-            finished_at="",
-        )
+        return _synthetic_run("p", seed, metrics)
 
     assert _columns([run(0, False)])[0] == METRICS
     runs = [run(0, True), run(1, True)]
