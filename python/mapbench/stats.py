@@ -190,6 +190,7 @@ def compare_groups(
     alpha: float = ALPHA,
     n_boot: int = 2000,
     seed: int = 0,
+    interval: bool = True,
 ) -> Comparison:
     """Paired tests between every two groups of values.
 
@@ -207,6 +208,9 @@ def compare_groups(
         Bootstrap resamples of the mean difference.
     seed : int
         Seeds the bootstrap: the same inputs give the same intervals.
+    interval : bool
+        Compute the bootstrap intervals (without, ``ci_low`` and ``ci_high`` are NaN: for
+        callers that need only the tests).
 
     Returns
     -------
@@ -241,7 +245,7 @@ def compare_groups(
         xa = np.array([float(va[k]) for k in keys])  # type: ignore[arg-type]
         xb = np.array([float(vb[k]) for k in keys])  # type: ignore[arg-type]
         d = xa - xb
-        lo, hi = _bootstrap(d, rng, n_boot)
+        lo, hi = _bootstrap(d, rng, n_boot) if interval else (math.nan, math.nan)
         raw.append((a, b, xa, xb, d, _wilcoxon(d), lo, hi))
     adjusted = holm([r[5] for r in raw])
     tests = []

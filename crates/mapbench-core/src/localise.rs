@@ -19,7 +19,7 @@
 
 use crate::error::{Error, Result};
 use crate::grid::GridSpec;
-use crate::raycast::{cast_dir_exact, sin_cos};
+use crate::raycast::{cast_dir_exact, par_map_on, sin_cos};
 use std::f64::consts::{PI, TAU};
 
 /// A robot or particle pose `(x_m, y_m, theta_rad)`.
@@ -671,33 +671,8 @@ pub fn estimate(particles: &[Pose], weights: &[f64], xy_m: f64, theta_rad: f64) 
     (sx / sw, sy / sw, ss.atan2(sc))
 }
 
-/// Calls `f(i)` for `i` in `0..n` on `threads` threads (0: all cores) in contiguous chunks and
-/// returns the results in order; the results do not depend on the number of threads.
-fn par_map<T: Send, F: Fn(usize) -> T + Sync>(n: usize, threads: usize, f: F) -> Vec<T> {
-    let cores = if threads == 0 {
-        std::thread::available_parallelism().map_or(1, |c| c.get())
-    } else {
-        threads
-    };
-    // Below a few hundred particles per thread a thread costs more than it saves.
-    let threads = cores.min(n / 256).max(1);
-    if threads <= 1 {
-        return (0..n).map(f).collect();
-    }
-    let chunk = n.div_ceil(threads);
-    let f = &f;
-    std::thread::scope(|s| {
-        let handles: Vec<_> = (0..n)
-            .step_by(chunk)
-            .map(|lo| s.spawn(move || (lo..(lo + chunk).min(n)).map(f).collect::<Vec<T>>()))
-            .collect();
-        let mut out = Vec::with_capacity(n);
-        for h in handles {
-            out.extend(h.join().expect("a localisation thread panicked"));
-        }
-        out
-    })
-}
+/// Particles per thread at least: below a few hundred a thread costs more than it saves.
+const PARTICLES_PER_THREAD: usize = 256;
 
 /// Stream indices reserved for the filter's own draws (particle streams use `0..n`).
 const RESAMPLE_STREAM: u64 = u64::MAX;
@@ -829,19 +804,20 @@ pub fn run(
         let update =
             t == 0 || moved_m >= params.update_min_m || turned_rad >= params.update_min_rad;
         let seed = params.seed;
-        let moved: Vec<(Pose, f64)> = par_map(particles.len(), params.threads, |i| {
-            let mut p = particles[i];
-            if let Some((m, sd)) = &motion {
-                let mut rng = Stream::new(seed, t as u64, i as u64);
-                p = sample_motion(p, m, *sd, &mut rng);
-            }
-            let ll = if update {
-                map.log_likelihood(p, scan, flags)
-            } else {
-                0.0
-            };
-            (p, ll)
-        });
+        let moved: Vec<(Pose, f64)> =
+            par_map_on(particles.len(), PARTICLES_PER_THREAD, params.threads, |i| {
+                let mut p = particles[i];
+                if let Some((m, sd)) = &motion {
+                    let mut rng = Stream::new(seed, t as u64, i as u64);
+                    p = sample_motion(p, m, *sd, &mut rng);
+                }
+                let ll = if update {
+                    map.log_likelihood(p, scan, flags)
+                } else {
+                    0.0
+                };
+                (p, ll)
+            });
         for (i, (p, ll)) in moved.into_iter().enumerate() {
             particles[i] = p;
             log_w[i] += ll;

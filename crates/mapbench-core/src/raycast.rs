@@ -811,7 +811,21 @@ pub(crate) fn par_map<T: Send, F: Fn(usize) -> T + Sync>(
     min_per_thread: usize,
     f: F,
 ) -> Vec<T> {
-    let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
+    par_map_on(n, min_per_thread, 0, f)
+}
+
+/// [`par_map`] on at most `max_threads` threads (0: all cores).
+pub(crate) fn par_map_on<T: Send, F: Fn(usize) -> T + Sync>(
+    n: usize,
+    min_per_thread: usize,
+    max_threads: usize,
+    f: F,
+) -> Vec<T> {
+    let cores = if max_threads == 0 {
+        std::thread::available_parallelism().map_or(1, |c| c.get())
+    } else {
+        max_threads
+    };
     let threads = cores.min(n / min_per_thread.max(1));
     if threads <= 1 {
         return (0..n).map(f).collect();
@@ -825,7 +839,7 @@ pub(crate) fn par_map<T: Send, F: Fn(usize) -> T + Sync>(
             .collect();
         let mut out = Vec::with_capacity(n);
         for h in handles {
-            out.extend(h.join().expect("a ray-casting thread panicked"));
+            out.extend(h.join().expect("a worker thread panicked"));
         }
         out
     })

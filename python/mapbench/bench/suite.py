@@ -627,6 +627,8 @@ class _Checker:
     def __init__(self, source: str, base: Path) -> None:
         self.source = source
         self.base = base
+        #: The plans already checked (a sweep's settings repeat most of them).
+        self.planned: set[str] = set()
 
     def fail(self, key: str, message: str) -> FileFormatError:
         return FileFormatError(self.source, message, field=key)
@@ -891,11 +893,12 @@ class _Checker:
                 raise self.fail(f"sweep.{swept}", f"value {_show(value)}: {e.reason}") from e
             variants.append((dict(zip(keys, combo, strict=True)), suite))
         first = variants[0][1]
-        n_runs = size * len(expand(first))
+        per_setting = len(expand(first))
+        n_runs = size * per_setting
         if n_runs > MAX_RUNS:
             raise self.fail(
                 "sweep",
-                f"{size} settings x {len(expand(first))} runs = {n_runs} runs, more than the "
+                f"{size} settings x {per_setting} runs = {n_runs} runs, more than the "
                 f"limit of {MAX_RUNS}",
             )
         return replace(first, sweep=sweep, variants=tuple(variants))
@@ -946,6 +949,20 @@ class _Checker:
         return out
 
     def plan(
+        self,
+        world: str,
+        resolution_m: float,
+        sim: dict[str, Any],
+        robot: dict[str, Any],
+        sonar: dict[str, Any],
+    ) -> None:
+        """:meth:`plan_once`, once per distinct world and simulation settings."""
+        key = _canonical([world, resolution_m, sim, robot, sonar])
+        if key not in self.planned:
+            self.plan_once(world, resolution_m, sim, robot, sonar)
+            self.planned.add(key)
+
+    def plan_once(
         self,
         world: str,
         resolution_m: float,

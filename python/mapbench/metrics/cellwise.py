@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from mapbench.errors import MapbenchError
-from mapbench.grid import OccupancyGrid
+from mapbench.grid import UNKNOWN, OccupancyGrid
 from mapbench.kernels import seen_from
 from mapbench.metrics.common import (
     ROBOT_RADIUS_M,
@@ -187,16 +187,19 @@ def worst_map(
 
 
 def _sum_sq(
-    a: NDArray[np.float32], b: NDArray[np.float32], where: NDArray[np.bool_] | None
+    a: NDArray[np.float32], b: NDArray[np.float32] | float, where: NDArray[np.bool_] | None
 ) -> float:
+    """``sum((a - b) ** 2)`` over the cells of ``where`` (all when None), ``b`` a map or one
+    value for every cell (the blank map's 0.5, without the map in memory)."""
     # np.sum's pairwise summation does not depend on the number of BLAS threads (np.dot does),
     # so scores are bit-identical on any executor; _pairwise_sum takes the same sum of the
     # squared float64 differences block by block.
-    cells = _Cells((a, b), where)
+    constant = isinstance(b, float)
+    cells = _Cells((a,) if constant else (a, b), where)
 
     def sq_diff(lo: int, hi: int) -> NDArray[np.float64]:
-        x, y = cells.get(lo, hi)
-        d = np.subtract(x, y, out=x)
+        x, *y = cells.get(lo, hi)
+        d = np.subtract(x, b if constant else y[0], out=x)
         return np.multiply(d, d, out=d)
 
     return _pairwise_sum(cells.n, sq_diff)
@@ -263,19 +266,6 @@ def _normalise(raw: float, worst: float, what: str) -> float:
     return 1.0 - raw / worst
 
 
-def _blank_sum_sq(i: NDArray[np.float32], where: NDArray[np.bool_] | None) -> float:
-    """``S(I, U)`` over the cells of ``where`` (all when None), U the all-0.5 blank map, summed
-    as :func:`_sum_sq` would sum it (without U in memory)."""
-    cells = _Cells((i,), where)
-
-    def sq_diff(lo: int, hi: int) -> NDArray[np.float64]:
-        (x,) = cells.get(lo, hi)
-        d = np.subtract(x, 0.5, out=x)
-        return np.multiply(d, d, out=d)
-
-    return _pairwise_sum(cells.n, sq_diff)
-
-
 def _score(
     ideal: OccupancyGrid,
     generated: OccupancyGrid,
@@ -300,12 +290,12 @@ def _score(
     if occupied_only:
         raw = _sum_sq(i, gen.data, (i > 0.5) | (gen.data > 0.5))
         worst_s = _sum_sq(i, w.data, (i > 0.5) | (w.data > 0.5))
-        blank = _blank_sum_sq(i, i > 0.5)
+        blank = _sum_sq(i, UNKNOWN, i > 0.5)
         what = "occupied map score"
     else:
         raw = _sum_sq(i, gen.data, None)
         worst_s = _sum_sq(i, w.data, None)
-        blank = _blank_sum_sq(i, None)
+        blank = _sum_sq(i, UNKNOWN, None)
         what = "map score"
     if not math.isfinite(raw):
         raise MapbenchError(f"the {what} is not finite")

@@ -308,7 +308,8 @@ def _comparisons(
         values: dict[str, dict[tuple[str, int], float | None]] = {}
         for r in mine:
             values.setdefault(r.paradigm, {})[(r.world, r.seed)] = m.value(r.metrics)
-        out[m.label] = compare_groups(values, higher_is_better=m.higher_is_better)
+        # The page shows the tests' verdicts, not the intervals.
+        out[m.label] = compare_groups(values, higher_is_better=m.higher_is_better, interval=False)
     return out
 
 
