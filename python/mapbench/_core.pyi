@@ -87,6 +87,8 @@ def sonar_scan(
     normal_radius: int,
     diffuse: float,
     salts: NDArray[np.uint64] | None,
+    materials: NDArray[np.uint8] | None = None,
+    material_diffuse: NDArray[np.float64] | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.uint8], NDArray[np.float64]]: ...
 
 # Monte Carlo localisation (crates/mapbench-core/src/localise.rs); `settings` holds the

@@ -52,6 +52,12 @@
 //! which is `p0 ^ (1 / cos^2 phi)` with `p0 = exp(-k)`. `p0 = 0` is the perfect mirror of the
 //! rules above. Sound scattered at later bounces is not traced.
 //!
+//! Each surface cell can have its own material ([`Materials`]: a per-cell index into a table of
+//! `p0`); the `p0` of a first hit is that of the cell hit, and cells of index 0 (every cell,
+//! without a material map) take [`SonarParams::diffuse`], the default. A ray's draw does not
+//! depend on the material, so a material map whose cells all have the default's `p0` gives
+//! the readings of no map, bit for bit.
+//!
 //! The reading is the nearest echo of all rays, direct before multipath at equal range; echoes
 //! nearer than `min_range` are *discarded* (the receiver is blanked while the transducer rings
 //! down, so a real sonar does not hear them; the ray they came from ends there, and the reading
@@ -206,6 +212,46 @@ pub struct Echo {
     pub axis_range: f64,
 }
 
+/// The surfaces' materials, cell by cell: cell `i` (flat index `row * cols + col`) has the
+/// diffuse-echo probability at normal incidence `p0` ([`SonarParams::diffuse`]) of index
+/// `index[i]`: the default `SonarParams::diffuse` for 0, `diffuse[k - 1]` for `k >= 1`. Only
+/// surface cells are read.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Materials<'a> {
+    /// One material index per cell of the grid, each at most `diffuse.len()`.
+    pub index: &'a [u8],
+    /// The `p0` of indices 1, 2, ..., each in [0, 1].
+    pub diffuse: &'a [f64],
+}
+
+impl Materials<'_> {
+    /// Whether the map fits a grid of `cells` cells: one index per cell, each naming an entry
+    /// of the table (or the default), every entry in [0, 1].
+    pub fn check(&self, cells: usize) -> Result<()> {
+        let bad = |what: String| Err(Error::InvalidArgument(what));
+        if self.index.len() != cells {
+            return bad(format!(
+                "the material map has {} cells, the grid {cells}",
+                self.index.len()
+            ));
+        }
+        if let Some(p0) = self.diffuse.iter().find(|p0| !(0.0..=1.0).contains(*p0)) {
+            return bad(format!("material diffuse must be in [0, 1], got {p0}"));
+        }
+        if let Some(&k) = self
+            .index
+            .iter()
+            .find(|&&k| k as usize > self.diffuse.len())
+        {
+            return bad(format!(
+                "material index {k} is beyond the table of {} materials",
+                self.diffuse.len()
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// What the rays of one reading share.
 struct Cone<'a> {
     occ: &'a [u8],
@@ -213,6 +259,7 @@ struct Cone<'a> {
     rows: usize,
     cols: usize,
     p: &'a SonarParams,
+    materials: Option<&'a Materials<'a>>,
     pos: (f64, f64),
     axis: (f64, f64),
     cos_crit: f64,
@@ -224,6 +271,14 @@ struct Cone<'a> {
 const OFF_SURFACE: f64 = 1e-7;
 
 impl Cone<'_> {
+    /// The `p0` of the surface cell `cell` (see [`Materials`]).
+    fn diffuse_at(&self, cell: usize) -> f64 {
+        match self.materials {
+            Some(m) if m.index[cell] > 0 => m.diffuse[m.index[cell] as usize - 1],
+            _ => self.p.diffuse,
+        }
+    }
+
     fn cast(&self, from: (f64, f64), dir: (f64, f64), max_range: f64) -> raycast::Hit {
         cast_dir(
             self.occ, self.dist, self.rows, self.cols, from, dir, max_range,
@@ -260,7 +315,8 @@ impl Cone<'_> {
                 at.1 + OFF_SURFACE * hit.normal.1,
             );
             if bounce == 0 {
-                if -dn >= self.cos_crit || uniform < diffuse_probability(self.p.diffuse, -dn) {
+                if -dn >= self.cos_crit || uniform < diffuse_probability(self.diffuse_at(cell), -dn)
+                {
                     return accept(path, DIRECT);
                 }
             } else {
@@ -358,11 +414,28 @@ pub fn sonar_reading(
     pose: (f64, f64, f64),
     p: &SonarParams,
 ) -> Echo {
-    check(occ, dist_cells, rows, cols, p);
-    reading(occ, dist_cells, rows, cols, pose, p, &p.ray_offsets(), 0)
+    check(occ, dist_cells, rows, cols, p, None);
+    reading(
+        occ,
+        dist_cells,
+        rows,
+        cols,
+        pose,
+        p,
+        None,
+        &p.ray_offsets(),
+        0,
+    )
 }
 
-fn check(occ: &[u8], dist_cells: Option<&[f64]>, rows: usize, cols: usize, p: &SonarParams) {
+fn check(
+    occ: &[u8],
+    dist_cells: Option<&[f64]>,
+    rows: usize,
+    cols: usize,
+    p: &SonarParams,
+    materials: Option<&Materials>,
+) {
     assert_eq!(
         occ.len(),
         rows * cols,
@@ -378,6 +451,9 @@ fn check(occ: &[u8], dist_cells: Option<&[f64]>, rows: usize, cols: usize, p: &S
     if let Err(e) = p.check() {
         panic!("invalid sonar parameters: {e}");
     }
+    if let Some(Err(e)) = materials.map(|m| m.check(rows * cols)) {
+        panic!("invalid materials: {e}");
+    }
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -388,6 +464,7 @@ fn reading(
     cols: usize,
     pose: (f64, f64, f64),
     p: &SonarParams,
+    materials: Option<&Materials>,
     offsets: &[f64],
     salt: u64,
 ) -> Echo {
@@ -411,6 +488,7 @@ fn reading(
         rows,
         cols,
         p,
+        materials,
         pos: (u, v),
         axis: (c, s),
         cos_crit: p.critical_angle.cos(),
@@ -435,15 +513,12 @@ fn reading(
     let axis_range = firsts[offsets.len() / 2].0;
     firsts.retain(|f| f.3.cell.is_some());
     firsts.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    let rough = p.diffuse > 0.0 || materials.is_some_and(|m| m.diffuse.iter().any(|&d| d > 0.0));
     for &(distance, k, dir, first) in &firsts {
         if distance > best.0 || (distance == best.0 && best.1 == DIRECT) {
             break;
         }
-        let uniform = if p.diffuse > 0.0 {
-            ray_uniform(salt, k)
-        } else {
-            1.0
-        };
+        let uniform = if rough { ray_uniform(salt, k) } else { 1.0 };
         if let Some(echo) = cone.trace(dir, first, best.0, uniform) {
             if better(echo, best) {
                 best = echo;
@@ -458,13 +533,15 @@ fn reading(
 }
 
 /// Readings of [`sonar_reading`] for every pose, in order, reading `i` salted `salts[i]` (the
-/// draws of rough surfaces' diffuse echoes; 0 for every reading without salts). Large batches are spread over all
-/// cores (`std::thread::scope`, contiguous chunks); the output does not depend on the number of
-/// threads.
+/// draws of rough surfaces' diffuse echoes; 0 for every reading without salts), the surfaces'
+/// `p0` cell by cell from `materials` (`None`: `p.diffuse` everywhere). Large batches are
+/// spread over all cores (`std::thread::scope`, contiguous chunks); the output does not depend
+/// on the number of threads.
 ///
 /// # Panics
 ///
-/// As [`sonar_reading`].
+/// As [`sonar_reading`], and when `materials.check(rows * cols)` fails.
+#[allow(clippy::too_many_arguments)]
 pub fn sonar_scan(
     occ: &[u8],
     dist_cells: Option<&[f64]>,
@@ -472,16 +549,19 @@ pub fn sonar_scan(
     cols: usize,
     poses: &[(f64, f64, f64)],
     p: &SonarParams,
+    materials: Option<&Materials>,
     salts: Option<&[u64]>,
 ) -> Vec<Echo> {
-    check(occ, dist_cells, rows, cols, p);
+    check(occ, dist_cells, rows, cols, p, materials);
     if let Some(s) = salts {
         assert_eq!(s.len(), poses.len(), "one salt per pose");
     }
     let offsets = p.ray_offsets();
     par_map(poses.len(), READINGS_PER_THREAD, |i| {
         let salt = salts.map_or(0, |s| s[i]);
-        reading(occ, dist_cells, rows, cols, poses[i], p, &offsets, salt)
+        reading(
+            occ, dist_cells, rows, cols, poses[i], p, materials, &offsets, salt,
+        )
     })
 }
 
@@ -673,10 +753,10 @@ mod tests {
         };
         let poses = vec![(100.5, 100.5, deg(60.0)); 4000];
         let salts: Vec<u64> = (0..4000u64).map(|i| i * 7919 + 1).collect();
-        let mirror = sonar_scan(&occ, None, rows, cols, &poses, &p(0.0), Some(&salts));
+        let mirror = sonar_scan(&occ, None, rows, cols, &poses, &p(0.0), None, Some(&salts));
         assert!(mirror.iter().all(|e| e.kind == NO_ECHO));
         for p0 in [0.5, 0.9] {
-            let scan = sonar_scan(&occ, None, rows, cols, &poses, &p(p0), Some(&salts));
+            let scan = sonar_scan(&occ, None, rows, cols, &poses, &p(p0), None, Some(&salts));
             let hits = scan.iter().filter(|e| e.kind == DIRECT).count() as f64;
             let q = diffuse_probability(p0, deg(60.0).cos());
             let sd = (4000.0 * q * (1.0 - q)).sqrt();
@@ -690,8 +770,172 @@ mod tests {
         }
         // A head-on wall echoes whatever the surface.
         let head_on = vec![(100.5, 100.5, 0.0); 10];
-        let scan = sonar_scan(&occ, None, rows, cols, &head_on, &p(0.0), None);
+        let scan = sonar_scan(&occ, None, rows, cols, &head_on, &p(0.0), None, None);
         assert!(scan.iter().all(|e| e.kind == DIRECT));
+    }
+
+    #[test]
+    fn materials_set_each_cells_law() {
+        // Two walls at 60 degrees of incidence from one ray (beam 0, no bounce): wall A, the
+        // vertical face u = 140 (cells [*, 140..144]), met from (100.5, 100.5) heading 60
+        // degrees, and wall W, the vertical face u = 60 (cells [*, 56..60]), met from the same
+        // point heading 120 degrees (both 39.5 / cos 60 = 79 cells away, the law's probability
+        // p0 ^ 4 at cos^2 60 = 1/4). Material index 1 (a rough box, p0 0.9) on wall A, 0 (the
+        // default) on W.
+        let (rows, cols) = (201, 160);
+        let occ = grid(rows, cols, |_, c| {
+            (140..144).contains(&c) || (56..60).contains(&c)
+        });
+        let index = grid(rows, cols, |_, c| (140..144).contains(&c));
+        let p = |diffuse: f64| SonarParams {
+            beam_width: 0.0,
+            max_bounces: 0,
+            diffuse,
+            ..params()
+        };
+        let n = 4000usize;
+        let salts: Vec<u64> = (0..n as u64).map(|i| i * 7919 + 1).collect();
+        let toward = |deg_: f64| vec![(100.5, 100.5, deg(deg_)); n];
+        let hits = |scan: &[Echo]| scan.iter().filter(|e| e.kind == DIRECT).count() as f64;
+        let within_law = |h: f64, p0: f64| {
+            let q = diffuse_probability(p0, deg(60.0).cos());
+            let sd = (n as f64 * q * (1.0 - q)).sqrt();
+            (h - n as f64 * q).abs() < 4.5 * sd
+        };
+        // A rough box in a mirror world: where the mirror law gives no echo, the box answers
+        // with the diffuse law's probability 0.9^4 = 0.656; the mirror walls never do.
+        let rough_box = Materials {
+            index: &index,
+            diffuse: &[0.9],
+        };
+        let m = Some(&rough_box);
+        let a = sonar_scan(
+            &occ,
+            None,
+            rows,
+            cols,
+            &toward(60.0),
+            &p(0.0),
+            m,
+            Some(&salts),
+        );
+        assert!(within_law(hits(&a), 0.9), "{}", hits(&a));
+        assert!((a.iter().find(|e| e.kind == DIRECT).unwrap().range - 79.0).abs() < 0.5);
+        let w = sonar_scan(
+            &occ,
+            None,
+            rows,
+            cols,
+            &toward(120.0),
+            &p(0.0),
+            m,
+            Some(&salts),
+        );
+        assert!(w.iter().all(|e| e.kind == NO_ECHO));
+        // A mirror wall (index 1, p0 0) in a rough world (default 0.9): the mirror keeps the
+        // mirror law, the other wall follows the default's.
+        let mirror_wall = Materials {
+            index: &index,
+            diffuse: &[0.0],
+        };
+        let m = Some(&mirror_wall);
+        let a = sonar_scan(
+            &occ,
+            None,
+            rows,
+            cols,
+            &toward(60.0),
+            &p(0.9),
+            m,
+            Some(&salts),
+        );
+        assert!(a.iter().all(|e| e.kind == NO_ECHO));
+        let w = sonar_scan(
+            &occ,
+            None,
+            rows,
+            cols,
+            &toward(120.0),
+            &p(0.9),
+            m,
+            Some(&salts),
+        );
+        assert!(within_law(hits(&w), 0.9), "{}", hits(&w));
+        // The same wall W without a material map: the same draws, the same readings.
+        let plain = sonar_scan(
+            &occ,
+            None,
+            rows,
+            cols,
+            &toward(120.0),
+            &p(0.9),
+            None,
+            Some(&salts),
+        );
+        assert_eq!(w, plain);
+    }
+
+    #[test]
+    fn a_default_material_map_changes_nothing() {
+        // Every cell of index 0, or every surface of a material with the default's p0, gives
+        // the readings without a map, bit for bit, for a mirror and a rough default alike.
+        let side = 180;
+        let occ = rooms(side);
+        let mut state = 3u64;
+        let mut next = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut poses = Vec::new();
+        while poses.len() < 400 {
+            let (u, v) = (next() * side as f64, next() * side as f64);
+            if occ[v as usize * side + u as usize] == 0 {
+                poses.push((u, v, next() * 20.0 - 10.0));
+            }
+        }
+        let salts: Vec<u64> = (0..poses.len() as u64).map(|i| i * 31 + 5).collect();
+        let zeros = vec![0u8; side * side];
+        let ones = vec![1u8; side * side];
+        for default in [0.0, 0.6] {
+            let p = SonarParams {
+                diffuse: default,
+                ..params()
+            };
+            let plain = sonar_scan(&occ, None, side, side, &poses, &p, None, Some(&salts));
+            for (index, table) in [(&zeros, [0.3]), (&ones, [default])] {
+                let m = Materials {
+                    index,
+                    diffuse: &table,
+                };
+                let with = sonar_scan(&occ, None, side, side, &poses, &p, Some(&m), Some(&salts));
+                assert_eq!(plain, with, "default {default}");
+            }
+        }
+    }
+
+    #[test]
+    fn bad_material_maps_are_refused() {
+        let index = [0u8, 1, 2, 0];
+        assert!(Materials {
+            index: &index,
+            diffuse: &[0.1, 0.2]
+        }
+        .check(4)
+        .is_ok());
+        for (idx, table, cells) in [
+            (&index[..], &[0.1][..], 4),
+            (&index[..], &[0.1, 1.5][..], 4),
+            (&index[..], &[0.1, f64::NAN][..], 4),
+            (&index[..3], &[0.1, 0.2][..], 4),
+        ] {
+            let m = Materials {
+                index: idx,
+                diffuse: table,
+            };
+            assert!(m.check(cells).is_err(), "{m:?}");
+        }
     }
 
     /// Wall A of the oblique tests: the vertical face u = 140 (cells [*, 140..144]).
@@ -777,6 +1021,7 @@ mod tests {
             rows,
             cols,
             p: &p,
+            materials: None,
             pos: (u0, v0),
             axis: (deg(45.0).cos(), deg(45.0).sin()),
             cos_crit: p.critical_angle.cos(),
@@ -884,10 +1129,13 @@ mod tests {
             }
         }
         let p = params();
-        let a = sonar_scan(&occ, None, side, side, &poses, &p, None);
-        let b = sonar_scan(&occ, Some(&d), side, side, &poses, &p, None);
+        let a = sonar_scan(&occ, None, side, side, &poses, &p, None, None);
+        let b = sonar_scan(&occ, Some(&d), side, side, &poses, &p, None, None);
         assert_eq!(a, b);
-        assert_eq!(a, sonar_scan(&occ, None, side, side, &poses, &p, None));
+        assert_eq!(
+            a,
+            sonar_scan(&occ, None, side, side, &poses, &p, None, None)
+        );
         for (i, &pose) in poses.iter().enumerate().step_by(37) {
             assert_eq!(a[i], sonar_reading(&occ, None, side, side, pose, &p));
         }
@@ -978,7 +1226,7 @@ mod tests {
             .collect();
         let field_secs = t.elapsed().as_secs_f64();
         let t = std::time::Instant::now();
-        let scan = sonar_scan(&occ, None, side, side, &poses, &p, None);
+        let scan = sonar_scan(&occ, None, side, side, &poses, &p, None, None);
         let scan_secs = t.elapsed().as_secs_f64();
         assert_eq!(single, scan);
         assert_eq!(single, with_field);

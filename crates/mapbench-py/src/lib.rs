@@ -460,9 +460,10 @@ fn cast_rays<'py>(
 /// Noiseless sonar readings, one per pose row (u, v, heading; grid-local cells and radians):
 /// (range [cells], kind code 1 direct / 2 multipath / 4 none, true axis range [cells]);
 /// `diffuse` the surfaces' probability of a diffuse echo at normal incidence, `salts` one
-/// draw seed per pose (None: 0 for all).
+/// draw seed per pose (None: 0 for all); `materials` (one index per cell of `occ`) and
+/// `material_diffuse` (the probability of indices 1, 2, ...) give cells their own (0: `diffuse`).
 #[pyfunction]
-#[pyo3(signature = (occ, dist, poses, beam_width, ray_step, critical_angle, max_bounces, min_range, max_range, normal_radius, diffuse, salts))]
+#[pyo3(signature = (occ, dist, poses, beam_width, ray_step, critical_angle, max_bounces, min_range, max_range, normal_radius, diffuse, salts, materials=None, material_diffuse=None))]
 #[allow(clippy::too_many_arguments, clippy::type_complexity)]
 fn sonar_scan<'py>(
     py: Python<'py>,
@@ -478,6 +479,8 @@ fn sonar_scan<'py>(
     normal_radius: i64,
     diffuse: f64,
     salts: Option<PyReadonlyArray1<'py, u64>>,
+    materials: Option<PyReadonlyArray2<'py, u8>>,
+    material_diffuse: Option<PyReadonlyArray1<'py, f64>>,
 ) -> PyResult<(
     Bound<'py, PyArray1<f64>>,
     Bound<'py, PyArray1<u8>>,
@@ -521,7 +524,34 @@ fn sonar_scan<'py>(
         }
         None => None,
     };
-    let echoes = py.detach(|| sonar::sonar_scan(o, d, rows, cols, &pts, &params, salts));
+    let table = match &material_diffuse {
+        Some(t) => Some(
+            t.as_slice()
+                .map_err(|_| PyValueError::new_err("material_diffuse must be contiguous"))?,
+        ),
+        None => None,
+    };
+    let mats = match (&materials, table) {
+        (Some(m), Some(diffuse)) => {
+            if m.shape() != occ.shape() {
+                return Err(PyValueError::new_err(
+                    "materials must have the shape of occ",
+                ));
+            }
+            let index = slice(m, "materials")?;
+            let mats = sonar::Materials { index, diffuse };
+            mats.check(rows * cols).map_err(to_py_err)?;
+            Some(mats)
+        }
+        (None, None) => None,
+        _ => {
+            return Err(PyValueError::new_err(
+                "materials and material_diffuse go together",
+            ))
+        }
+    };
+    let echoes =
+        py.detach(|| sonar::sonar_scan(o, d, rows, cols, &pts, &params, mats.as_ref(), salts));
     Ok((
         PyArray1::from_vec(py, echoes.iter().map(|e| e.range).collect()),
         PyArray1::from_vec(py, echoes.iter().map(|e| e.kind).collect()),

@@ -12,6 +12,11 @@ tables are the defaults, except where a comment says otherwise; leave out any ke
     [worlds]
     names = ["star", "maps/lab.yaml"]  # built-in names or map files (relative to this file)
     resolution_m = 0.05                # [m] ideal map, simulation and built maps
+    [worlds.materials.cluttered]       # optional: sonar materials of a built-in world's walls
+    walls = "default"                  # and obstacles ("obstacle 0", ...; see
+    "obstacle 5" = "mirror"            # mapbench.worlds.World.with_materials), each a surface
+                                       # name or a number as sonar.surface takes; the rest
+                                       # have sonar.surface, and so do a map file's walls
 
     [paradigms]
     names = ["konolige", "konolige+lfp", "mypkg.builders:MyBuilder"]
@@ -233,7 +238,7 @@ _TOP_KEYS = {
     "run",
     "sweep",
 }
-_WORLD_KEYS = {"names", "resolution_m"}
+_WORLD_KEYS = {"names", "resolution_m", "materials"}
 _PARADIGM_KEYS = {"names", "params"}
 _SIM_KEYS = {
     "duration_s",
@@ -257,7 +262,7 @@ _SONAR_KEYS = {
 _METRIC_KEYS = {"robot_radius_m", "detect_range_m", "min_branch_m"}
 _RUN_KEYS = {"timeout_s"}
 #: The keys of a run's config that decide its simulated log.
-_LOG_KEYS = ("world", "world_digest", "seed", "resolution_m", "sim", "robot", "sonar")
+_LOG_KEYS = ("world", "world_digest", "materials", "seed", "resolution_m", "sim", "robot", "sonar")
 
 
 def _deg(rad: float) -> float:
@@ -345,8 +350,13 @@ def simulation_arguments(config: dict[str, Any]) -> dict[str, Any]:
 
     sim = config["sim"]
     waypoints = sim["waypoints"]
+    world: Any = config["world"]
+    if "materials" in config:
+        from mapbench import worlds
+
+        world = worlds.get(world).with_materials(config["materials"])
     return {
-        "world": config["world"],
+        "world": world,
         "seed": config["seed"],
         "resolution_m": config["resolution_m"],
         "rig": _rig(config["robot"]),
@@ -425,6 +435,8 @@ class Suite:
     sweep: dict[str, list[Any]] = field(default_factory=dict, hash=False)
     #: One suite per combination of the sweep's values, with that combination.
     variants: tuple[tuple[dict[str, Any], Suite], ...] = field(default=(), hash=False)
+    #: The ``[worlds.materials]`` table, checked: per world, its objects' materials.
+    materials: dict[str, dict[str, Any]] = field(default_factory=dict, hash=False)
 
     @property
     def rig(self) -> Any:
@@ -715,6 +727,7 @@ class _Checker:
             raise self.fail("worlds.names", "missing; expected a list of worlds or map files")
         worlds = [self.world(v) for v in self.strings(w["names"], "worlds.names")]
         resolution_m = self.number(w.get("resolution_m", 0.05), "worlds.resolution_m")
+        materials = self.materials(w.get("materials", {}), worlds)
 
         p = self.table(data, "paradigms", _PARADIGM_KEYS)
         if "names" not in p:
@@ -787,7 +800,39 @@ class _Checker:
             source=self.source,
             localise=localise,
             run=run,
+            materials=materials,
         )
+
+    def materials(self, table: Any, worlds: list[str]) -> dict[str, dict[str, Any]]:
+        """The ``[worlds.materials]`` table, checked: each key a built-in world of the suite,
+        each value a table of its objects and their materials (checked by
+        :meth:`mapbench.worlds.World.with_materials`, whose message names the world and the
+        object)."""
+        from mapbench import worlds as builtin
+
+        if not isinstance(table, dict):
+            raise self.fail("worlds.materials", f"expected a table, got {_show(table)}")
+        out: dict[str, dict[str, Any]] = {}
+        for name, objects in table.items():
+            key = f"worlds.materials.{name}"
+            if is_map_file(name):
+                raise self.fail(
+                    key, "a map file's walls all have one material, sonar.surface; expected a "
+                    "built-in world",
+                )  # fmt: skip
+            if name not in worlds:
+                raise self.fail(key, "not a world in worlds.names")
+            if not isinstance(objects, dict) or not objects:
+                raise self.fail(key, f"expected a table of object = material, got {_show(objects)}")
+            try:
+                w = builtin.get(name).with_materials(objects)
+            except MapbenchError as e:
+                raise self.fail(key, str(e)) from e
+            given = {s.name: s.material for s in w.surfaces}
+            out[name] = {
+                k: (w.wall_material if k == "walls" else given[k]) for k in sorted(objects)
+            }
+        return out
 
     def sim(self, s: dict[str, Any], defaults: dict[str, Any]) -> dict[str, Any]:
         out = dict(defaults)
@@ -1222,7 +1267,12 @@ def _expand(suite: Suite, sweep: dict[str, Any] | None) -> list[RunSpec]:
                         "sonar": suite.sonar,
                         "metrics": suite.metrics,
                         **digest,
-                        # Only when asked for, so suites without it keep their run ids.
+                        # Only when asked for, so suites without them keep their run ids.
+                        **(
+                            {"materials": suite.materials[world]}
+                            if world in suite.materials
+                            else {}
+                        ),
                         **({"localise": suite.localise} if suite.localise is not None else {}),
                         **({"sweep": sweep} if sweep is not None else {}),
                     }

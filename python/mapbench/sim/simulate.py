@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -16,17 +16,15 @@ from mapbench.kernels import traversable
 from mapbench.logs.sensorlog import PIONEER_3DX, ReadingKind, SensorLog, SensorRig
 from mapbench.sim.robot import OdometryNoise, drive, sample_odometry
 from mapbench.sim.tour import path_between, voronoi_tour
+from mapbench.worlds.materials import SURFACES as _SURFACES
+
+if TYPE_CHECKING:
+    from mapbench.worlds.geometry import MaterialMap
 
 __all__ = ["SURFACES", "SonarModel", "simulate", "transducer_poses"]
 
-#: Named surfaces: the probability of a diffuse echo at normal incidence, ``p0``, of the sonar's
-#: rough-surface law ``p0 ** (1 / cos(phi) ** 2)`` (see :class:`SonarModel`). ``"mirror"`` is the
-#: perfect specular reflector (no diffuse echo at all), the simulator's model before surfaces
-#: had a roughness. The other values are settings chosen to span the range from glossy to
-#: rough, not measurements: ``"smooth"`` for glass, metal and gloss paint, ``"default"`` for
-#: ordinary indoor walls (matt paint on plaster, doors, furniture), ``"rough"`` for brick,
-#: concrete block, fabric and cluttered shelves.
-SURFACES: dict[str, float] = {"mirror": 0.0, "smooth": 0.2, "default": 0.6, "rough": 0.95}
+#: Named surfaces (defined with the worlds' materials, :mod:`mapbench.worlds.materials`).
+SURFACES = _SURFACES
 
 
 @dataclass(frozen=True)
@@ -58,8 +56,9 @@ class SonarModel:
         drawn per ray of the cone; otherwise the mirror law goes on. The law comes from
         Lambert's law of rough-surface backscatter (intensity falling as ``cos(phi)**2``) and
         Rayleigh-distributed echo amplitudes against a fixed detection threshold (see
-        ``crates/mapbench-core/src/sonar.rs`` for the derivation and sources). One surface for
-        the whole world.
+        ``crates/mapbench-core/src/sonar.rs`` for the derivation and sources). It is the
+        default material: a vector world's walls and obstacles can have their own
+        (:meth:`mapbench.worlds.World.with_materials`), a map file's walls all have this one.
     """
 
     ray_step_rad: float = math.radians(1.0)
@@ -121,6 +120,7 @@ class _Run:
     traversable: np.ndarray
     start: tuple[float, float, float]
     meta: dict[str, Any] = field(default_factory=dict)
+    materials: MaterialMap | None = None
 
 
 def _prepare(world: Any, resolution_m: float | None, rig: SensorRig) -> _Run:
@@ -130,11 +130,13 @@ def _prepare(world: Any, resolution_m: float | None, rig: SensorRig) -> _Run:
         raise InvalidInputError("simulate takes a world (name, World, MapWorld or map file)")
     w = load(world) if isinstance(world, str) else world
     ideal = w.rasterise() if resolution_m is None else w.rasterise(resolution_m)
+    materials = w.material_map() if resolution_m is None else w.material_map(resolution_m)
     return _Run(
         ideal,
         traversable(ideal, robot_radius_m=rig.robot_radius_m),
         tuple(float(v) for v in w.start),
         {"world": w.name},
+        materials,
     )
 
 
@@ -267,8 +269,9 @@ def simulate(
         duration_s=duration_s,
     )
     ranges, kinds, axis = _read_sensors(
-        ideal, rig, model, poses, np.random.default_rng(seeds[1]), progress, int(seeds[3])
-    )
+        ideal, rig, model, poses, np.random.default_rng(seeds[1]), progress, int(seeds[3]),
+        run.materials,
+    )  # fmt: skip
     odom = sample_odometry(poses, odo, np.random.default_rng(seeds[2]))
     meta = {
         **run.meta,
@@ -300,6 +303,7 @@ def _read_sensors(
     rng: np.random.Generator,
     progress: Callable[[int, int], None] | None,
     diffuse_seed: int = 0,
+    materials: MaterialMap | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     spec = ideal.spec
     res = spec.resolution_m
@@ -314,11 +318,17 @@ def _read_sensors(
     local = np.ascontiguousarray(np.stack([u, v, heading], axis=1))
     chunk = max(1, 4096 // n) * n
     p0 = model.diffuse_probability
+    # The world's own materials, cell by cell (index 0: the model's surface).
+    index = table = None
+    if materials is not None and rig.kind == "sonar":
+        index = np.ascontiguousarray(materials.index, np.uint8)
+        table = np.asarray(materials.p0, np.float64)
+    rough = p0 > 0 or (table is not None and bool((table > 0).any()))
     # The diffuse draws have a stream of their own, drawn only for a rough surface: a mirror's
     # readings and noise are those of the model without surfaces, bit for bit.
     salts = (
         np.random.default_rng(diffuse_seed).integers(0, 2**63, size=len(local), dtype=np.uint64)
-        if p0 > 0 and rig.kind == "sonar"
+        if rough and rig.kind == "sonar"
         else None
     )
     rng_cells = np.empty(len(local))
@@ -331,7 +341,7 @@ def _read_sensors(
                 occ, dist, local[lo:hi], rig.beam_width_rad, model.ray_step_rad,
                 model.critical_angle_rad, model.max_bounces, rig.min_range_m / res,
                 rig.max_range_m / res, model.normal_radius_cells, p0,
-                None if salts is None else salts[lo:hi],
+                None if salts is None else salts[lo:hi], index, table,
             )  # fmt: skip
         else:
             r, cell, _ = _core.cast_rays(occ, dist, local[lo:hi], rig.max_range_m / res)

@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -29,12 +29,23 @@ from mapbench import checks
 from mapbench.errors import InvalidInputError, MapbenchError
 from mapbench.grid import MAX_COORDINATE_M, MAX_YAW_RAD, UNKNOWN, GridSpec, OccupancyGrid
 from mapbench.kernels import check_length, check_resolution, distance_transform, fill_polygons
+from mapbench.worlds.materials import (
+    MAX_MATERIALS,
+    Material,
+    Surface,
+    check_material,
+    material_p0,
+)
 
 if TYPE_CHECKING:
     from numpy.typing import NDArray
     from shapely.geometry.base import BaseGeometry
 
-__all__ = ["DEFAULT_RESOLUTION_M", "Corner", "MapWorld", "World"]
+__all__ = ["DEFAULT_RESOLUTION_M", "Corner", "MapWorld", "MaterialMap", "World"]
+
+#: The name of a world's enclosing walls in :meth:`World.with_materials`.
+WALLS = "walls"
+
 
 #: Cell size of an ideal map when none is asked for [m].
 DEFAULT_RESOLUTION_M = 0.05
@@ -216,6 +227,23 @@ def _angle_at(
     return math.atan2(ax * by - ay * bx, ax * bx + ay * by) % (2 * math.pi)
 
 
+@dataclass(frozen=True, eq=False)
+class MaterialMap:
+    """The sonar materials of an ideal map's cells (what the sonar kernel reads at a hit).
+
+    Attributes
+    ----------
+    index : (rows, cols) ndarray of uint8
+        Per cell: 0 for the sonar's default material (``[sonar] surface``), ``k >= 1`` for
+        ``p0[k - 1]``.
+    p0 : tuple of float
+        The diffuse-echo probability at normal incidence of each index from 1, distinct.
+    """
+
+    index: NDArray[np.uint8] = field(repr=False)
+    p0: tuple[float, ...]
+
+
 @dataclass(frozen=True)
 class World:
     """A vector world: free space, walls around it, and a start pose.
@@ -234,8 +262,17 @@ class World:
         wider ones keep an unknown interior.
     start : (x_m, y_m, theta_rad)
         The robot's start pose; ``(x_m, y_m)`` must lie inside ``free``.
+    wall_material : str or float, optional
+        The sonar material of every wall (a name of :data:`mapbench.sim.SURFACES` or ``p0`` in
+        [0, 1]); default ``None``, the sonar's own (``[sonar] surface``).
+    surfaces : tuple of Surface, optional
+        Named parts of the walls (:class:`~mapbench.worlds.materials.Surface`: a region and a
+        material or ``None``), distinct names other than ``"walls"``; :meth:`from_polygons`
+        makes one per obstacle, ``"obstacle 0"``, ``"obstacle 1"``, ...
 
-    Use :meth:`from_polygons` to build one from lists of points.
+    Use :meth:`from_polygons` to build one from lists of points, :meth:`with_materials` to
+    give its walls and obstacles materials, and :meth:`material_map` for the materials cell by
+    cell.
 
     Examples
     --------
@@ -253,6 +290,8 @@ class World:
     free: BaseGeometry = field(repr=False)
     wall_thickness_m: float = 0.2
     start: Pose = (0.0, 0.0, 0.0)
+    wall_material: Material | None = None
+    surfaces: tuple[Surface, ...] = ()
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
@@ -284,6 +323,108 @@ class World:
                 "inside free space"
             )
         object.__setattr__(self, "start", start)
+        if self.wall_material is not None:
+            what = f"world {checks.short(self.name)}: {WALLS}"
+            object.__setattr__(self, "wall_material", check_material(self.wall_material, what))
+        surfaces = tuple(self.surfaces)
+        seen = {WALLS}
+        for s in surfaces:
+            if not isinstance(s, Surface):
+                raise InvalidInputError(
+                    f"world {checks.short(self.name)}: surfaces must be Surface objects, got "
+                    f"{type(s).__name__}"
+                )
+            if s.name in seen:
+                raise InvalidInputError(
+                    f"world {checks.short(self.name)}: two surfaces are called "
+                    f"{checks.short(s.name)}"
+                )
+            seen.add(s.name)
+        object.__setattr__(self, "surfaces", surfaces)
+
+    def with_materials(self, materials: dict[str, object]) -> World:
+        """This world with sonar materials given to its walls and obstacles by name.
+
+        Parameters
+        ----------
+        materials : dict
+            ``{object: material}``: the object ``"walls"`` (every wall, the default for those
+            of no other object) or a surface's name (``"obstacle 0"``, ...); the material a
+            name of :data:`mapbench.sim.SURFACES`, ``p0`` in [0, 1], or ``None`` for the
+            sonar's default.
+
+        Raises
+        ------
+        InvalidInputError
+            Naming the world and the object, for an object the world does not have or a
+            material that is neither a known name nor a number in [0, 1].
+
+        Examples
+        --------
+        >>> w = World.from_polygons("box", "a 2 m room with a crate",
+        ...                         free=[[(0, 0), (2, 0), (2, 2), (0, 2)]],
+        ...                         obstacles=[[(1.2, 1.2), (1.6, 1.2), (1.6, 1.6), (1.2, 1.6)]],
+        ...                         start=(0.5, 0.5, 0.0))
+        >>> rough = w.with_materials({"walls": "mirror", "obstacle 0": "rough"})
+        >>> rough.material_map(0.1).p0
+        (0.0, 0.95)
+        >>> w.material_map(0.1) is None
+        True
+        """
+        if not isinstance(materials, dict):
+            raise InvalidInputError(
+                f"world {checks.short(self.name)}: materials must be a dict of object: material"
+            )
+        names = [WALLS, *(s.name for s in self.surfaces)]
+        checked: dict[str, Material | None] = {}
+        for obj, material in materials.items():
+            if obj not in names:
+                raise InvalidInputError(
+                    f"world {checks.short(self.name)}: no object {checks.short(obj)} to give a "
+                    f"material; its objects are {', '.join(names)}"
+                )
+            what = f"world {checks.short(self.name)}: {obj}"
+            checked[obj] = None if material is None else check_material(material, what)
+        wall = checked.get(WALLS, self.wall_material)
+        surfaces = tuple(
+            Surface(s.name, s.region, checked.get(s.name, s.material)) for s in self.surfaces
+        )
+        return replace(self, wall_material=wall, surfaces=surfaces)
+
+    def material_map(self, resolution_m: float = DEFAULT_RESOLUTION_M) -> MaterialMap | None:
+        """The sonar materials of the cells of :meth:`rasterise`'s grid, or ``None`` when the
+        world gives none (every surface then has the sonar's default material).
+
+        Every non-free cell takes ``wall_material`` (when set), then each surface with a
+        material in turn its cells (those whose centre lies in its region, as
+        :meth:`rasterise` decides a cell by its centre), a later surface over an earlier one;
+        the rest keep index 0, the sonar's default.
+        """
+        given = [s for s in self.surfaces if s.material is not None]
+        if self.wall_material is None and not given:
+            return None
+        spec = self.grid_spec(resolution_m)
+        solid = ~fill_polygons(spec, _rings_of(self.free))
+        index = np.zeros(spec.shape, np.uint8)
+        table: list[float] = []
+
+        def code(material: Material, what: str) -> int:
+            p0 = material_p0(material, what)
+            if p0 not in table:
+                if len(table) == MAX_MATERIALS:
+                    raise InvalidInputError(
+                        f"world {checks.short(self.name)}: more than {MAX_MATERIALS} distinct "
+                        "materials"
+                    )
+                table.append(p0)
+            return table.index(p0) + 1
+
+        if self.wall_material is not None:
+            index[solid] = code(self.wall_material, f"world {checks.short(self.name)}: walls")
+        for s in given:
+            cells = solid & fill_polygons(spec, _rings_of(s.region))
+            index[cells] = code(s.material, f"world {checks.short(self.name)}: {s.name}")  # type: ignore[arg-type]
+        return MaterialMap(index, tuple(table))
 
     @classmethod
     def from_polygons(
@@ -295,6 +436,7 @@ class World:
         obstacles: Iterable[Sequence[tuple[float, float]] | Polygon] = (),
         wall_thickness_m: float = 0.2,
         start: Sequence[float],
+        materials: dict[str, object] | None = None,
     ) -> World:
         """A world whose free space is the union of ``free`` minus the union of ``obstacles``.
 
@@ -309,6 +451,9 @@ class World:
             [m], default 0.2.
         start : (x_m, y_m, theta_rad)
             Start pose, inside free space.
+        materials : dict, optional
+            Sonar materials of the walls and obstacles, as :meth:`with_materials` takes them:
+            the obstacles are the surfaces ``"obstacle 0"``, ``"obstacle 1"``, ... in order.
         """
         free_polys = [
             _as_polygon(p, f"world {checks.short(name)}: free polygon {i}")
@@ -323,13 +468,15 @@ class World:
         space = shapely.union_all(free_polys)
         if obstacle_polys:
             space = space.difference(shapely.union_all(obstacle_polys))
-        return cls(
+        world = cls(
             name,
             description,
             space,
             wall_thickness_m,
             _check_pose(start, f"world {checks.short(name)}: start"),
+            surfaces=tuple(Surface(f"obstacle {i}", p) for i, p in enumerate(obstacle_polys)),
         )
+        return world if materials is None else world.with_materials(materials)
 
     @cached_property
     def walls(self) -> BaseGeometry:
@@ -575,6 +722,11 @@ class MapWorld:
         return OccupancyGrid(
             data, GridSpec(k * native, *spec.origin, rows=data.shape[0], cols=data.shape[1])
         )
+
+    def material_map(self, resolution_m: float | None = None) -> None:
+        """``None``: a map file's walls all have one material, the sonar's default
+        (``[sonar] surface``)."""
+        return None
 
     def describe(self) -> dict[str, Any]:
         """A summary like :meth:`World.describe`, from the grid: no perimeter, wall thickness
