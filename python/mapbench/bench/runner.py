@@ -127,12 +127,14 @@ def execute(spec: RunSpec, folder: str | os.PathLike[str]) -> dict[str, Any]:
         timings["score"] = perf_counter() - t0
         metrics = scalar_metrics(result.to_dict())
         if cfg.get("localise") is not None:
-            from mapbench.localise.bench import fresh_seed, stage_metrics
+            from mapbench.localise.bench import fresh_seed, stage_run, write_series
 
             t0 = perf_counter()
             fresh = {**cfg, "seed": fresh_seed(cfg["seed"])}
             log = _log(out, replace(spec, seed=fresh["seed"], config_json=json.dumps(fresh)))
-            metrics["localise"] = stage_metrics(grid, ideal, log, cfg["localise"], cfg["seed"])
+            metrics["localise"], series = stage_run(grid, ideal, log, cfg["localise"], cfg["seed"])
+            # The error over time, for the report's figure of each world.
+            _publish(out / "runs" / spec.run_id / "localise.npz", lambda p: write_series(p, series))
             timings["localise"] = perf_counter() - t0
     except Exception as e:
         error = f"{type(e).__name__}: {e}"

@@ -16,21 +16,47 @@ the building log), localises on the built map and on the ideal map with it (filt
 run's seed), and records under ``localise`` in its metrics the errors on the map
 (``ate_position_m``, ...), on the ideal (``ideal_ate_position_m``, ...) and the gap
 (``gap_ate_position_m``, ...). Suites without the table are unchanged (and keep their run ids).
+The runner also saves each run's position error over time, on the map and on the ideal map
+(:func:`error_series`, ``runs/RUN_ID/localise.npz``, read by :func:`read_series`), which the
+report draws per world (:func:`mapbench.localise.figures.world_error_figure`).
 """
 
 from __future__ import annotations
 
 import math
+import os
+import zipfile
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
-from mapbench.errors import MapbenchError
+import numpy as np
+
+from mapbench.errors import FileFormatError, MapbenchError
 from mapbench.grid import OccupancyGrid
 from mapbench.localise.mcl import MODES, BeamModel, LikelihoodField, MclSettings
-from mapbench.localise.stage import FRESH_SEED_OFFSET, evaluate_map
+from mapbench.localise.stage import FRESH_SEED_OFFSET, MapLocalisation, evaluate_map
 from mapbench.logs.sensorlog import SensorLog
+from mapbench.mapfiles import _npz_header
 
-__all__ = ["LOCALISE_KEYS", "fresh_seed", "resolve", "stage_metrics"]
+__all__ = [
+    "LOCALISE_KEYS",
+    "SERIES_KEYS",
+    "error_series",
+    "fresh_seed",
+    "read_series",
+    "resolve",
+    "stage_metrics",
+    "stage_run",
+    "write_series",
+]
+
+#: The arrays of a run's error series file, each of one value per step: the time since the
+#: first step [s], and the position error of the estimate on the map and on the ideal map [m].
+SERIES_KEYS = ("times_s", "map_error_m", "ideal_error_m")
+
+#: Most steps a series file may hold (a day at 10 Hz); checked before its arrays are read.
+MAX_SERIES_STEPS = 864_000
 
 #: The keys of a suite's ``[localise]`` table.
 LOCALISE_KEYS = {"mode", "particles", "min_particles", "model", "sigma_hit_m"}
@@ -71,6 +97,13 @@ def stage_metrics(
 ) -> dict[str, Any]:
     """Localises with ``log`` on ``grid`` and ``ideal`` as a resolved ``[localise]`` table
     says; the flat metrics of the map, the ideal (``ideal_``) and the gap (``gap_``)."""
+    return stage_run(grid, ideal, log, table, seed)[0]
+
+
+def stage_run(
+    grid: OccupancyGrid, ideal: OccupancyGrid, log: SensorLog, table: dict[str, Any], seed: int
+) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """As :func:`stage_metrics`, and the run's :func:`error_series` beside the metrics."""
     try:
         settings = MclSettings(
             mode=table["mode"], particles=table["particles"], min_particles=table["min_particles"]
@@ -83,4 +116,69 @@ def stage_metrics(
     out: dict[str, Any] = dict(r.built_errors.to_dict())
     out.update({f"ideal_{k}": v for k, v in r.ideal_errors.to_dict().items()})
     out.update({f"gap_{k}": v for k, v in r.gap.items()})
+    return out, error_series(r)
+
+
+def error_series(result: MapLocalisation) -> dict[str, np.ndarray]:
+    """The position error over time of a map's localisation stage: :data:`SERIES_KEYS`, the
+    time since the first step and the distance between estimate and true position after each
+    step, on the map and on the ideal map (float32)."""
+    built, ideal = result.built, result.ideal
+    if built.true_poses is None or ideal.true_poses is None:
+        raise MapbenchError("the localisation has no true poses to measure the error against")
+
+    def error(run: Any) -> np.ndarray:
+        return np.hypot(*(run.estimates[:, :2] - run.true_poses[:, :2]).T).astype(np.float32)
+
+    return {
+        "times_s": (built.times_s - built.times_s[0]).astype(np.float32),
+        "map_error_m": error(built),
+        "ideal_error_m": error(ideal),
+    }
+
+
+def write_series(path: str | os.PathLike[str], series: dict[str, np.ndarray]) -> None:
+    """Writes an :func:`error_series` to ``path`` (an uncompressed ``.npz``, whatever the
+    name)."""
+    with open(path, "wb") as f:
+        np.savez(f, **{k: np.asarray(series[k], np.float32) for k in SERIES_KEYS})
+
+
+def read_series(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
+    """The series :func:`write_series` wrote, checked: the three arrays of
+    :data:`SERIES_KEYS`, one-dimensional float32 of one length (at most
+    :data:`MAX_SERIES_STEPS`), finite and >= 0, times non-decreasing.
+
+    Raises
+    ------
+    FileFormatError
+        Naming the file and the array, for anything else.
+    """
+    where = os.fspath(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            missing = [k for k in SERIES_KEYS if k not in z.files]
+            if missing:
+                raise FileFormatError(where, f"missing array {missing[0]!r}", field=missing[0])
+            out = {}
+            for k in SERIES_KEYS:
+                shape, dtype = _npz_header(z, Path(where), k)
+                if dtype != np.float32 or len(shape) != 1 or shape[0] > MAX_SERIES_STEPS:
+                    raise FileFormatError(
+                        where,
+                        f"expected a float32 vector of at most {MAX_SERIES_STEPS} values, got "
+                        f"{dtype} of shape {shape}",
+                        field=k,
+                    )
+                out[k] = z[k]
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:
+        raise FileFormatError(where, f"not an error series: {e}") from None
+    n = len(out["times_s"])
+    for k, v in out.items():
+        if len(v) != n:
+            raise FileFormatError(where, f"{len(v)} values, times_s has {n}", field=k)
+        if not (np.isfinite(v).all() and (v >= 0).all()):
+            raise FileFormatError(where, "values must be finite and >= 0", field=k)
+    if (np.diff(out["times_s"]) < 0).any():
+        raise FileFormatError(where, "times must not decrease", field="times_s")
     return out

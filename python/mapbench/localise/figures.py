@@ -21,7 +21,19 @@ if TYPE_CHECKING:
     from mapbench.grid import OccupancyGrid
     from mapbench.localise.mcl import Localisation
 
-__all__ = ["localisation_figure", "plot_error_over_time", "plot_localisation"]
+__all__ = [
+    "localisation_figure",
+    "plot_error_over_time",
+    "plot_localisation",
+    "plot_world_errors",
+    "world_error_figure",
+]
+
+#: Errors below this are drawn at it on the figures' log scale [m].
+ERROR_FLOOR_M = 0.01
+
+#: Titles of the panels of :func:`world_error_figure`, by localisation of the maps.
+_PANEL_TITLES = {"true": "maps built from true poses", "odometry": "maps built from odometry"}
 
 
 def plot_localisation(
@@ -72,4 +84,57 @@ def localisation_figure(
     plot_error_over_time(b, {"map": run, **({"ideal map": ideal_run} if ideal_run else {})})
     if path is not None:
         fig.savefig(path, dpi=120)
+    return fig
+
+
+def plot_world_errors(
+    ax: Axes, series: dict[str, dict[str, np.ndarray]], *, title: str | None = None
+) -> None:
+    """Draws, against time, the position error of each paradigm's map (one line each, from
+    :func:`mapbench.localise.bench.error_series`) and the ideal map's (dashed black, from the
+    first series: runs that share the log and the filter seed share it), on a log scale with
+    errors below :data:`ERROR_FLOOR_M` drawn at it."""
+    for k, (name, s) in enumerate(series.items()):
+        if k == 0:
+            ax.plot(s["times_s"], np.maximum(s["ideal_error_m"], ERROR_FLOOR_M), color="black",
+                    ls="--", lw=1.0, label="ideal map", zorder=3)  # fmt: skip
+        ax.plot(s["times_s"], np.maximum(s["map_error_m"], ERROR_FLOOR_M), lw=0.8, label=name)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("position error [m]")
+    ax.set_yscale("log")
+    if title:
+        ax.set_title(title, fontsize="medium")
+    ax.legend(fontsize="x-small", loc="upper left")
+
+
+def world_error_figure(
+    series: dict[str, dict[str, dict[str, np.ndarray]]],
+    path: str | os.PathLike[str] | None = None,
+    *,
+    title: str | None = None,
+) -> Figure:
+    """One world's localisation error over time: a panel per localisation of the maps
+    (``"true"``, ``"odometry"``, in that order), each with a line per paradigm and the ideal
+    map's (see :func:`plot_world_errors`); written to ``path`` when given.
+
+    Parameters
+    ----------
+    series : dict
+        ``{localisation: {paradigm: error series}}``, the series as
+        :func:`mapbench.localise.bench.read_series` returns them.
+    path : path-like, optional
+    title : str, optional
+        The figure's title.
+    """
+    order = sorted(series, key=lambda k: (list(_PANEL_TITLES).index(k) if k in _PANEL_TITLES
+                                          else len(_PANEL_TITLES), k))  # fmt: skip
+    fig = Figure(figsize=(6.5 * max(len(order), 1), 4.2), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, max(len(order), 1), squeeze=False)[0]
+    for ax, loc in zip(axes, order, strict=False):
+        plot_world_errors(ax, series[loc], title=_PANEL_TITLES.get(loc, loc))
+    if title:
+        fig.suptitle(title)
+    if path is not None:
+        fig.savefig(path, dpi=90)
     return fig

@@ -23,6 +23,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from mapbench.errors import FileFormatError, MapbenchError
+from mapbench.report.localisation import world_localisation
 
 __all__ = [
     "LOCALISE_METRICS",
@@ -624,6 +625,7 @@ def _worlds(root: Path, out: Path, runs: list[Run]) -> list[dict[str, Any]]:
             "difficulty": [],
             "note": None,
             "maps": [],
+            "localise": None,
         }
         sections.append(section)
         try:
@@ -653,6 +655,7 @@ def _worlds(root: Path, out: Path, runs: list[Run]) -> list[dict[str, Any]]:
             name = f"world{wi}-paradigm{pi}.png"
             entry["summary"] = _run_figure(ideal, run, generated, out / name)
             entry["img"] = name
+        section["localise"] = world_localisation(root, here, out / f"world{wi}-localise.png")
     return sections
 
 
