@@ -13,6 +13,7 @@ pub mod lines;
 pub mod localise;
 pub mod mapping;
 pub mod paths;
+pub mod pursuit;
 pub mod raster;
 pub mod raycast;
 pub mod sonar;
