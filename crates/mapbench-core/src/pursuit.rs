@@ -439,12 +439,18 @@ impl Belief {
     /// leaves none).
     fn uniform(&mut self, maps: &Maps, except: &[u32]) {
         let t = &maps.map_trav;
-        self.mass.iter_mut().zip(t).for_each(|(m, &v)| *m = v as f64);
+        self.mass
+            .iter_mut()
+            .zip(t)
+            .for_each(|(m, &v)| *m = v as f64);
         for &c in except {
             self.mass[c as usize] = 0.0;
         }
         if self.mass.iter().all(|&m| m == 0.0) {
-            self.mass.iter_mut().zip(t).for_each(|(m, &v)| *m = v as f64);
+            self.mass
+                .iter_mut()
+                .zip(t)
+                .for_each(|(m, &v)| *m = v as f64);
         }
         if maps.traversable_count == 0 {
             // A map with no traversable cell: spread over the ideal's start space instead.
@@ -574,7 +580,11 @@ impl Belief {
 
     /// The normalised belief, one value per coarse cell.
     pub fn probabilities(&self) -> Vec<f32> {
-        let inv = if self.total > 0.0 { 1.0 / self.total } else { 0.0 };
+        let inv = if self.total > 0.0 {
+            1.0 / self.total
+        } else {
+            0.0
+        };
         self.mass.iter().map(|&m| (m * inv) as f32).collect()
     }
 
@@ -766,9 +776,7 @@ impl Game {
             self.last_seen = Some(e);
             self.goal = None;
         } else {
-            let cells = self
-                .coverage
-                .get(&self.maps, self.params.sensor_range2, p);
+            let cells = self.coverage.get(&self.maps, self.params.sensor_range2, p);
             self.belief.clear(&self.maps, cells);
         }
         self.entropy.push(self.belief.entropy() as f32);
@@ -931,9 +939,8 @@ impl Game {
         {
             let maps = &self.maps;
             let (trav, blocked) = (&maps.map_trav, &self.blocked);
-            self.sbfs.run(maps, p, p, None, depth, |n| {
-                trav[n] != 0 && blocked[n] == 0
-            });
+            self.sbfs
+                .run(maps, p, p, None, depth, |n| trav[n] != 0 && blocked[n] == 0);
         }
         let stride = (depth as usize / 8).max(1);
         let w = self.maps.ccols;
@@ -953,9 +960,7 @@ impl Game {
                 if d == 0 {
                     continue;
                 }
-                let cells = self
-                    .coverage
-                    .get(&self.maps, self.params.sensor_range2, c);
+                let cells = self.coverage.get(&self.maps, self.params.sensor_range2, c);
                 let (mass, s) = self.belief.mass_of(cells);
                 let rest = (1.0 - mass).max(0.0);
                 let info = -s - xlog2x(rest);
@@ -980,7 +985,10 @@ impl Game {
                 let (p, e) = (self.pursuer, self.evader);
                 let maps = &self.maps;
                 let trav = &maps.ideal_trav;
-                if !self.ebfs.run(maps, p, p, Some(e), u32::MAX, |n| trav[n] != 0) {
+                if !self
+                    .ebfs
+                    .run(maps, p, p, Some(e), u32::MAX, |n| trav[n] != 0)
+                {
                     return random(&mut self.erng);
                 }
                 let de = self.ebfs.get(e).unwrap_or(0);
@@ -1169,7 +1177,10 @@ mod tests {
         let mut b = game(&rooms, &rooms, p);
         let (x, y) = (a.play(11, 0, 20).unwrap(), b.play(11, 0, 20).unwrap());
         for (u, v) in x.iter().zip(&y) {
-            assert_eq!((u.tag_step, u.bumps, u.start), (v.tag_step, v.bumps, v.start));
+            assert_eq!(
+                (u.tag_step, u.bumps, u.start),
+                (v.tag_step, v.bumps, v.start)
+            );
             assert_eq!(u.entropy, v.entropy);
         }
     }
