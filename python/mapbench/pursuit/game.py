@@ -132,15 +132,15 @@ def make_game(
     Raises
     ------
     InvalidInputError
-        When the maps do not share their cells, a speed exceeds one game cell per time step,
+        When the maps do not share their grid, a speed exceeds one game cell per time step,
         or the ideal map has no room for a game.
     """
     from mapbench._core import PursuitGame
 
     s = settings or PursuitSettings()
-    if not grid.same_cells(ideal):
+    if grid.spec != ideal.spec:
         raise InvalidInputError(
-            f"the map ({grid.spec}) and the ideal map ({ideal.spec}) must share their cells"
+            f"the map ({grid.spec}) and the ideal map ({ideal.spec}) must share their grid"
         )
     res = ideal.resolution_m
     k = s.factor(res)
@@ -354,7 +354,7 @@ def trace(
     rows, cols = game.shape
     gspec = GridSpec(sp.resolution_m * k, sp.origin_x_m, sp.origin_y_m, sp.origin_yaw_rad,
                      rows, cols)  # fmt: skip
-    arr = np.array([[*a, *b] for a, b, _ in cells], dtype=np.float64)
+    arr = np.array([[*a, *b] for a, b, _ in cells], dtype=np.int64)
     # A game cell's centre is the map cell at (i k + k // 2, j k + k // 2), clamped.
     fr = np.minimum(arr * k + k // 2, [sp.rows - 1, sp.cols - 1, sp.rows - 1, sp.cols - 1])
     pxy = np.column_stack(sp.cell_to_world(fr[:, 0], fr[:, 1]))

@@ -1,0 +1,387 @@
+"""The pursuit-evasion stage (issue 15): hand-worked games, the random-walk baseline, the
+belief, the metrics and the pluggable policies."""
+
+from __future__ import annotations
+
+import math
+import sys
+import textwrap
+
+import hypothesis.strategies as st
+import numpy as np
+import pytest
+from hypothesis import given, settings
+
+from drawing import grid
+from mapbench.errors import InvalidInputError, MapbenchError
+from mapbench.pursuit import (
+    PursuitSettings,
+    evaluate_map,
+    kaplan_meier_median,
+    make_game,
+    play,
+    policy,
+    summarise,
+    trace,
+)
+
+# On 1 m cells with a 0.5 m radius every free cell is in the configuration space and a game
+# cell is a map cell (k = 1); one step a second at 1 m/s is one cell a time step; a tag is
+# sharing a cell (tag distance 0); the sensor sees the whole drawing.
+HAND = PursuitSettings(
+    duration_s=60, rate_hz=1, pursuer_speed_mps=1, evader_speed_mps=1, robot_radius_m=0.5,
+    sensor_range_m=100, tag_distance_m=0, min_separation_m=0,
+)  # fmt: skip
+
+# Drawings: the first text line is the top row (row = lines - 1 - line index).
+CORRIDOR = """
+###########
+#.........#
+###########
+"""
+
+
+def run_from(
+    map_, ideal, pursuer: tuple[int, int], evader: tuple[int, int], who: str = "greedy",
+    s: PursuitSettings = HAND,
+):  # fmt: skip
+    g = make_game(map_, ideal, s, pursuer=who, evader="static")
+    g.start_at(pursuer, evader, 0, 0)
+    while not g.step():
+        pass
+    return g
+
+
+def test_greedy_tags_a_static_evader_down_a_corridor_in_its_distance():
+    # Pursuer at (1, 1), evader at (1, 9): 8 cells apart, one a step -> tagged at step 8.
+    c = grid(CORRIDOR)
+    g = run_from(c, c, (1, 1), (1, 9))
+    assert (g.tagged, g.t, g.bumps) == (True, 8, 0)
+    # At half the speed a step completes every other time step: t = 1, 3, ..., 15, and the
+    # eighth is observed at t = 16.
+    half = PursuitSettings(**{**HAND.to_dict(), "pursuer_speed_mps": 0.5})
+    assert run_from(c, c, (1, 1), (1, 9), s=half).t == 16
+    # The entropy is 0 from the first time step on: the evader is in sight all along.
+    assert np.all(g.entropy_trace == 0)
+
+
+def test_a_wall_between_them_blocks_sight():
+    walled = grid("""
+    #########
+    #...#...#
+    #...#...#
+    #...#...#
+    #########
+    """)
+    g = make_game(walled, walled, HAND, pursuer="greedy", evader="static")
+    g.start_at((2, 1), (2, 7), 0, 0)
+    assert not g.seen and g.entropy > 0
+    opened = grid(CORRIDOR)
+    g = make_game(opened, opened, HAND, pursuer="greedy", evader="static")
+    g.start_at((1, 1), (1, 9), 0, 0)
+    assert g.seen and g.entropy == 0
+
+
+OPEN3 = """
+###########
+#.........#
+#.........#
+#.........#
+###########
+"""
+
+
+def test_a_phantom_wall_makes_the_pursuer_take_the_long_way():
+    # The map walls (2, 5) and (3, 5), which the ideal lacks: the map's path from (2, 1) to
+    # (2, 9) goes round by row 1, 8 + 2 = 10 steps (the sight line along row 2 is the
+    # ideal's, so the evader stays in view); the ideal's own path is 8.
+    ideal = grid(OPEN3)
+    phantom = grid("""
+    ###########
+    #....#....#
+    #....#....#
+    #.........#
+    ###########
+    """)
+    assert run_from(ideal, ideal, (2, 1), (2, 9)).t == 8
+    g = run_from(phantom, ideal, (2, 1), (2, 9))
+    assert (g.tagged, g.t, g.bumps) == (True, 10, 0)
+
+
+def test_a_missing_wall_makes_the_pursuer_bump():
+    # The ideal has a wall at (3, 1), off the sight line from (1, 1) to (5, 5); the map does
+    # not. Shortest paths tie; the pursuer takes direction 1 (row + 1) first: (1,1) -> (2,1),
+    # bumps into (3,1) at step 2 and learns it, then 7 steps east and north: tag at 9.
+    # On the ideal it goes round from the start: 8 steps, no bump.
+    ideal = grid("""
+    #######
+    #.....#
+    #.....#
+    ##....#
+    #.....#
+    #.....#
+    #######
+    """)
+    opened = grid("""
+    #######
+    #.....#
+    #.....#
+    #.....#
+    #.....#
+    #.....#
+    #######
+    """)
+    g = run_from(opened, ideal, (1, 1), (5, 5))
+    assert (g.tagged, g.t, g.bumps) == (True, 9, 1)
+    g = run_from(ideal, ideal, (1, 1), (5, 5))
+    assert (g.tagged, g.t, g.bumps) == (True, 8, 0)
+
+
+ROOMS = """
+##############
+#......#.....#
+#......#.....#
+#............#
+#......#.....#
+####.#####.###
+#............#
+#......#.....#
+##############
+"""
+BASE = PursuitSettings(
+    duration_s=40, rate_hz=2, pursuer_speed_mps=1, evader_speed_mps=1, robot_radius_m=0.5,
+    sensor_range_m=3, tag_distance_m=1, min_separation_m=4,
+)  # fmt: skip
+
+
+def test_random_walks_give_a_stable_baseline_and_seeds_reproduce():
+    rooms = grid(ROOMS)
+    n = 300
+    a = play(rooms, rooms, pursuer="random", evader="random", episodes=n, seed=1, settings=BASE)
+    b = play(rooms, rooms, pursuer="random", evader="random", episodes=n, seed=2, settings=BASE)
+    pa, pb = summarise(a).tag_rate, summarise(b).tag_rate
+    assert 0.05 < pa < 0.95, "the baseline should be neither trivial nor hopeless here"
+    # Two independent reproductions: their difference is within 4 standard errors of a
+    # difference of binomial shares.
+    p = (pa + pb) / 2
+    assert abs(pa - pb) <= 4 * math.sqrt(2 * p * (1 - p) / n)
+    again = play(rooms, rooms, pursuer="random", evader="random", episodes=n, seed=1, settings=BASE)
+    for key in ("tag_steps", "bumps", "seen_steps", "starts", "entropy_bits"):
+        np.testing.assert_array_equal(getattr(a, key), getattr(again, key))
+    assert not np.array_equal(a.starts, b.starts)
+    # An episode is the same whatever others are played with it.
+    few = play(rooms, rooms, pursuer="random", evader="random", episodes=5, seed=1, settings=BASE)
+    np.testing.assert_array_equal(few.tag_steps, a.tag_steps[:5])
+
+
+def test_starts_are_reachable_and_far_enough_apart():
+    rooms = grid(ROOMS)
+    ep = play(rooms, rooms, pursuer="greedy", evader="static", episodes=50, seed=3, settings=BASE)
+    free = ~rooms.occupied
+    p, e = ep.starts[:, :2], ep.starts[:, 2:]
+    assert free[p[:, 0], p[:, 1]].all() and free[e[:, 0], e[:, 1]].all()
+    assert (np.hypot(*(p - e).T) >= BASE.min_separation_m).all()
+
+
+@pytest.mark.parametrize("who", ["random", "greedy", "information"])
+def test_the_belief_sums_to_one_and_is_certain_whenever_the_evader_is_seen(who):
+    rooms = grid(ROOMS)
+    g = make_game(rooms, rooms, BASE, pursuer=who, evader="random")
+    trav = g.traversable()
+    for ep in range(4):
+        g.reset(5, ep)
+        before = g.entropy
+        while True:
+            b = g.belief()
+            assert abs(float(b.sum(dtype=np.float64)) - 1) < 1e-5
+            assert (b >= 0).all()
+            assert g.entropy <= math.log2(trav.sum()) + 1e-9
+            if g.seen:
+                # Seen with certainty: all mass on its cell, 0 bits, never more than before.
+                assert g.entropy == 0 and g.entropy <= before
+                assert b[g.evader] == pytest.approx(1.0)
+            before = g.entropy
+            if g.step():
+                break
+
+
+def test_the_entropy_never_rises_while_a_static_evader_stays_in_sight():
+    c = grid(CORRIDOR)
+    s = PursuitSettings(**{**HAND.to_dict(), "pursuer_speed_mps": 0.25})
+    g = make_game(c, c, s, pursuer="random", evader="static")
+    g.start_at((1, 1), (1, 9), 0, 0)
+    while not g.step():
+        pass
+    assert np.all(g.entropy_trace == 0)
+
+
+def test_the_initial_belief_is_uniform_over_the_maps_traversable_cells():
+    # A wall between them: nothing seen, so the belief is uniform over the map's free cells
+    # less those the pursuer covers from (2, 1) (its own room, columns 1..3).
+    walled = grid("""
+    #########
+    #...#...#
+    #...#...#
+    #...#...#
+    #########
+    """)
+    g = make_game(walled, walled, HAND, pursuer="greedy", evader="static")
+    g.start_at((2, 1), (2, 7), 0, 0)
+    b = g.belief()
+    assert np.allclose(b[1:4, 5:8], 1 / 9) and b[:, :5].sum() == 0
+    assert g.entropy == pytest.approx(math.log2(9))
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    cells=st.lists(st.booleans(), min_size=48, max_size=48),
+    seed=st.integers(0, 2**32),
+    who=st.sampled_from(["random", "greedy", "information"]),
+    evader=st.sampled_from(["random", "flee", "static"]),
+)
+def test_random_rooms_keep_the_belief_a_distribution(cells, seed, who, evader):
+    data = np.array(cells, dtype=np.float32).reshape(6, 8)
+    data[0, 0] = data[5, 7] = 0  # two free cells at least
+    from mapbench import GridSpec, OccupancyGrid
+
+    room = OccupancyGrid(data, GridSpec(1.0, rows=6, cols=8))
+    s = PursuitSettings(**{**BASE.to_dict(), "min_separation_m": 0, "duration_s": 10})
+    try:
+        g = make_game(room, room, s, pursuer=who, evader=evader)
+    except InvalidInputError:
+        return  # fewer than two connected cells: no game
+    g.reset(seed, 0)
+    while True:
+        b = g.belief()
+        assert abs(float(b.sum(dtype=np.float64)) - 1) < 1e-5
+        assert g.entropy >= 0
+        if g.seen:
+            assert g.entropy == 0
+        if g.step():
+            break
+
+
+def test_inputs_are_not_modified_and_identical_maps_have_no_gap():
+    rooms = grid(ROOMS)
+    before = rooms.data.copy()
+    r = evaluate_map(rooms, rooms, episodes=20, seed=4, settings=BASE)
+    np.testing.assert_array_equal(rooms.data, before)
+    for key, v in r.gap.items():
+        if not key.endswith(("_low", "_high")):
+            assert v == 0 or math.isnan(v), key
+
+
+def test_a_map_without_a_wall_bumps_and_has_a_gap():
+    rooms = grid(ROOMS)
+    opened = grid(ROOMS.replace("#......#.....#\n####", "#............#\n####", 1))
+    assert not np.array_equal(opened.data, rooms.data)
+    r = evaluate_map(opened, rooms, pursuer="greedy", evader="random", episodes=40, seed=2,
+                     settings=BASE)  # fmt: skip
+    assert r.built_metrics.bumps_per_episode > 0 and r.ideal_metrics.bumps_per_episode == 0
+    assert r.gap["bumps_per_episode"] == r.built_metrics.bumps_per_episode
+
+
+# --- metrics -------------------------------------------------------------------------------
+
+
+def test_kaplan_meier_median_by_hand():
+    # Tags at 2, 4, 6 s, one censored at 5 s, two at 10 s. Survival: after 2 s 5/6; at 4 s
+    # 5/6 * 4/5 = 2/3; the censored one leaves 3 at risk; at 6 s 2/3 * 2/3 = 4/9 <= 1/2.
+    t = np.array([2.0, 4.0, 6.0, 5.0, 10.0, 10.0])
+    tagged = np.array([True, True, True, False, False, False])
+    m, (lo, hi) = kaplan_meier_median(t, tagged)
+    assert m == 6.0
+    assert math.isnan(hi) or hi >= m
+    assert math.isnan(lo) or lo <= m
+    # Fewer than half tagged: no median.
+    assert math.isnan(kaplan_meier_median(t, np.array([1, 1, 0, 0, 0, 0], bool))[0])
+
+
+def test_summarise_by_hand():
+    from mapbench.pursuit import Episodes
+
+    s = PursuitSettings(duration_s=10, rate_hz=1)
+    ent = np.zeros((4, 11), np.float32)
+    ent[:, 0] = 4.0
+    ent[2:, :] = 4.0  # the two censored episodes never find the evader
+    ep = Episodes(
+        tag_steps=np.array([2, 4, -1, -1]), bumps=np.array([0, 1, 2, 3]),
+        seen_steps=np.array([1, 1, 0, 0]), starts=np.zeros((4, 4), np.int64),
+        entropy_bits=ent, settings=s, pursuer="greedy", evader="flee", seed=0,
+    )  # fmt: skip
+    m = summarise(ep)
+    assert m.tag_rate == 0.5
+    # Wilson's interval for 2 of 4 at 95 %: (0.150, 0.850).
+    assert m.tag_rate_ci == pytest.approx((0.1500, 0.8500), abs=1e-4)
+    assert m.median_time_to_tag_s == 4.0  # survival 3/4 after 2 s, 1/2 after 4 s
+    assert m.restricted_mean_time_to_tag_s == (2 + 4 + 10 + 10) / 4
+    assert m.mean_time_to_tag_s == 3.0
+    assert m.bumps_per_episode == 1.5
+    # Mean entropy: two episodes at 4 bits for one step of 11, two at 4 bits throughout.
+    assert m.mean_entropy_bits == pytest.approx((4 / 11 * 2 + 4 * 2) / 4)
+    # The mean curve is 4 at t = 0 and 2 after: half-life 1 s.
+    assert m.entropy_half_life_s == 1.0
+    assert m.seen_share == pytest.approx(2 / (3 + 5 + 11 + 11))
+
+
+# --- policies ------------------------------------------------------------------------------
+
+
+def test_policies_plug_in_as_module_class(tmp_path, monkeypatch):
+    (tmp_path / "my_policies.py").write_text(textwrap.dedent("""
+        class East:
+            name = "east"
+            def act(self, view):
+                return 3
+
+        class Bad:
+            def act(self, view):
+                return 9
+    """))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    c = grid(CORRIDOR)
+    g = make_game(c, c, HAND, pursuer="random", evader="static")
+    p = policy("my_policies:East", "pursuer")
+    from mapbench.pursuit.game import _run_stepped
+
+    _run_stepped(g, p, policy("static", "evader"), 0, 0)
+    ep = play(c, c, pursuer="my_policies:East", evader="static", episodes=3, seed=0,
+              settings=HAND)  # fmt: skip
+    assert ep.pursuer == "east"
+    # Going east tags a static evader east of it, in its distance; one west of it never.
+    for (pr, pc, er, ec), t in zip(ep.starts, ep.tag_steps, strict=True):
+        assert t == (ec - pc if ec > pc else -1)
+    with pytest.raises(InvalidInputError, match="direction 0..4"):
+        play(c, c, pursuer="my_policies:Bad", evader="static", episodes=1, settings=HAND)
+    with pytest.raises(MapbenchError, match="no attribute"):
+        policy("my_policies:Nope", "pursuer")
+    with pytest.raises(InvalidInputError, match="unknown evader policy"):
+        policy("greedy", "evader")
+    assert "my_policies" in sys.modules
+
+
+def test_trace_records_the_episode_play_plays():
+    rooms = grid(ROOMS)
+    ep = play(rooms, rooms, episodes=3, seed=9, settings=BASE)
+    tr = trace(rooms, rooms, seed=9, episode=2, settings=BASE)
+    assert tr.tagged == (ep.tag_steps[2] >= 0)
+    steps = ep.tag_steps[2] if tr.tagged else BASE.steps
+    assert len(tr.pursuer_xy) == steps + 1
+    np.testing.assert_allclose(tr.entropy_bits, ep.entropy_bits[2, : steps + 1])
+    assert tr.snapshots and tr.snapshots[0][1].shape == tr.game_spec.shape
+
+
+def test_bad_input_is_one_clear_error():
+    rooms = grid(ROOMS)
+    other = grid(CORRIDOR)
+    with pytest.raises(InvalidInputError, match="share their grid"):
+        play(other, rooms, settings=BASE)
+    with pytest.raises(InvalidInputError, match="more than one game cell"):
+        play(rooms, rooms, settings=PursuitSettings(**{**BASE.to_dict(), "rate_hz": 0.5}))
+    with pytest.raises(InvalidInputError, match="episodes"):
+        play(rooms, rooms, episodes=0, settings=BASE)
+    with pytest.raises(InvalidInputError, match="sensor_range_m"):
+        PursuitSettings(sensor_range_m=math.nan)
+    with pytest.raises(InvalidInputError, match="min separation"):
+        play(rooms, rooms, episodes=1, settings=PursuitSettings(**{**BASE.to_dict(),
+             "min_separation_m": 100}))  # fmt: skip
