@@ -328,7 +328,8 @@ def test_summarise_by_hand():
 
 
 def test_policies_plug_in_as_module_class(tmp_path, monkeypatch):
-    (tmp_path / "my_policies.py").write_text(textwrap.dedent("""
+    (tmp_path / "my_policies.py").write_text(
+        textwrap.dedent("""
         class East:
             name = "east"
             def act(self, view):
@@ -337,7 +338,8 @@ def test_policies_plug_in_as_module_class(tmp_path, monkeypatch):
         class Bad:
             def act(self, view):
                 return 9
-    """))
+    """)
+    )
     monkeypatch.syspath_prepend(str(tmp_path))
     c = grid(CORRIDOR)
     g = make_game(c, c, HAND, pursuer="random", evader="static")
@@ -349,9 +351,9 @@ def test_policies_plug_in_as_module_class(tmp_path, monkeypatch):
               settings=HAND)  # fmt: skip
     assert ep.pursuer == "east"
     # Going east tags a static evader east of it, in its distance; one west of it never.
-    for (pr, pc, er, ec), t in zip(ep.starts, ep.tag_steps, strict=True):
+    for (_pr, pc, _er, ec), t in zip(ep.starts, ep.tag_steps, strict=True):
         assert t == (ec - pc if ec > pc else -1)
-    with pytest.raises(InvalidInputError, match="direction 0..4"):
+    with pytest.raises(InvalidInputError, match=r"direction 0\.\.4"):
         play(c, c, pursuer="my_policies:Bad", evader="static", episodes=1, settings=HAND)
     with pytest.raises(MapbenchError, match="no attribute"):
         policy("my_policies:Nope", "pursuer")

@@ -126,14 +126,18 @@ def execute(spec: RunSpec, folder: str | os.PathLike[str]) -> dict[str, Any]:
             result = score(ideal, grid, **cfg["metrics"])
         timings["score"] = perf_counter() - t0
         metrics = scalar_metrics(result.to_dict())
-        if cfg.get("localise") is not None:
-            from mapbench.localise.bench import fresh_seed, stage_metrics
+        from mapbench.bench.stages import STAGES, StageContext
 
-            t0 = perf_counter()
-            fresh = {**cfg, "seed": fresh_seed(cfg["seed"])}
-            log = _log(out, replace(spec, seed=fresh["seed"], config_json=json.dumps(fresh)))
-            metrics["localise"] = stage_metrics(grid, ideal, log, cfg["localise"], cfg["seed"])
-            timings["localise"] = perf_counter() - t0
+        def fresh_log(seed: int) -> Any:
+            fresh = {**cfg, "seed": seed}
+            return _log(out, replace(spec, seed=seed, config_json=json.dumps(fresh)))
+
+        ctx = StageContext(grid, ideal, cfg, fresh_log)
+        for stage in STAGES:
+            if cfg.get(stage.name) is not None:
+                t0 = perf_counter()
+                metrics[stage.name] = stage.run(ctx)
+                timings[stage.name] = perf_counter() - t0
     except Exception as e:
         error = f"{type(e).__name__}: {e}"
     return _row(spec, error, metrics, timings)

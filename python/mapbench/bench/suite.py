@@ -103,7 +103,8 @@ Limits. A suite is refused at load, naming the key, when a run would not finish 
 What a run does beyond these estimates is bounded by ``run.timeout_s``.
 
 An optional ``[localise]`` table adds the localisation stage to every run (DESIGN section 12;
-its keys and what a run records are in :mod:`mapbench.localise.bench`).
+its keys and what a run records are in :mod:`mapbench.localise.bench`), and an optional
+``[pursuit]`` table the pursuit-evasion stage (DESIGN section 13; :mod:`mapbench.pursuit.bench`).
 
 Each run's resolved configuration (:attr:`RunSpec.config`, whose hash is the run id and which the
 results database records) holds every setting above with its default filled in, in the file's
@@ -230,6 +231,7 @@ _TOP_KEYS = {
     "sonar",
     "metrics",
     "localise",
+    "pursuit",
     "run",
     "sweep",
 }
@@ -418,6 +420,8 @@ class Suite:
     source: str = "<default suite>"
     #: The resolved ``[localise]`` table (see :mod:`mapbench.localise.bench`), None without.
     localise: dict[str, Any] | None = field(default=None, hash=False)
+    #: The resolved ``[pursuit]`` table (see :mod:`mapbench.pursuit.bench`), None without.
+    pursuit: dict[str, Any] | None = field(default=None, hash=False)
     run: dict[str, Any] = field(
         hash=False, default_factory=lambda: {"timeout_s": DEFAULT_TIMEOUT_S}
     )
@@ -761,11 +765,16 @@ class _Checker:
             "min_branch_m": DEFAULT_MIN_BRANCH_M,
         }
         metrics.update({k: self.number(v, f"metrics.{k}") for k, v in m.items()})
-        localise = None
-        if "localise" in data:
-            from mapbench.localise.bench import LOCALISE_KEYS, resolve
+        from mapbench.bench.stages import STAGES
 
-            localise = resolve(self.table(data, "localise", LOCALISE_KEYS), self.fail)
+        # The later stages' tables (mapbench.bench.stages), resolved when present.
+        stages = {
+            st.name: st.resolve(
+                self.table(data, st.name, st.keys()), self.fail, {"robot": robot, "sim": sim}
+            )
+            for st in STAGES
+            if st.name in data
+        }
         r = self.table(data, "run", _RUN_KEYS)
         run = {"timeout_s": self.number(r.get("timeout_s", DEFAULT_TIMEOUT_S), "run.timeout_s")}
         # Last, as it is the slowest check: every world planned as its runs will drive it.
@@ -785,7 +794,7 @@ class _Checker:
             sonar=sonar,
             metrics=dict(sorted(metrics.items())),
             source=self.source,
-            localise=localise,
+            **stages,
             run=run,
         )
 
@@ -1203,6 +1212,16 @@ def expand(suite: Suite) -> list[RunSpec]:
     return _expand(suite, None)
 
 
+def _stage_configs(suite: Suite) -> dict[str, Any]:
+    """The resolved tables of the suite's later stages, by name (see
+    :mod:`mapbench.bench.stages`)."""
+    from mapbench.bench.stages import STAGES
+
+    return {
+        st.name: getattr(suite, st.name) for st in STAGES if getattr(suite, st.name) is not None
+    }
+
+
 def _expand(suite: Suite, sweep: dict[str, Any] | None) -> list[RunSpec]:
     runs = []
     for world in suite.worlds:
@@ -1223,7 +1242,7 @@ def _expand(suite: Suite, sweep: dict[str, Any] | None) -> list[RunSpec]:
                         "metrics": suite.metrics,
                         **digest,
                         # Only when asked for, so suites without it keep their run ids.
-                        **({"localise": suite.localise} if suite.localise is not None else {}),
+                        **_stage_configs(suite),
                         **({"sweep": sweep} if sweep is not None else {}),
                     }
                     try:

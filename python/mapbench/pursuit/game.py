@@ -73,12 +73,21 @@ class PursuitSettings:
     unknown_traversable: bool = False
 
     def __post_init__(self) -> None:
-        for name in ("duration_s", "rate_hz", "pursuer_speed_mps", "evader_speed_mps",
-                     "robot_radius_m", "sensor_range_m", "tag_distance_m",
-                     "min_separation_m"):  # fmt: skip
+        for name in (
+            "duration_s",
+            "rate_hz",
+            "pursuer_speed_mps",
+            "evader_speed_mps",
+            "robot_radius_m",
+            "sensor_range_m",
+            "tag_distance_m",
+            "min_separation_m",
+        ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise InvalidInputError(f"pursuit setting {name} must be a finite number, got {v!r}")
+                raise InvalidInputError(
+                    f"pursuit setting {name} must be a finite number, got {v!r}"
+                )
             if v < 0 or (v == 0 and name in ("rate_hz", "robot_radius_m")):
                 raise InvalidInputError(f"pursuit setting {name} must be > 0, got {v!r}")
         if self.cell_m is not None and not (
@@ -147,8 +156,10 @@ def make_game(
     cell = k * res
     ic, io = _masks(ideal, s, unknown=False)
     mc, mo = _masks(grid, s, unknown=s.unknown_traversable)
-    for name, v in (("pursuer_speed_mps", s.pursuer_speed_mps),
-                    ("evader_speed_mps", s.evader_speed_mps)):  # fmt: skip
+    for name, v in (
+        ("pursuer_speed_mps", s.pursuer_speed_mps),
+        ("evader_speed_mps", s.evader_speed_mps),
+    ):
         if v * s.dt_s > cell + 1e-12:
             raise InvalidInputError(
                 f"pursuit setting {name} = {v} m/s moves more than one game cell ({cell:g} m) "
@@ -213,8 +224,14 @@ class Episodes:
 
 
 def _check_count(episodes: int, seed: int) -> None:
-    if isinstance(episodes, bool) or not isinstance(episodes, int) or not 1 <= episodes <= MAX_EPISODES:
-        raise InvalidInputError(f"episodes must be an integer in 1..{MAX_EPISODES}, got {episodes!r}")
+    if (
+        isinstance(episodes, bool)
+        or not isinstance(episodes, int)
+        or not 1 <= episodes <= MAX_EPISODES
+    ):
+        raise InvalidInputError(
+            f"episodes must be an integer in 1..{MAX_EPISODES}, got {episodes!r}"
+        )
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
         raise InvalidInputError(f"seed must be an integer in 0..2**63 - 1, got {seed!r}")
 
@@ -352,8 +369,9 @@ def trace(
     k = game.k
     sp = ideal.spec
     rows, cols = game.shape
-    gspec = GridSpec(sp.resolution_m * k, sp.origin_x_m, sp.origin_y_m, sp.origin_yaw_rad,
-                     rows, cols)  # fmt: skip
+    gspec = GridSpec(
+        sp.resolution_m * k, sp.origin_x_m, sp.origin_y_m, sp.origin_yaw_rad, rows, cols
+    )
     arr = np.array([[*a, *b] for a, b, _ in cells], dtype=np.int64)
     # A game cell's centre is the map cell at (i k + k // 2, j k + k // 2), clamped.
     fr = np.minimum(arr * k + k // 2, [sp.rows - 1, sp.cols - 1, sp.rows - 1, sp.cols - 1])

@@ -53,8 +53,15 @@ def evaluate_map(
     settings, seed and start cells; the evader always on the ideal) and returns both runs'
     :func:`~mapbench.pursuit.summarise` and the gap."""
     runs = [
-        play(g, ideal, pursuer=pursuer, evader=evader, episodes=episodes, seed=seed,
-             settings=settings)  # fmt: skip
+        play(
+            g,
+            ideal,
+            pursuer=pursuer,
+            evader=evader,
+            episodes=episodes,
+            seed=seed,
+            settings=settings,
+        )
         for g in (grid, ideal)
     ]
     m = [summarise(r) for r in runs]
