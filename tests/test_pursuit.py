@@ -3,6 +3,7 @@ belief, the metrics and the pluggable policies."""
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 import textwrap
@@ -376,8 +377,11 @@ def test_trace_records_the_episode_play_plays():
 def test_bad_input_is_one_clear_error():
     rooms = grid(ROOMS)
     other = grid(CORRIDOR)
-    with pytest.raises(InvalidInputError, match="share their grid"):
-        play(other, rooms, settings=BASE)
+    from mapbench import GridSpec, OccupancyGrid
+
+    far = OccupancyGrid(other.data, GridSpec(1.0, 100.0, 100.0, 0.0, *other.shape))
+    with pytest.raises(MapbenchError, match="does not overlap"):
+        play(far, rooms, settings=BASE)
     with pytest.raises(InvalidInputError, match="more than one game cell"):
         play(rooms, rooms, settings=PursuitSettings(**{**BASE.to_dict(), "rate_hz": 0.5}))
     with pytest.raises(InvalidInputError, match="episodes"):
@@ -387,3 +391,98 @@ def test_bad_input_is_one_clear_error():
     with pytest.raises(InvalidInputError, match="min separation"):
         play(rooms, rooms, episodes=1, settings=PursuitSettings(**{**BASE.to_dict(),
              "min_separation_m": 100}))  # fmt: skip
+
+
+# --- suites, report, command line -----------------------------------------------------------
+
+PURSUIT_SUITE = """
+name = "pur"
+seeds = 1
+localisation = ["true"]
+[worlds]
+names = ["corridor"]
+resolution_m = 0.1
+[paradigms]
+names = ["matthies-elfes"]
+[sim]
+duration_s = 30.0
+[pursuit]
+episodes = 12
+duration_s = 30.0
+evader = "random"
+"""
+
+
+def test_a_suite_with_a_pursuit_table_records_the_gap_and_the_report_shows_it(tmp_path):
+    import json
+    import sqlite3
+
+    from mapbench.bench import loads, run_suite
+    from mapbench.bench.store import flat_metrics
+    from mapbench.bench.suite import expand
+    from mapbench.report.page import write_report
+
+    suite = loads(PURSUIT_SUITE)
+    # Defaults filled in from the suite's robot and sim tables.
+    assert suite.pursuit is not None
+    assert suite.pursuit["robot_radius_m"] == suite.robot["radius_m"]
+    assert suite.pursuit["sensor_range_m"] == suite.robot["max_range_m"]
+    assert suite.pursuit["pursuer_speed_mps"] == suite.sim["speed_mps"]
+    assert (suite.pursuit["pursuer"], suite.pursuit["evader"]) == ("greedy", "random")
+    plain = loads(PURSUIT_SUITE.split("[pursuit]")[0])
+    assert plain.pursuit is None
+    assert expand(suite)[0].run_id != expand(plain)[0].run_id
+    db = run_suite(suite, jobs=1, output=tmp_path)
+    row = sqlite3.connect(db).execute("SELECT status, error, metrics_json FROM runs").fetchone()
+    assert row[0] == "ok", row[1]
+    m = flat_metrics(json.loads(row[2]))
+    assert m["pursuit_episodes"] == 12
+    assert m["pursuit_gap_tag_rate"] == pytest.approx(
+        m["pursuit_tag_rate"] - m["pursuit_ideal_tag_rate"]
+    )
+    index = write_report(db, tmp_path / "report")
+    page = index.read_text()
+    assert "tag gap" in page and "world0-pursuit.png" in page
+    assert (tmp_path / "report" / "world0-pursuit.png").is_file()
+
+
+@pytest.mark.parametrize(
+    ("table", "key"),
+    [
+        ("episodes = 0", "pursuit.episodes"),
+        ("pursuer = 'chase'", "pursuit.pursuer"),
+        ("cell_m = 'big'", "pursuit.cell_m"),
+        ("tag_distance_m = -1", "pursuit"),
+        ("speed = 1", "pursuit.speed"),
+    ],
+)
+def test_bad_pursuit_tables_name_the_key(table, key):
+    from mapbench.bench import loads
+    from mapbench.errors import FileFormatError
+
+    text = PURSUIT_SUITE.replace("episodes = 12", table)
+    with pytest.raises(FileFormatError, match=key.replace(".", r"\.")):
+        loads(text)
+
+
+def test_pursue_on_the_command_line(tmp_path, capsys):
+    from mapbench import worlds
+    from mapbench.cli import main
+
+    worlds.ideal_map("star", resolution_m=0.1).write(tmp_path / "map.npz")
+    args = ["pursue", str(tmp_path / "map.npz"), "--world", "star", "--episodes", "4"]
+    assert main([*args, "--duration", "20", "--json", "--plot", str(tmp_path / "p.png")]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["episodes"] == 4 and out["gap"]["tag_rate"] == 0
+    assert (tmp_path / "p.png").stat().st_size > 0
+    assert main([*args, "--duration", "10", "--plot", str(tmp_path / "p.gif")]) == 0
+    text = capsys.readouterr().out
+    assert "tag rate" in text and "figure" in text
+    from PIL import Image
+
+    with Image.open(tmp_path / "p.gif") as im:
+        assert im.n_frames > 1
+    # Bad input: one line, exit 1.
+    assert main([*args, "--pursuer", "chase"]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("mapbench: error:") and err.count("\n") == 1 and "chase" in err

@@ -618,6 +618,10 @@ def _parser() -> argparse.ArgumentParser:
 
     add_localise_parser(sub)
 
+    from mapbench.pursuit.cli import add_parser as add_pursue_parser
+
+    add_pursue_parser(sub)
+
     lg = sub.add_parser("log", help="inspect sensor logs")
     lsub = lg.add_subparsers(dest="log_command", required=True, metavar="ACTION")
     info = lsub.add_parser(

@@ -135,22 +135,27 @@ def make_game(
     pursuer: str = "greedy",
     evader: str = "flee",
 ) -> PursuitGame:
-    """The Rust game on ``grid`` (the pursuer's map) and ``ideal`` (the truth), with the
+    """The Rust game on ``grid`` (the pursuer's map, put on the ideal's grid) and ``ideal``
+    (the truth), with the
     built-in policy kernels ``pursuer`` and ``evader`` (see :mod:`mapbench.pursuit.policies`).
 
     Raises
     ------
     InvalidInputError
-        When the maps do not share their grid, a speed exceeds one game cell per time step,
-        or the ideal map has no room for a game.
+        When a speed exceeds one game cell per time step or the ideal map has no room for a
+        game.
+    MapbenchError
+        When the map does not overlap the ideal map (see
+        :func:`mapbench.metrics.common.on_ideal_grid`, which puts it on the ideal's grid).
     """
     from mapbench._core import PursuitGame
 
+    from mapbench.metrics.common import on_ideal_grid
+
     s = settings or PursuitSettings()
-    if grid.spec != ideal.spec:
-        raise InvalidInputError(
-            f"the map ({grid.spec}) and the ideal map ({ideal.spec}) must share their grid"
-        )
+    # A built map covers what its robot saw: it is put on the ideal's grid (nearest cell,
+    # unknown where it says nothing), as the scores do.
+    grid = on_ideal_grid(ideal, grid)
     res = ideal.resolution_m
     k = s.factor(res)
     cell = k * res
@@ -324,6 +329,8 @@ class Trace:
         The game grid (coarse cells) in the world.
     tagged : bool
     bumps : int
+    dt_s : float
+        The time step.
     """
 
     pursuer_xy: NDArray[np.float64]
@@ -334,6 +341,7 @@ class Trace:
     game_spec: Any
     tagged: bool
     bumps: int
+    dt_s: float
 
 
 def trace(
@@ -386,6 +394,7 @@ def trace(
         gspec,
         bool(game.tagged),
         int(game.bumps),
+        s.dt_s,
     )
 
 

@@ -27,6 +27,7 @@ from mapbench.errors import FileFormatError, MapbenchError
 __all__ = [
     "LOCALISE_METRICS",
     "METRICS",
+    "PURSUIT_METRICS",
     "Metric",
     "add_parser",
     "cmd_report",
@@ -138,13 +139,53 @@ FAMILIES: dict[str, tuple[str, ...]] = {
 #: The localisation family, ranked when its columns are shown.
 LOCALISE_FAMILY: dict[str, tuple[str, ...]] = {"localisation": ("ATE gap", "within gap")}
 
+#: The pursuit stage's columns (DESIGN section 13), shown when some run has them: the
+#: pursuer's figures on the built map and the gap to the same games on the ideal map.
+PURSUIT_METRICS: tuple[Metric, ...] = (
+    Metric("pursuit.tag_rate", "tag", "pursuit", True, "share of episodes tagged"),
+    Metric(
+        "pursuit.gap_tag_rate",
+        "tag gap",
+        "pursuit",
+        True,
+        "tag rate on the built map minus on the ideal map",
+    ),
+    Metric(
+        "pursuit.median_time_to_tag_s",
+        "tag time",
+        "pursuit",
+        False,
+        "Kaplan-Meier median time to tag [s]",
+    ),
+    Metric(
+        "pursuit.gap_restricted_mean_time_to_tag_s",
+        "time gap",
+        "pursuit",
+        False,
+        "mean time to tag (censored at the episode's end) on the built map minus on the "
+        "ideal map [s]",
+    ),
+    Metric("pursuit.bumps_per_episode", "bumps", "pursuit", False, "bumps into walls per episode"),
+)
+#: The pursuit family, ranked when its columns are shown.
+PURSUIT_FAMILY: dict[str, tuple[str, ...]] = {"pursuit": ("tag gap", "time gap")}
+
+#: The later stages' columns and ranked families, by their key in a run's metrics (see
+#: :mod:`mapbench.bench.stages`); a stage's are shown when some run has it.
+STAGE_COLUMNS: dict[str, tuple[tuple[Metric, ...], dict[str, tuple[str, ...]]]] = {
+    "localise": (LOCALISE_METRICS, LOCALISE_FAMILY),
+    "pursuit": (PURSUIT_METRICS, PURSUIT_FAMILY),
+}
+
 
 def _columns(runs: list[Run]) -> tuple[tuple[Metric, ...], dict[str, tuple[str, ...]]]:
-    """The table's metrics and ranked families for these runs: the localisation stage's only
-    when some run has it."""
-    if any(isinstance(r.metrics.get("localise"), dict) for r in runs):
-        return METRICS + LOCALISE_METRICS, FAMILIES | LOCALISE_FAMILY
-    return METRICS, FAMILIES
+    """The table's metrics and ranked families for these runs: each later stage's only when
+    some run has it."""
+    metrics, families = METRICS, dict(FAMILIES)
+    for key, (columns, family) in STAGE_COLUMNS.items():
+        if any(isinstance(r.metrics.get(key), dict) for r in runs):
+            metrics, families = metrics + columns, families | family
+    return metrics, families
 
 
 #: ``score`` keyword arguments that may be recorded in a run's metric settings.
@@ -624,6 +665,7 @@ def _worlds(root: Path, out: Path, runs: list[Run]) -> list[dict[str, Any]]:
             "difficulty": [],
             "note": None,
             "maps": [],
+            "pursuit_img": None,
         }
         sections.append(section)
         try:
@@ -653,7 +695,53 @@ def _worlds(root: Path, out: Path, runs: list[Run]) -> list[dict[str, Any]]:
             name = f"world{wi}-paradigm{pi}.png"
             entry["summary"] = _run_figure(ideal, run, generated, out / name)
             entry["img"] = name
+        section["pursuit_img"] = _pursuit_figure(here, out / f"world{wi}-pursuit.png")
     return sections
+
+
+def _pooled_tags(runs: list[Run], prefix: str) -> tuple[int, int]:
+    """Tagged and played episodes of ``runs``' pursuit stage, pooled (``prefix`` "" for the
+    built map, "ideal_" for the ideal)."""
+    k = n = 0
+    for r in runs:
+        m = r.metrics.get("pursuit")
+        rate = m.get(f"{prefix}tag_rate") if isinstance(m, dict) else None
+        count = m.get(f"{prefix}episodes") if isinstance(m, dict) else None
+        if isinstance(rate, int | float) and isinstance(count, int) and count > 0:
+            k, n = k + round(rate * count), n + count
+    return k, n
+
+
+def _pursuit_figure(runs: list[Run], path: Path) -> str | None:
+    """The world's tag rate per paradigm and localisation (episodes pooled over seeds, Wilson
+    95 % intervals) beside the ideal map's (each seed's ideal games counted once); None when
+    no run played the pursuit stage."""
+    from scipy import stats
+
+    from mapbench.pursuit.figures import plot_tag_rates
+
+    def wilson(k: int, n: int) -> tuple[float, float, float]:
+        ci = stats.binomtest(k, n).proportion_ci(0.95, method="wilson")
+        return (k / n, float(ci.low), float(ci.high))
+
+    groups = sorted({r.group for r in runs if isinstance(r.metrics.get("pursuit"), dict)})
+    if not groups:
+        return None
+    labels, built = [], []
+    for g in groups:
+        k, n = _pooled_tags([r for r in runs if r.group == g], "")
+        if n:
+            labels.append(f"{g[0]} ({g[1]})")
+            built.append(wilson(k, n))
+    by_seed = {r.seed: r for r in runs if isinstance(r.metrics.get("pursuit"), dict)}
+    k, n = _pooled_tags(list(by_seed.values()), "ideal_")
+    fig = Figure(figsize=(6.5, 0.45 * len(labels) + 1.4), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    plot_tag_rates(ax, labels, built, wilson(k, n) if n else None)
+    ax.set_title("pursuit: tag rate per paradigm", fontsize="small")
+    _save(fig, path)
+    return path.name
 
 
 # --- the page -----------------------------------------------------------------------------
