@@ -398,17 +398,31 @@ impl Bfs {
     }
 }
 
-/// The grid belief over the evader's coarse cell (unnormalised masses; see the module docs).
+/// An inclusive box of coarse cells: rows `r0..=r1`, columns `c0..=c1`.
+type Box4 = (usize, usize, usize, usize);
+
+/// The grid belief over the evader's coarse cell, stored as a background value `beta` on
+/// every cell the belief's walk allows (`T`, the map's traversable cells) plus explicit
+/// masses inside a box `B`: `b = beta T` outside `B`, `b = mass` inside (unnormalised; see the
+/// module docs). The symmetric walk keeps `beta T` as it is (every traversable cell gets
+/// `beta / 4` from each traversable neighbour and keeps `beta / 4` for each blocked one), so a
+/// prediction only moves the deviation `b - beta T`, which is 0 outside `B`: it costs the box
+/// grown by one cell, not the grid. Sums over the background use a summed-area table of `T`.
 #[derive(Debug, Clone)]
 pub struct Belief {
     mass: Vec<f64>,
     scratch: Vec<f64>,
+    beta: f64,
     total: f64,
     /// `sum b log2 b` over the cells.
     s: f64,
-    /// Bounding box of the possibly non-zero cells, inclusive: r0, r1, c0, c1.
-    bbox: (usize, usize, usize, usize),
+    bbox: Option<Box4>,
     w: usize,
+    h: usize,
+    trav: Vec<u8>,
+    /// Summed-area table of `trav`, `(h + 1) x (w + 1)`.
+    sat: Vec<u32>,
+    count: usize,
 }
 
 #[inline]
@@ -422,60 +436,146 @@ fn xlog2x(x: f64) -> f64 {
 
 impl Belief {
     fn new(maps: &Maps) -> Result<Belief> {
-        let n = maps.crows * maps.ccols;
+        let (h, w) = (maps.crows, maps.ccols);
+        let n = h * w;
+        let mut trav = filled(n, 0u8, "the belief")?;
+        trav.iter_mut()
+            .zip(&maps.map_trav)
+            .for_each(|(t, &v)| *t = (v != 0) as u8);
+        if maps.traversable_count == 0 {
+            // A map with no traversable cell: the belief spreads over the ideal's start space.
+            for &c in &maps.reachable {
+                trav[c as usize] = 1;
+            }
+        }
+        let mut sat = filled((h + 1) * (w + 1), 0u32, "the belief")?;
+        for r in 0..h {
+            let mut row = 0u32;
+            for c in 0..w {
+                row += trav[r * w + c] as u32;
+                sat[(r + 1) * (w + 1) + c + 1] = sat[r * (w + 1) + c + 1] + row;
+            }
+        }
+        let count = trav.iter().filter(|&&t| t != 0).count();
         let mut b = Belief {
             mass: filled(n, 0.0, "the belief")?,
             scratch: filled(n, 0.0, "the belief")?,
+            beta: 0.0,
             total: 0.0,
             s: 0.0,
-            bbox: (0, maps.crows - 1, 0, maps.ccols - 1),
-            w: maps.ccols,
+            bbox: None,
+            w,
+            h,
+            trav,
+            sat,
+            count,
         };
-        b.uniform(maps, &[]);
+        b.uniform(&[]);
         Ok(b)
     }
 
-    /// Uniform over the map's traversable cells except `except` (over all of them when that
-    /// leaves none).
-    fn uniform(&mut self, maps: &Maps, except: &[u32]) {
-        let t = &maps.map_trav;
-        self.mass
-            .iter_mut()
-            .zip(t)
-            .for_each(|(m, &v)| *m = v as f64);
-        for &c in except {
-            self.mass[c as usize] = 0.0;
+    /// Traversable cells in `bx`.
+    fn trav_in(&self, bx: Option<Box4>) -> usize {
+        let Some((r0, r1, c0, c1)) = bx else { return 0 };
+        let w1 = self.w + 1;
+        let at = |r: usize, c: usize| self.sat[r * w1 + c] as i64;
+        (at(r1 + 1, c1 + 1) - at(r0, c1 + 1) - at(r1 + 1, c0) + at(r0, c0)) as usize
+    }
+
+    #[inline]
+    fn value(&self, c: usize) -> f64 {
+        match self.bbox {
+            Some((r0, r1, c0, c1)) => {
+                let (r, k) = (c / self.w, c % self.w);
+                if (r0..=r1).contains(&r) && (c0..=c1).contains(&k) {
+                    self.mass[c]
+                } else {
+                    self.beta * self.trav[c] as f64
+                }
+            }
+            None => self.beta * self.trav[c] as f64,
         }
-        if self.mass.iter().all(|&m| m == 0.0) {
-            self.mass
-                .iter_mut()
-                .zip(t)
-                .for_each(|(m, &v)| *m = v as f64);
+    }
+
+    /// Grows the box to hold `want`, giving the new cells their background value.
+    fn grow(&mut self, want: Box4) {
+        let w = self.w;
+        let old = self.bbox;
+        let new = match old {
+            None => want,
+            Some((r0, r1, c0, c1)) => (
+                r0.min(want.0),
+                r1.max(want.1),
+                c0.min(want.2),
+                c1.max(want.3),
+            ),
+        };
+        if old == Some(new) {
+            return;
         }
-        if maps.traversable_count == 0 {
-            // A map with no traversable cell: spread over the ideal's start space instead.
-            for &c in &maps.reachable {
-                self.mass[c as usize] = 1.0;
+        let (beta, trav, mass) = (self.beta, &self.trav, &mut self.mass);
+        let mut init = |r: usize, a: usize, b: usize| {
+            for i in r * w + a..=r * w + b {
+                mass[i] = beta * trav[i] as f64;
+            }
+        };
+        for r in new.0..=new.1 {
+            match old {
+                Some((r0, r1, c0, c1)) if (r0..=r1).contains(&r) => {
+                    if new.2 < c0 {
+                        init(r, new.2, c0 - 1);
+                    }
+                    if new.3 > c1 {
+                        init(r, c1 + 1, new.3);
+                    }
+                }
+                _ => init(r, new.2, new.3),
             }
         }
-        self.bbox = (0, maps.crows - 1, 0, maps.ccols - 1);
+        self.bbox = Some(new);
+    }
+
+    /// Uniform over the traversable cells except `except` (over all of them when that
+    /// leaves none).
+    fn uniform(&mut self, except: &[u32]) {
+        self.beta = 1.0;
+        self.bbox = None;
+        self.total = self.count as f64;
+        self.s = 0.0;
+        if !except.is_empty() {
+            self.zero(except);
+            if self.total <= 0.5 {
+                self.beta = 1.0;
+                self.bbox = None;
+                self.total = self.count as f64;
+                self.s = 0.0;
+            }
+        }
         self.renormalise();
     }
 
-    /// Divides by the total; recomputes the entropy sums over the bounding box.
+    /// Divides by the total; recomputes the entropy sums.
     fn renormalise(&mut self) {
-        let (r0, r1, c0, c1) = self.bbox;
-        let mut total = 0.0;
         let w = self.w;
-        for r in r0..=r1 {
-            total += self.mass[r * w + c0..=r * w + c1].iter().sum::<f64>();
+        let outside = (self.count - self.trav_in(self.bbox)) as f64;
+        let mut total = self.beta * outside;
+        if let Some((r0, r1, c0, c1)) = self.bbox {
+            for r in r0..=r1 {
+                total += self.mass[r * w + c0..=r * w + c1].iter().sum::<f64>();
+            }
+        }
+        if total <= 0.0 {
+            return;
         }
         let inv = 1.0 / total;
-        let mut s = 0.0;
-        for r in r0..=r1 {
-            for m in &mut self.mass[r * w + c0..=r * w + c1] {
-                *m *= inv;
-                s += xlog2x(*m);
+        self.beta *= inv;
+        let mut s = outside * xlog2x(self.beta);
+        if let Some((r0, r1, c0, c1)) = self.bbox {
+            for r in r0..=r1 {
+                for m in &mut self.mass[r * w + c0..=r * w + c1] {
+                    *m *= inv;
+                    s += xlog2x(*m);
+                }
             }
         }
         self.total = 1.0;
@@ -490,19 +590,27 @@ impl Belief {
         (self.total.log2() - self.s / self.total).max(0.0)
     }
 
-    fn see(&mut self, maps: &Maps, c: usize) {
-        let (r0, r1, c0, c1) = self.bbox;
-        let w = maps.ccols;
-        for r in r0..=r1 {
-            self.mass[r * w + c0..=r * w + c1].fill(0.0);
-        }
+    fn see(&mut self, c: usize) {
+        let w = self.w;
+        self.beta = 0.0;
         self.mass[c] = 1.0;
+        self.bbox = Some((c / w, c / w, c % w, c % w));
         self.total = 1.0;
         self.s = 0.0;
-        self.bbox = (c / w, c / w, c % w, c % w);
     }
 
-    fn clear(&mut self, maps: &Maps, cells: &[u32]) {
+    /// Sets `cells` to 0, keeping the sums (the belief is left unnormalised).
+    fn zero(&mut self, cells: &[u32]) {
+        let w = self.w;
+        let mut want = (usize::MAX, 0, usize::MAX, 0);
+        for &c in cells {
+            let (r, k) = (c as usize / w, c as usize % w);
+            want = (want.0.min(r), want.1.max(r), want.2.min(k), want.3.max(k));
+        }
+        if want.0 == usize::MAX {
+            return;
+        }
+        self.grow(want);
         let (mut removed, mut ds) = (0.0, 0.0);
         for &c in cells {
             let m = &mut self.mass[c as usize];
@@ -514,64 +622,80 @@ impl Belief {
         }
         self.total -= removed;
         self.s -= ds;
-        if self.total <= 1e-12 {
-            self.uniform(maps, cells);
+    }
+
+    fn clear(&mut self, cells: &[u32]) {
+        let before = self.total;
+        self.zero(cells);
+        if self.total <= 1e-12 * before {
+            self.uniform(cells);
         }
     }
 
     fn predict(&mut self, maps: &Maps) {
-        let w = maps.ccols;
-        let (r0, r1, c0, c1) = self.bbox;
-        let (g0, g1) = (r0.saturating_sub(1), (r1 + 1).min(maps.crows - 1));
-        let (h0, h1) = (c0.saturating_sub(1), (c1 + 1).min(maps.ccols - 1));
-        // `scratch` is all 0 between predictions (invariant), `mass` 0 outside its box.
+        let Some(old) = self.bbox else { return };
+        let (r0, r1, c0, c1) = old;
+        let w = self.w;
+        let grown = (
+            r0.saturating_sub(1),
+            (r1 + 1).min(self.h - 1),
+            c0.saturating_sub(1),
+            (c1 + 1).min(self.w - 1),
+        );
+        self.grow(grown);
+        let (g0, g1, h0, h1) = grown;
+        let beta = self.beta;
+        // `scratch` is all 0 between predictions (invariant).
         for r in r0..=r1 {
             for c in c0..=c1 {
                 let i = r * w + c;
-                let m = self.mass[i];
-                if m == 0.0 {
+                let d = self.mass[i] - beta * self.trav[i] as f64;
+                if d == 0.0 {
                     continue;
                 }
-                let q = 0.25 * m;
-                for d in 1..DIRECTIONS {
-                    match maps.neighbour(i, d) {
-                        Some(n) if maps.map_trav[n] != 0 => self.scratch[n] += q,
+                let q = 0.25 * d;
+                for dir in 1..DIRECTIONS {
+                    match maps.neighbour(i, dir) {
+                        Some(n) if self.trav[n] != 0 => self.scratch[n] += q,
                         _ => self.scratch[i] += q,
                     }
                 }
             }
         }
-        std::mem::swap(&mut self.mass, &mut self.scratch);
-        for r in r0..=r1 {
-            self.scratch[r * w + c0..=r * w + c1].fill(0.0);
-        }
-        self.bbox = (g0, g1, h0, h1);
-        let mut total = 0.0;
         for r in g0..=g1 {
-            total += self.mass[r * w + h0..=r * w + h1].iter().sum::<f64>();
-        }
-        let inv = 1.0 / total;
-        let mut s = 0.0;
-        for r in g0..=g1 {
-            for m in &mut self.mass[r * w + h0..=r * w + h1] {
-                *m *= inv;
-                s += xlog2x(*m);
+            for i in r * w + h0..=r * w + h1 {
+                self.mass[i] = beta * self.trav[i] as f64 + self.scratch[i];
+                self.scratch[i] = 0.0;
             }
         }
-        self.total = 1.0;
-        self.s = s;
+        self.renormalise();
     }
 
     /// The cell of most mass (lowest index among ties).
-    fn mode(&self, maps: &Maps) -> usize {
-        let w = maps.ccols;
-        let (r0, r1, c0, c1) = self.bbox;
-        let mut best = (f64::NEG_INFINITY, 0);
-        for r in r0..=r1 {
-            for c in c0..=c1 {
-                let m = self.mass[r * w + c];
-                if m > best.0 {
-                    best = (m, r * w + c);
+    fn mode(&self) -> usize {
+        let w = self.w;
+        let mut best = (f64::NEG_INFINITY, usize::MAX);
+        if let Some((r0, r1, c0, c1)) = self.bbox {
+            for r in r0..=r1 {
+                for c in c0..=c1 {
+                    let m = self.mass[r * w + c];
+                    if m > best.0 {
+                        best = (m, r * w + c);
+                    }
+                }
+            }
+        }
+        if self.beta > 0.0 && self.beta >= best.0 && self.count > self.trav_in(self.bbox) {
+            // The lowest traversable cell outside the box holds the background value.
+            let inside = |i: usize| match self.bbox {
+                Some((r0, r1, c0, c1)) => {
+                    (r0..=r1).contains(&(i / w)) && (c0..=c1).contains(&(i % w))
+                }
+                None => false,
+            };
+            if let Some(i) = (0..self.trav.len()).find(|&i| self.trav[i] != 0 && !inside(i)) {
+                if self.beta > best.0 || i < best.1 {
+                    best = (self.beta, i);
                 }
             }
         }
@@ -585,7 +709,9 @@ impl Belief {
         } else {
             0.0
         };
-        self.mass.iter().map(|&m| (m * inv) as f32).collect()
+        (0..self.trav.len())
+            .map(|i| (self.value(i) * inv) as f32)
+            .collect()
     }
 
     /// `(P, S)`: the mass of `cells` and its `sum b log2 b`, both of the normalised belief.
@@ -594,7 +720,7 @@ impl Belief {
         let mut p = 0.0;
         let mut s = 0.0;
         for &c in cells {
-            let m = self.mass[c as usize] * inv;
+            let m = self.value(c as usize) * inv;
             p += m;
             s += xlog2x(m);
         }
@@ -745,7 +871,7 @@ impl Game {
             self.blocked[c as usize] = 0;
         }
         self.learned.clear();
-        self.belief.uniform(&self.maps, &[]);
+        self.belief.uniform(&[]);
         self.pursuer = p;
         self.evader = e;
         self.start = (p, e);
@@ -772,12 +898,12 @@ impl Game {
         self.seen = sight && d2 <= self.params.sensor_range2;
         if self.seen {
             self.seen_steps += 1;
-            self.belief.see(&self.maps, e);
+            self.belief.see(e);
             self.last_seen = Some(e);
             self.goal = None;
         } else {
             let cells = self.coverage.get(&self.maps, self.params.sensor_range2, p);
-            self.belief.clear(&self.maps, cells);
+            self.belief.clear(cells);
         }
         self.entropy.push(self.belief.entropy() as f32);
         if sight && d2 <= self.params.tag_distance2 {
@@ -921,8 +1047,8 @@ impl Game {
         let g = match self.params.pursuer {
             Pursuer::Information => self
                 .information_goal()
-                .unwrap_or_else(|| self.belief.mode(&self.maps)),
-            _ => self.belief.mode(&self.maps),
+                .unwrap_or_else(|| self.belief.mode()),
+            _ => self.belief.mode(),
         };
         self.goal = Some(g);
         g
