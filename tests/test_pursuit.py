@@ -233,6 +233,53 @@ def test_the_initial_belief_is_uniform_over_the_maps_traversable_cells():
     assert g.entropy == pytest.approx(math.log2(9))
 
 
+def _walk(b: np.ndarray, trav: np.ndarray) -> np.ndarray:
+    """The belief's prediction, by array shifts: each of the 4 neighbours gets a quarter of a
+    cell's mass when traversable, the share of a blocked (or off-grid) one stays."""
+    out = np.zeros_like(b)
+    rows, cols = b.shape
+    for dr, dc in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+        dest = np.zeros_like(trav)
+        src = (slice(max(0, -dr), rows - max(0, dr)), slice(max(0, -dc), cols - max(0, dc)))
+        dst = (slice(max(0, dr), rows - max(0, -dr)), slice(max(0, dc), cols - max(0, -dc)))
+        dest[src] = trav[dst]
+        moved = np.zeros_like(b)
+        moved[dst] = (b / 4 * dest)[src]
+        out += moved + b / 4 * ~dest
+    return out
+
+
+def test_the_belief_matches_a_dense_numpy_filter():
+    # A pursuer that stays put, an evader out of its sight: the Rust belief (background plus
+    # a box) against the whole-grid filter written out with numpy, step by step.
+    from mapbench.kernels import line_of_sight
+
+    rooms = grid(ROOMS)
+    g = make_game(rooms, rooms, BASE, pursuer="random", evader="static")
+    p, e = (7, 2), (1, 11)
+    g.start_at(p, e, 0, 0)
+    trav = g.traversable().astype(bool)
+    occ = rooms.occupied
+    rr, cc = np.indices(trav.shape)
+    near = (rr - p[0]) ** 2 + (cc - p[1]) ** 2 <= BASE.sensor_range_m**2
+    cover = np.zeros_like(trav)
+    for r, c in zip(*np.nonzero(near), strict=True):
+        cover[r, c] = line_of_sight(occ, p, (int(r), int(c)))
+    b = trav.astype(np.float64)
+    b[cover] = 0
+    b /= b.sum()
+    rate = BASE.evader_speed_mps / BASE.rate_hz  # cells per time step, 1 m cells
+    for t in range(60):
+        assert not g.seen
+        np.testing.assert_allclose(g.belief(), b, atol=1e-6)
+        if math.floor((t + 1) * rate) > math.floor(t * rate):
+            b = _walk(b, trav)
+        b[cover] = 0
+        b /= b.sum()
+        g.step(pursuer=0)
+    assert g.entropy == pytest.approx(-(b[b > 0] * np.log2(b[b > 0])).sum(), abs=1e-9)
+
+
 @settings(max_examples=25, deadline=None)
 @given(
     cells=st.lists(st.booleans(), min_size=48, max_size=48),
