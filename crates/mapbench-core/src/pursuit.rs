@@ -356,6 +356,34 @@ impl Bfs {
         (self.stamp[c] == self.epoch).then_some(self.dist[c])
     }
 
+    /// Searches from `source` over the cells `pass` allows, calling `visit` on each cell in
+    /// breadth-first order until it returns true.
+    fn search(
+        &mut self,
+        maps: &Maps,
+        source: usize,
+        pass: impl Fn(usize) -> bool,
+        mut visit: impl FnMut(usize) -> bool,
+    ) {
+        self.run(maps, source, source, None, 0, |_| false);
+        // `run` with depth 0 only reset the stamps and queued the source.
+        while let Some(c) = self.queue.pop_front() {
+            if visit(c) {
+                return;
+            }
+            let d = self.dist[c];
+            for dir in 1..DIRECTIONS {
+                if let Some(n) = maps.neighbour(c, dir) {
+                    if self.stamp[n] != self.epoch && pass(n) {
+                        self.stamp[n] = self.epoch;
+                        self.dist[n] = d + 1;
+                        self.queue.push_back(n);
+                    }
+                }
+            }
+        }
+    }
+
     /// Searches from `source` over the cells `pass` allows (and `source`, `also`), until
     /// `stop` is settled or the depth passes `max_depth`; returns whether `stop` was reached.
     fn run(
@@ -423,6 +451,8 @@ pub struct Belief {
     /// Summed-area table of `trav`, `(h + 1) x (w + 1)`.
     sat: Vec<u32>,
     count: usize,
+    /// The lowest traversable cell.
+    first: usize,
 }
 
 #[inline]
@@ -457,6 +487,7 @@ impl Belief {
             }
         }
         let count = trav.iter().filter(|&&t| t != 0).count();
+        let first = trav.iter().position(|&t| t != 0).unwrap_or(0);
         let mut b = Belief {
             mass: filled(n, 0.0, "the belief")?,
             scratch: filled(n, 0.0, "the belief")?,
@@ -469,6 +500,7 @@ impl Belief {
             trav,
             sat,
             count,
+            first,
         };
         b.uniform(&[]);
         Ok(b)
@@ -482,6 +514,7 @@ impl Belief {
         (at(r1 + 1, c1 + 1) - at(r0, c1 + 1) - at(r1 + 1, c0) + at(r0, c0)) as usize
     }
 
+    /// The (unnormalised) mass of cell `c`.
     #[inline]
     fn value(&self, c: usize) -> f64 {
         match self.bbox {
@@ -568,18 +601,27 @@ impl Belief {
             return;
         }
         let inv = 1.0 / total;
+        let old_beta = self.beta;
         self.beta *= inv;
-        let mut s = outside * xlog2x(self.beta);
+        // Cells at the background value (bit for bit: both scaled alike) are counted, not
+        // given a logarithm each.
+        let mut background = outside;
+        let mut s = 0.0;
         if let Some((r0, r1, c0, c1)) = self.bbox {
             for r in r0..=r1 {
                 for m in &mut self.mass[r * w + c0..=r * w + c1] {
-                    *m *= inv;
-                    s += xlog2x(*m);
+                    if *m == old_beta {
+                        background += 1.0;
+                        *m = self.beta;
+                    } else {
+                        *m *= inv;
+                        s += xlog2x(*m);
+                    }
                 }
             }
         }
         self.total = 1.0;
-        self.s = s;
+        self.s = s + background * xlog2x(self.beta);
     }
 
     /// Entropy [bits].
@@ -693,7 +735,9 @@ impl Belief {
                 }
                 None => false,
             };
-            if let Some(i) = (0..self.trav.len()).find(|&i| self.trav[i] != 0 && !inside(i)) {
+            if let Some(i) =
+                (self.first..self.trav.len()).find(|&i| self.trav[i] != 0 && !inside(i))
+            {
                 if self.beta > best.0 || i < best.1 {
                     best = (self.beta, i);
                 }
@@ -1047,11 +1091,35 @@ impl Game {
         let g = match self.params.pursuer {
             Pursuer::Information => self
                 .information_goal()
-                .unwrap_or_else(|| self.belief.mode()),
-            _ => self.belief.mode(),
+                .unwrap_or_else(|| self.reachable_mode()),
+            _ => self.reachable_mode(),
         };
         self.goal = Some(g);
         g
+    }
+
+    /// The belief's mode among the cells the pursuer's map lets it reach, the nearest (in
+    /// breadth-first order) among ties; the search stops at the first cell holding the
+    /// belief's overall maximum.
+    fn reachable_mode(&mut self) -> usize {
+        let top = self.belief.value(self.belief.mode());
+        let p = self.pursuer;
+        let maps = &self.maps;
+        let (trav, blocked, belief) = (&maps.map_trav, &self.blocked, &self.belief);
+        let mut best = (belief.value(p), p);
+        self.sbfs.search(
+            maps,
+            p,
+            |n| trav[n] != 0 && blocked[n] == 0,
+            |c| {
+                let v = belief.value(c);
+                if v > best.0 {
+                    best = (v, c);
+                }
+                best.0 >= top
+            },
+        );
+        best.1
     }
 
     /// The candidate cell whose view cuts the expected entropy most per step of path: the

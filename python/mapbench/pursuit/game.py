@@ -160,7 +160,10 @@ def make_game(
     k = s.factor(res)
     cell = k * res
     ic, io = _masks(ideal, s, unknown=False)
-    mc, mo = _masks(grid, s, unknown=s.unknown_traversable)
+    if grid.same_cells(ideal) and not s.unknown_traversable:
+        mc, mo = ic, io  # the reference game: the pursuer's map is the ideal
+    else:
+        mc, mo = _masks(grid, s, unknown=s.unknown_traversable)
     for name, v in (
         ("pursuer_speed_mps", s.pursuer_speed_mps),
         ("evader_speed_mps", s.evader_speed_mps),
