@@ -4,7 +4,10 @@ DESIGN section 13 / issue 15's goal: 1000 episodes of 120 s at 10 Hz on a 4096^2
 under a minute on one core. The map is the shared real floor plan ``willow-full.yaml`` tiled
 to N x N cells (the built-in office world when the shared data folder is absent); the
 pursuer plays on the map itself (a built map only changes which cells it may plan through).
-The game is single-threaded Rust. Beside it, in the same run, the peer: the belief filter
+The game is single-threaded Rust; on a shared machine the process's CPU time is the
+figure to hold against the goal (wall time is given too). Times include building the game
+(the configuration spaces, one distance transform per map), once per map. Beside it, in
+the same run, the peer: the belief filter
 written out over the whole grid with numpy (prediction by array shifts, negative update by a
 mask, entropy), per time step, on the same game grid: what a convolution-style grid filter
 costs, against the whole Rust game (belief, planning, sight, both policies) per time step.
@@ -79,9 +82,10 @@ def main() -> None:
     print(f"- map: {label} tiled to N x N cells at {src.resolution_m:g} m; episodes of "
           f"{s.duration_s:g} s at {s.rate_hz:g} Hz ({s.steps} time steps), robot radius "
           f"{s.robot_radius_m} m, sensor range {s.sensor_range_m} m\n")  # fmt: skip
-    print("| N | game grid | pursuer : evader | episodes | time [s] | 1000 episodes [s] | "
-          "Rust steps/s | numpy filter steps/s | ratio | goal (< 60 s at 4096) |")  # fmt: skip
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("| N | game grid | pursuer : evader | episodes | wall [s] | CPU [s] | 1000 episodes, "
+          "wall [s] | 1000 episodes, CPU [s] | Rust steps/s | numpy filter steps/s | ratio | "
+          "goal (CPU < 60 s at 4096) |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for side in args.sizes:
         grid = _tiled(src, side)
         game = make_game(grid, grid, s)
@@ -89,17 +93,17 @@ def main() -> None:
         peer = _peer_steps_per_s(game.traversable().astype(bool), PEER_STEPS)
         for pair in args.pairs:
             pursuer, evader = pair.split(":")
-            t = time.perf_counter()
+            t, cpu = time.perf_counter(), time.process_time()
             ep = play(grid, grid, pursuer=pursuer, evader=evader, episodes=args.episodes, seed=0,
                       settings=s)  # fmt: skip
-            dt = time.perf_counter() - t
+            dt, cpu = time.perf_counter() - t, time.process_time() - cpu
             played = int(np.where(ep.tagged, ep.tag_steps, s.steps).sum())
             rate = played / dt
-            per_1000 = dt / ep.count * 1000
-            goal = ("met" if per_1000 < GOAL_S else "missed") if side >= 4096 else ""
+            per_1000, cpu_1000 = dt / ep.count * 1000, cpu / ep.count * 1000
+            goal = ("met" if cpu_1000 < GOAL_S else "missed") if side >= 4096 else ""
             print(f"| {side} | {shape[0]} x {shape[1]} | {pair} | {ep.count} | {dt:.1f} | "
-                  f"{per_1000:.1f} | {rate:,.0f} | {peer:,.1f} | {rate / peer:,.0f} | "
-                  f"{goal} |", flush=True)  # fmt: skip
+                  f"{cpu:.1f} | {per_1000:.1f} | {cpu_1000:.1f} | {rate:,.0f} | {peer:,.1f} | "
+                  f"{rate / peer:,.0f} | {goal} |", flush=True)  # fmt: skip
     print(f"\n- load average {os.getloadavg()[0]:.2f} at the end")
 
 

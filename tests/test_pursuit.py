@@ -321,9 +321,11 @@ def test_inputs_are_not_modified_and_identical_maps_have_no_gap():
 
 def test_a_map_without_a_wall_bumps_and_has_a_gap():
     rooms = grid(ROOMS)
-    opened = grid(ROOMS.replace("#......#.....#\n####", "#............#\n####", 1))
+    # The map lacks the wall between the two floors: a random walk on it tries to step
+    # through that wall, and is stopped by the ideal's.
+    opened = grid(ROOMS.replace("####.#####.###", "#............#", 1))
     assert not np.array_equal(opened.data, rooms.data)
-    r = evaluate_map(opened, rooms, pursuer="greedy", evader="random", episodes=40, seed=2,
+    r = evaluate_map(opened, rooms, pursuer="random", evader="random", episodes=40, seed=2,
                      settings=BASE)  # fmt: skip
     assert r.built_metrics.bumps_per_episode > 0 and r.ideal_metrics.bumps_per_episode == 0
     assert r.gap["bumps_per_episode"] == r.built_metrics.bumps_per_episode
