@@ -351,6 +351,19 @@ impl Bfs {
         })
     }
 
+    /// A new search from `source`: fresh stamps, the source queued at distance 0.
+    fn start(&mut self, source: usize) {
+        self.epoch = self.epoch.wrapping_add(1);
+        if self.epoch == 0 {
+            self.stamp.iter_mut().for_each(|s| *s = u32::MAX);
+            self.epoch = 1;
+        }
+        self.queue.clear();
+        self.stamp[source] = self.epoch;
+        self.dist[source] = 0;
+        self.queue.push_back(source);
+    }
+
     #[inline]
     fn get(&self, c: usize) -> Option<u32> {
         (self.stamp[c] == self.epoch).then_some(self.dist[c])
@@ -365,8 +378,7 @@ impl Bfs {
         pass: impl Fn(usize) -> bool,
         mut visit: impl FnMut(usize) -> bool,
     ) {
-        self.run(maps, source, source, None, 0, |_| false);
-        // `run` with depth 0 only reset the stamps and queued the source.
+        self.start(source);
         while let Some(c) = self.queue.pop_front() {
             if visit(c) {
                 return;
@@ -395,15 +407,7 @@ impl Bfs {
         max_depth: u32,
         pass: impl Fn(usize) -> bool,
     ) -> bool {
-        self.epoch = self.epoch.wrapping_add(1);
-        if self.epoch == 0 {
-            self.stamp.iter_mut().for_each(|s| *s = u32::MAX);
-            self.epoch = 1;
-        }
-        self.queue.clear();
-        self.stamp[source] = self.epoch;
-        self.dist[source] = 0;
-        self.queue.push_back(source);
+        self.start(source);
         while let Some(c) = self.queue.pop_front() {
             if Some(c) == stop {
                 return true;
@@ -1283,6 +1287,29 @@ mod tests {
         p.pursuer_rate = 0.5;
         let mut g = game(&OPEN, &OPEN, p);
         assert_eq!(play_from(&mut g, (1, 0), (1, 8)).tag_step, Some(16));
+    }
+
+    #[test]
+    fn greedy_searches_the_nearest_most_likely_cell_when_out_of_sight() {
+        // One row, sensor range 2 cells, a static evader at col 8 and a belief that does not
+        // spread (evader rate 0). From col 0 it covers 0..=2, so its goal is col 3 (the nearest
+        // cell of the most mass); at 3 it covers up to 5 and goes for 6, where it sees the
+        // evader (2 cells off) and chases it: tag on its cell at step 8.
+        let row = ["........."];
+        let mut p = params(Pursuer::Greedy, Evader::Static);
+        p.sensor_range2 = 4.0;
+        p.evader_rate = 0.0;
+        let mut g = game(&row, &row, p);
+        g.start_at(0, 8, 0, 0);
+        assert!(!g.seen);
+        let mut seen_at = None;
+        while !g.step(None, None) {
+            if g.seen && seen_at.is_none() {
+                seen_at = Some((g.t, g.pursuer));
+            }
+        }
+        assert_eq!(seen_at, Some((6, 6)));
+        assert_eq!(g.outcome().tag_step, Some(8));
     }
 
     #[test]
