@@ -149,7 +149,6 @@ def make_game(
         :func:`mapbench.metrics.common.on_ideal_grid`, which puts it on the ideal's grid).
     """
     from mapbench._core import PursuitGame
-
     from mapbench.metrics.common import on_ideal_grid
 
     s = settings or PursuitSettings()
