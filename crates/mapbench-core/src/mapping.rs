@@ -616,7 +616,15 @@ fn span(lo: f64, hi: f64, n: usize) -> Option<(usize, usize)> {
 }
 
 /// Calls `f(index, s)` for every cell whose centre lies within `half_width` of the ray from
-/// the sensor at `pose`, at a distance `s` in `[0, extent]` along it.
+/// the sensor at `pose`, at a distance `s` in `[0, extent]` along it. Cells come row by row, in
+/// increasing index order.
+///
+/// The cells are those of the beam's strip, traversed row by row: each row of the ray's
+/// bounding box is cut to the span where the strip (`|cross| <= half_width`) and the slab (`0
+/// <= s <= extent`) meet (both are linear in the column for a fixed row), widened by a small
+/// slack, and the cells of the span are tested exactly, so the cells and their `s` are those of
+/// a test of every cell of the box (the kernel before, kept as a test reference), for about
+/// `2 half_width + 1` cells per row of the ray instead of the box's width.
 fn ray_cells(
     rows: usize,
     cols: usize,
@@ -634,9 +642,58 @@ fn ray_cells(
     let Some((r0, r1)) = span(v.min(v1) - half_width, v.max(v1) + half_width, rows) else {
         return;
     };
-    for r in r0..=r1 {
+    const SLACK: f64 = 1e-6;
+    // Each constraint `k dx <= m0 + m1 dy` bounds dx on one side for a row (k != 0), at
+    // `(m0 + m1 dy) / k`, widened by the slack (and computed with the reciprocal of `k`:
+    // the bound is only a candidate, the exact test below decides), or decides the row.
+    let constraints = [
+        (-c, 0.0, s),         // along = dx c + dy s >= 0
+        (c, extent, -s),      // along <= extent
+        (-s, half_width, -c), // cross = c dy - s dx <= half_width
+        (s, half_width, c),   // cross >= -half_width
+    ];
+    let mut lower: [(f64, f64, f64); 4] = [(0.0, 0.0, 0.0); 4];
+    let mut upper: [(f64, f64, f64); 4] = [(0.0, 0.0, 0.0); 4];
+    let mut fixed: [(f64, f64); 4] = [(0.0, 0.0); 4];
+    let (mut nl, mut nu, mut nf) = (0, 0, 0);
+    for (k, m0, m1) in constraints {
+        if k > 0.0 {
+            upper[nu] = (m0 + SLACK, m1, 1.0 / k);
+            nu += 1;
+        } else if k < 0.0 {
+            lower[nl] = (m0 + SLACK, m1, 1.0 / k);
+            nl += 1;
+        } else {
+            fixed[nf] = (m0, m1);
+            nf += 1;
+        }
+    }
+    let (box0, box1) = (c0 as f64 + 0.5 - u, c1 as f64 + 0.5 - u);
+    'rows: for r in r0..=r1 {
         let dy = r as f64 + 0.5 - v;
-        for col in c0..=c1 {
+        for &(m0, m1) in &fixed[..nf] {
+            if m0 + m1 * dy < -SLACK {
+                continue 'rows;
+            }
+        }
+        let (mut x0, mut x1) = (box0, box1);
+        for &(m0, m1, inv) in &lower[..nl] {
+            x0 = x0.max((m0 + m1 * dy) * inv);
+        }
+        for &(m0, m1, inv) in &upper[..nu] {
+            x1 = x1.min((m0 + m1 * dy) * inv);
+        }
+        if x0 > x1 + 2.0 * SLACK {
+            continue;
+        }
+        // The candidate columns, by truncation (at most one cell wider than the span of
+        // cell centres in [x0, x1], which the exact test trims).
+        let a = ((u + x0 - SLACK - 0.5) as i64).max(c0 as i64) as usize;
+        let b = ((u + x1 + SLACK + 0.5) as i64).min(c1 as i64);
+        if b < a as i64 {
+            continue;
+        }
+        for col in a..=b as usize {
             let dx = col as f64 + 0.5 - u;
             let along = dx * c + dy * s;
             if along >= 0.0 && along <= extent && (c * dy - s * dx).abs() <= half_width {

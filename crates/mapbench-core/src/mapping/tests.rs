@@ -567,6 +567,78 @@ fn cone_cells_equal_brute_force() {
     }
 }
 
+/// The laser beam's cells by a test of every cell of the ray's bounding box (the kernel
+/// before it traversed the beam's strip row by row), with the same exact test.
+fn ray_cells_reference(
+    rows: usize,
+    cols: usize,
+    pose: (f64, f64, f64),
+    half_width: f64,
+    extent: f64,
+) -> Vec<(usize, f64)> {
+    let (u, v, h) = pose;
+    let (s, c) = h.sin_cos();
+    let (u1, v1) = (u + extent * c, v + extent * s);
+    let mut out = Vec::new();
+    let Some((c0, c1)) = span(u.min(u1) - half_width, u.max(u1) + half_width, cols) else {
+        return out;
+    };
+    let Some((r0, r1)) = span(v.min(v1) - half_width, v.max(v1) + half_width, rows) else {
+        return out;
+    };
+    for r in r0..=r1 {
+        let dy = r as f64 + 0.5 - v;
+        for col in c0..=c1 {
+            let dx = col as f64 + 0.5 - u;
+            let along = dx * c + dy * s;
+            if along >= 0.0 && along <= extent && (c * dy - s * dx).abs() <= half_width {
+                out.push((r * cols + col, along));
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn ray_cells_equal_the_box_test() {
+    // Random rays on and off a 40 x 50 grid, from cell centres, corners and edges, headings on
+    // the axes, on the diagonals and between them (where a row's span is widest or a bound
+    // degenerates), widths from a sliver to several cells, extents from 0 to past the grid.
+    let mut next = uniforms(17);
+    let (rows, cols) = (40, 50);
+    for k in 0..20_000 {
+        let snap = |x: f64| {
+            if k % 3 == 0 {
+                (x * 2.0).round() / 2.0
+            } else {
+                x
+            }
+        };
+        let u = snap(-10.0 + 70.0 * next());
+        let v = snap(-10.0 + 60.0 * next());
+        let h = if k % 4 == 0 {
+            (next() * 16.0).floor() * std::f64::consts::FRAC_PI_8
+        } else {
+            (next() - 0.5) * 4.0 * PI
+        };
+        let width = match k % 5 {
+            0 => 1.0,
+            1 => snap(next() * 6.0),
+            _ => 1e-3 + next() * 3.0,
+        };
+        let extent = snap(next() * 70.0);
+        let mut got = Vec::new();
+        ray_cells(rows, cols, (u, v, h), width / 2.0, extent, |i, s| {
+            got.push((i, s))
+        });
+        let want = ray_cells_reference(rows, cols, (u, v, h), width / 2.0, extent);
+        assert_eq!(
+            got, want,
+            "pose ({u}, {v}, {h}), width {width}, extent {extent}"
+        );
+    }
+}
+
 /// Timing, not a test of speed: run with
 /// `cargo test --release -p mapbench-core -- --ignored --nocapture mapping_timing`.
 #[test]
