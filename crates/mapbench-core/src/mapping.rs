@@ -616,15 +616,15 @@ fn span(lo: f64, hi: f64, n: usize) -> Option<(usize, usize)> {
 }
 
 /// Calls `f(index, s)` for every cell whose centre lies within `half_width` of the ray from
-/// the sensor at `pose`, at a distance `s` in `[0, extent]` along it. Cells come row by row, in
-/// increasing index order.
+/// the sensor at `pose`, at a distance `s` in `[0, extent]` along it, each once, line by line
+/// along the ray's major axis (rows for a ray nearer the `u` axis, else columns).
 ///
-/// The cells are those of the beam's strip, traversed row by row: each row of the ray's
+/// The cells are those of the beam's strip, traversed line by line: each line of the ray's
 /// bounding box is cut to the span where the strip (`|cross| <= half_width`) and the slab (`0
 /// <= s <= extent`) meet (both are linear in the column for a fixed row), widened by a small
 /// slack, and the cells of the span are tested exactly, so the cells and their `s` are those of
 /// a test of every cell of the box (the kernel before, kept as a test reference), for about
-/// `2 half_width + 1` cells per row of the ray instead of the box's width.
+/// `2 half_width + 1` cells per cell of the ray's length instead of the box's area.
 fn ray_cells(
     rows: usize,
     cols: usize,
@@ -635,6 +635,32 @@ fn ray_cells(
 ) {
     let (u, v, h) = pose;
     let (s, c) = h.sin_cos();
+    // Lines along the ray's major axis: rows for a ray nearer the u axis, columns otherwise
+    // (the same cells and `s`: the transposed tests are the same sums and products).
+    if s.abs() <= c.abs() {
+        strip_lines(rows, cols, (u, v, c, s), half_width, extent, |r, col, t| {
+            f(r * cols + col, t)
+        });
+    } else {
+        strip_lines(cols, rows, (v, u, s, c), half_width, extent, |col, r, t| {
+            f(r * cols + col, t)
+        });
+    }
+}
+
+/// [`ray_cells`] on lines `0..lines` (a coordinate `y`, the line's centre at `line + 0.5`) of
+/// `n` cells each (`x`), for the ray from `(x, y)` along the unit vector `(c, s)`: calls
+/// `f(line, k, t)` for every cell whose centre `(k + 0.5, line + 0.5)` lies within
+/// `half_width` of the ray and at `t` in `[0, extent]` along it.
+fn strip_lines(
+    lines: usize,
+    n: usize,
+    (u, v, c, s): (f64, f64, f64, f64),
+    half_width: f64,
+    extent: f64,
+    mut f: impl FnMut(usize, usize, f64),
+) {
+    let (rows, cols) = (lines, n);
     let (u1, v1) = (u + extent * c, v + extent * s);
     let Some((c0, c1)) = span(u.min(u1) - half_width, u.max(u1) + half_width, cols) else {
         return;
@@ -697,7 +723,7 @@ fn ray_cells(
             let dx = col as f64 + 0.5 - u;
             let along = dx * c + dy * s;
             if along >= 0.0 && along <= extent && (c * dy - s * dx).abs() <= half_width {
-                f(r * cols + col, along);
+                f(r, col, along);
             }
         }
     }

@@ -631,6 +631,8 @@ fn ray_cells_equal_the_box_test() {
         ray_cells(rows, cols, (u, v, h), width / 2.0, extent, |i, s| {
             got.push((i, s))
         });
+        // The cells come by lines along the ray's major axis: compared in index order.
+        got.sort_by_key(|&(i, _)| i);
         let want = ray_cells_reference(rows, cols, (u, v, h), width / 2.0, extent);
         assert_eq!(
             got, want,
