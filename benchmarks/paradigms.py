@@ -57,8 +57,8 @@ def _laser_rig() -> SensorRig:
 
 def bench_grid(log: SensorLog) -> GridSpec:
     """The grid of both sides: :func:`grid_for` the log at 0.05 m, widened by the maximum range
-    and a metre on every side, so that every cone lies inside it (MRPT's sonar insertion does
-    not check the grid's bounds)."""
+    and a metre on every side, so that every cone lies inside it (MRPT 2.5.8's sonar insertion
+    crashed, a segmentation fault, on cones leaving the grid of the log)."""
     g = grid_for(log, np.asarray(log.true_poses, np.float64), 0.05)
     pad = round((log.rig.max_range_m + 1.0) / g.resolution_m)
     x0, y0 = g.origin_x_m - pad * g.resolution_m, g.origin_y_m - pad * g.resolution_m

@@ -1,9 +1,11 @@
 """The faster map-building kernels give the maps of the kernels before them (issue 13, goal 1).
 
 The fixtures are SHA-256 digests of the float32 occupancy (little-endian, row-major) that the
-kernels of the parent commit 26635e1 built from the same logs (laser log-odds there tested
-every cell of each ray's bounding box; now it traverses the beam's strip line by line, the
-same cells with the same exact test, see ``ray_cells_equal_the_box_test`` in the Rust crate).
+kernels of the parent commit 26635e1 built from the same logs: laser log-odds there tested
+every cell of each ray's bounding box (now it traverses the beam's strip line by line, the
+same cells with the same exact test, see ``ray_cells_equal_the_box_test`` in the Rust crate),
+and Konolige's pose buckets took every cell's bearing bin with ``atan2`` (now with cross
+products against the bin boundaries inside the cone, ``bearing_bins_equal_the_formula``).
 A digest pins the map bit for bit: any change of a cell or of a rounding shows.
 """
 
@@ -18,7 +20,7 @@ import pytest
 
 import mapbench.sim
 from mapbench.builders import build_map
-from mapbench.logs import SensorRig, Transducer, read_radish
+from mapbench.logs import SensorLog, SensorRig, Transducer, read_radish
 
 #: The 180-beam laser of ``benchmarks/paradigms.py``: 1 degree apart, 5 m.
 LASER180 = SensorRig(
@@ -29,6 +31,31 @@ LASER180 = SensorRig(
 
 def digest(data: np.ndarray) -> str:
     return hashlib.sha256(np.ascontiguousarray(data, "<f4").tobytes()).hexdigest()
+
+
+#: Every preset on a simulated 60 s office run of the Pioneer ring at 0.05 m (seed 0).
+SONAR_DIGESTS = {
+    "konolige": "76578c9fba68ff1326b44477dc5803174500533c0b44d26f923260712a50b795",
+    "konolige+lfp": "6e282523c022a52c9fa67d95c3a831a292f0a09b5f6f2ff004298dfe0c4a745c",
+    "log-odds": "8a4cd177dddc36247b05fff6bd3113a56f18be2463bdb0e1b06129c131e9b9bf",
+    "matthies-elfes": "25b3bfcda40d38973d6ce448d9320386ac3467a53498d083aed4377c4dd298bb",
+    "matthies-elfes+lfp": "6813bc9a43b8de002e47628b6f0bc29067820ed054ff833380fc8d734ea247e5",
+    "moravec-elfes": "ed49d344a4265861bfd486c6416790cbd6a9ba5b5f35cd269e334b1fe2c310e8",
+    "moravec-elfes+lfp": "9e1522c32bc54b57390adbb5bc17770118108f9f70694d3cd1b80e3917bdc75c",
+}
+
+
+@pytest.fixture(scope="module")
+def sonar_run() -> SensorLog:
+    return mapbench.sim.simulate("office", duration_s=60.0, seed=0)
+
+
+@pytest.mark.parametrize("preset", sorted(SONAR_DIGESTS))
+def test_sonar_presets_are_the_old_kernels(sonar_run: SensorLog, preset: str) -> None:
+    grid = build_map(sonar_run, preset, resolution_m=0.05)
+    assert grid.shape == (201, 189)
+    assert (grid.data != 0.5).mean() > 0.1  # a map, not a blank grid
+    assert digest(grid.data) == SONAR_DIGESTS[preset]
 
 
 def test_laser_log_odds_is_the_old_kernel_on_a_simulated_run() -> None:

@@ -1063,6 +1063,7 @@ fn konolige_reading(
     let half = p.beam_width / 2.0;
     cone.clear();
     let mut total = 0.0;
+    let sectors = BearingBins::new(bearings, pose.2, half);
     {
         let l = &*l;
         let mut visit = |index: usize, d: f64, a: f64, dx: f64, dy: f64| {
@@ -1080,8 +1081,7 @@ fn konolige_reading(
             let bin = if bins == 0 {
                 0
             } else {
-                let bearing = (-dy).atan2(-dx);
-                let b = (((bearing + PI) / TAU * bearings as f64) as usize).min(bearings - 1);
+                let b = sectors.bin(dx, dy, d);
                 let band = ((d / p.max_range * bands as f64) as usize).min(bands - 1);
                 b * bands + band
             };
@@ -1121,6 +1121,89 @@ fn konolige_reading(
             l[i] += new as f64 - old;
             *slot = new;
         }
+    }
+}
+
+/// The pose bucket's bearing bin of a cell of a reading's cone, `floor((atan2(v_s - v_c, u_s -
+/// u_c) + pi) n / (2 pi))` (at most `n - 1`), mostly without `atan2`.
+///
+/// Seen from the sensor, the cell at `(dx, dy)` lies at `phi = atan2(dy, dx)` (mod 2 pi), which
+/// is the bearing of the sensor from the cell plus pi, and its bin is the number of bin
+/// boundaries `theta_k = 2 pi k / n` below `phi`. The cells of a cone lie within `half` of the
+/// heading, so only the boundaries within that range (and a margin of 0.01 rad) can fall
+/// between two of its cells: a cell is on the counter-clockwise side of such a boundary when
+/// its cross product with the boundary's direction exceeds `1e-9 d`, on the other side below
+/// `-1e-9 d`; a cell within that margin of a boundary (about 1e-9 rad, far above the
+/// formula's rounding), at the sensor itself, or in a cone too wide for the test (`half +
+/// 0.01 >= pi / 2 - 0.01`, or a heading beyond 1e4 rad) takes the formula, so the bins are exactly the formula's.
+struct BearingBins {
+    n: usize,
+    /// The first boundary's index (the bin below it is `k_lo - 1` mod `n`).
+    k_lo: i64,
+    /// The directions `(cos theta_k, sin theta_k)` of the boundaries in the cone's range.
+    dirs: [(f64, f64); BearingBins::MOST],
+    len: usize,
+    /// Whether the fast test applies.
+    fast: bool,
+}
+
+impl BearingBins {
+    /// The most boundaries a cone narrower than pi holds for `n <= 64` (32 + 2 margins).
+    const MOST: usize = 40;
+
+    fn new(n: usize, heading: f64, half: f64) -> BearingBins {
+        let mut me = BearingBins {
+            n,
+            k_lo: 0,
+            dirs: [(0.0, 0.0); BearingBins::MOST],
+            len: 0,
+            fast: false,
+        };
+        const MARGIN: f64 = 0.01;
+        // Far from 0 the boundaries' angles `k 2 pi / n` lose the precision the margin needs.
+        if n == 0 || half + MARGIN >= FRAC_PI_2 - MARGIN || heading.abs() > 1e4 {
+            return me;
+        }
+        let step = TAU / n as f64;
+        let k_lo = ((heading - half - MARGIN) / step).ceil();
+        let k_hi = ((heading + half + MARGIN) / step).floor();
+        if !(k_lo.is_finite() && k_hi.is_finite()) || k_hi - k_lo + 1.0 > Self::MOST as f64 {
+            return me;
+        }
+        me.k_lo = k_lo as i64;
+        let mut k = k_lo;
+        while k <= k_hi {
+            let (s, c) = (k * step).sin_cos();
+            me.dirs[me.len] = (c, s);
+            me.len += 1;
+            k += 1.0;
+        }
+        me.fast = true;
+        me
+    }
+
+    /// The formula, with `atan2`.
+    fn formula(&self, dx: f64, dy: f64) -> usize {
+        let bearing = (-dy).atan2(-dx);
+        (((bearing + PI) / TAU * self.n as f64) as usize).min(self.n - 1)
+    }
+
+    /// The bin of the cell at `(dx, dy)` from the sensor, `d` its distance.
+    fn bin(&self, dx: f64, dy: f64, d: f64) -> usize {
+        if !self.fast || d == 0.0 {
+            return self.formula(dx, dy); // at the sensor there is no direction
+        }
+        let margin = 1e-9 * d;
+        let mut passed = 0i64;
+        for &(c, s) in &self.dirs[..self.len] {
+            let side = c * dy - s * dx;
+            if side > margin {
+                passed += 1;
+            } else if side >= -margin {
+                return self.formula(dx, dy);
+            }
+        }
+        (self.k_lo - 1 + passed).rem_euclid(self.n as i64) as usize
     }
 }
 

@@ -641,6 +641,53 @@ fn ray_cells_equal_the_box_test() {
     }
 }
 
+#[test]
+fn bearing_bins_equal_the_formula() {
+    // Cells of random cones (sensors at cell centres, corners, edges and anywhere; headings on
+    // the bin boundaries, the axes and the diagonals, and anywhere, also far from 0), for every
+    // bin count from 1 to 64: the bin without atan2 is the formula's (with atan2).
+    let mut next = uniforms(23);
+    let (rows, cols) = (60, 60);
+    let mut cells = 0usize;
+    for k in 0..4000 {
+        let n = match k % 6 {
+            0 => 8,
+            1 => 64,
+            _ => 1 + (next() * 64.0) as usize,
+        };
+        let snap = |x: f64| {
+            if k % 3 == 0 {
+                (x * 2.0).round() / 2.0
+            } else {
+                x
+            }
+        };
+        let (u, v) = (snap(next() * 60.0), snap(next() * 60.0));
+        let step = TAU / n as f64;
+        let h = match k % 5 {
+            0 => (next() * 3.0 * n as f64).floor() * step - TAU,
+            1 => (next() * 8.0).floor() * std::f64::consts::FRAC_PI_4,
+            2 => (next() - 0.5) * 2e4,
+            _ => (next() - 0.5) * 4.0 * PI,
+        };
+        let half = match k % 7 {
+            0 => FRAC_PI_2,
+            1 => FRAC_PI_2 - 0.015,
+            _ => next() * 1.2,
+        };
+        let bins = BearingBins::new(n, h, half);
+        cone_cells::<false>(rows, cols, (u, v, h), half, 40.0, |_, d, _, dx, dy| {
+            assert_eq!(
+                bins.bin(dx, dy, d),
+                bins.formula(dx, dy),
+                "n {n}, pose ({u}, {v}, {h}), half {half}, cell ({dx}, {dy})"
+            );
+            cells += 1;
+        });
+    }
+    assert!(cells > 1_000_000, "{cells} cells");
+}
+
 /// Timing, not a test of speed: run with
 /// `cargo test --release -p mapbench-core -- --ignored --nocapture mapping_timing`.
 #[test]
