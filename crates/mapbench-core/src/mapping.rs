@@ -616,7 +616,15 @@ fn span(lo: f64, hi: f64, n: usize) -> Option<(usize, usize)> {
 }
 
 /// Calls `f(index, s)` for every cell whose centre lies within `half_width` of the ray from
-/// the sensor at `pose`, at a distance `s` in `[0, extent]` along it.
+/// the sensor at `pose`, at a distance `s` in `[0, extent]` along it, each once, line by line
+/// along the ray's major axis (rows for a ray nearer the `u` axis, else columns).
+///
+/// The cells are those of the beam's strip, traversed line by line: each line of the ray's
+/// bounding box is cut to the span where the strip (`|cross| <= half_width`) and the slab (`0
+/// <= s <= extent`) meet (both are linear in the column for a fixed row), widened by a small
+/// slack, and the cells of the span are tested exactly, so the cells and their `s` are those of
+/// a test of every cell of the box (the kernel before, kept as a test reference), for about
+/// `2 half_width + 1` cells per cell of the ray's length instead of the box's area.
 fn ray_cells(
     rows: usize,
     cols: usize,
@@ -627,6 +635,32 @@ fn ray_cells(
 ) {
     let (u, v, h) = pose;
     let (s, c) = h.sin_cos();
+    // Lines along the ray's major axis: rows for a ray nearer the u axis, columns otherwise
+    // (the same cells and `s`: the transposed tests are the same sums and products).
+    if s.abs() <= c.abs() {
+        strip_lines(rows, cols, (u, v, c, s), half_width, extent, |r, col, t| {
+            f(r * cols + col, t)
+        });
+    } else {
+        strip_lines(cols, rows, (v, u, s, c), half_width, extent, |col, r, t| {
+            f(r * cols + col, t)
+        });
+    }
+}
+
+/// [`ray_cells`] on lines `0..lines` (a coordinate `y`, the line's centre at `line + 0.5`) of
+/// `n` cells each (`x`), for the ray from `(x, y)` along the unit vector `(c, s)`: calls
+/// `f(line, k, t)` for every cell whose centre `(k + 0.5, line + 0.5)` lies within
+/// `half_width` of the ray and at `t` in `[0, extent]` along it.
+fn strip_lines(
+    lines: usize,
+    n: usize,
+    (u, v, c, s): (f64, f64, f64, f64),
+    half_width: f64,
+    extent: f64,
+    mut f: impl FnMut(usize, usize, f64),
+) {
+    let (rows, cols) = (lines, n);
     let (u1, v1) = (u + extent * c, v + extent * s);
     let Some((c0, c1)) = span(u.min(u1) - half_width, u.max(u1) + half_width, cols) else {
         return;
@@ -634,13 +668,62 @@ fn ray_cells(
     let Some((r0, r1)) = span(v.min(v1) - half_width, v.max(v1) + half_width, rows) else {
         return;
     };
-    for r in r0..=r1 {
+    const SLACK: f64 = 1e-6;
+    // Each constraint `k dx <= m0 + m1 dy` bounds dx on one side for a row (k != 0), at
+    // `(m0 + m1 dy) / k`, widened by the slack (and computed with the reciprocal of `k`:
+    // the bound is only a candidate, the exact test below decides), or decides the row.
+    let constraints = [
+        (-c, 0.0, s),         // along = dx c + dy s >= 0
+        (c, extent, -s),      // along <= extent
+        (-s, half_width, -c), // cross = c dy - s dx <= half_width
+        (s, half_width, c),   // cross >= -half_width
+    ];
+    let mut lower: [(f64, f64, f64); 4] = [(0.0, 0.0, 0.0); 4];
+    let mut upper: [(f64, f64, f64); 4] = [(0.0, 0.0, 0.0); 4];
+    let mut fixed: [(f64, f64); 4] = [(0.0, 0.0); 4];
+    let (mut nl, mut nu, mut nf) = (0, 0, 0);
+    for (k, m0, m1) in constraints {
+        if k > 0.0 {
+            upper[nu] = (m0 + SLACK, m1, 1.0 / k);
+            nu += 1;
+        } else if k < 0.0 {
+            lower[nl] = (m0 + SLACK, m1, 1.0 / k);
+            nl += 1;
+        } else {
+            fixed[nf] = (m0, m1);
+            nf += 1;
+        }
+    }
+    let (box0, box1) = (c0 as f64 + 0.5 - u, c1 as f64 + 0.5 - u);
+    'rows: for r in r0..=r1 {
         let dy = r as f64 + 0.5 - v;
-        for col in c0..=c1 {
+        for &(m0, m1) in &fixed[..nf] {
+            if m0 + m1 * dy < -SLACK {
+                continue 'rows;
+            }
+        }
+        let (mut x0, mut x1) = (box0, box1);
+        for &(m0, m1, inv) in &lower[..nl] {
+            x0 = x0.max((m0 + m1 * dy) * inv);
+        }
+        for &(m0, m1, inv) in &upper[..nu] {
+            x1 = x1.min((m0 + m1 * dy) * inv);
+        }
+        if x0 > x1 + 2.0 * SLACK {
+            continue;
+        }
+        // The candidate columns, by truncation (at most one cell wider than the span of
+        // cell centres in [x0, x1], which the exact test trims).
+        let a = ((u + x0 - SLACK - 0.5) as i64).max(c0 as i64) as usize;
+        let b = ((u + x1 + SLACK + 0.5) as i64).min(c1 as i64);
+        if b < a as i64 {
+            continue;
+        }
+        for col in a..=b as usize {
             let dx = col as f64 + 0.5 - u;
             let along = dx * c + dy * s;
             if along >= 0.0 && along <= extent && (c * dy - s * dx).abs() <= half_width {
-                f(r * cols + col, along);
+                f(r, col, along);
             }
         }
     }
@@ -980,6 +1063,7 @@ fn konolige_reading(
     let half = p.beam_width / 2.0;
     cone.clear();
     let mut total = 0.0;
+    let sectors = BearingBins::new(bearings, pose.2, half);
     {
         let l = &*l;
         let mut visit = |index: usize, d: f64, a: f64, dx: f64, dy: f64| {
@@ -997,8 +1081,7 @@ fn konolige_reading(
             let bin = if bins == 0 {
                 0
             } else {
-                let bearing = (-dy).atan2(-dx);
-                let b = (((bearing + PI) / TAU * bearings as f64) as usize).min(bearings - 1);
+                let b = sectors.bin(dx, dy, d);
                 let band = ((d / p.max_range * bands as f64) as usize).min(bands - 1);
                 b * bands + band
             };
@@ -1038,6 +1121,89 @@ fn konolige_reading(
             l[i] += new as f64 - old;
             *slot = new;
         }
+    }
+}
+
+/// The pose bucket's bearing bin of a cell of a reading's cone, `floor((atan2(v_s - v_c, u_s -
+/// u_c) + pi) n / (2 pi))` (at most `n - 1`), mostly without `atan2`.
+///
+/// Seen from the sensor, the cell at `(dx, dy)` lies at `phi = atan2(dy, dx)` (mod 2 pi), which
+/// is the bearing of the sensor from the cell plus pi, and its bin is the number of bin
+/// boundaries `theta_k = 2 pi k / n` below `phi`. The cells of a cone lie within `half` of the
+/// heading, so only the boundaries within that range (and a margin of 0.01 rad) can fall
+/// between two of its cells: a cell is on the counter-clockwise side of such a boundary when
+/// its cross product with the boundary's direction exceeds `1e-9 d`, on the other side below
+/// `-1e-9 d`; a cell within that margin of a boundary (about 1e-9 rad, far above the
+/// formula's rounding), at the sensor itself, or in a cone too wide for the test (`half +
+/// 0.01 >= pi / 2 - 0.01`, or a heading beyond 1e4 rad) takes the formula, so the bins are exactly the formula's.
+struct BearingBins {
+    n: usize,
+    /// The first boundary's index (the bin below it is `k_lo - 1` mod `n`).
+    k_lo: i64,
+    /// The directions `(cos theta_k, sin theta_k)` of the boundaries in the cone's range.
+    dirs: [(f64, f64); BearingBins::MOST],
+    len: usize,
+    /// Whether the fast test applies.
+    fast: bool,
+}
+
+impl BearingBins {
+    /// The most boundaries a cone narrower than pi holds for `n <= 64` (32 + 2 margins).
+    const MOST: usize = 40;
+
+    fn new(n: usize, heading: f64, half: f64) -> BearingBins {
+        let mut me = BearingBins {
+            n,
+            k_lo: 0,
+            dirs: [(0.0, 0.0); BearingBins::MOST],
+            len: 0,
+            fast: false,
+        };
+        const MARGIN: f64 = 0.01;
+        // Far from 0 the boundaries' angles `k 2 pi / n` lose the precision the margin needs.
+        if n == 0 || half + MARGIN >= FRAC_PI_2 - MARGIN || heading.abs() > 1e4 {
+            return me;
+        }
+        let step = TAU / n as f64;
+        let k_lo = ((heading - half - MARGIN) / step).ceil();
+        let k_hi = ((heading + half + MARGIN) / step).floor();
+        if !(k_lo.is_finite() && k_hi.is_finite()) || k_hi - k_lo + 1.0 > Self::MOST as f64 {
+            return me;
+        }
+        me.k_lo = k_lo as i64;
+        let mut k = k_lo;
+        while k <= k_hi {
+            let (s, c) = (k * step).sin_cos();
+            me.dirs[me.len] = (c, s);
+            me.len += 1;
+            k += 1.0;
+        }
+        me.fast = true;
+        me
+    }
+
+    /// The formula, with `atan2`.
+    fn formula(&self, dx: f64, dy: f64) -> usize {
+        let bearing = (-dy).atan2(-dx);
+        (((bearing + PI) / TAU * self.n as f64) as usize).min(self.n - 1)
+    }
+
+    /// The bin of the cell at `(dx, dy)` from the sensor, `d` its distance.
+    fn bin(&self, dx: f64, dy: f64, d: f64) -> usize {
+        if !self.fast || d == 0.0 {
+            return self.formula(dx, dy); // at the sensor there is no direction
+        }
+        let margin = 1e-9 * d;
+        let mut passed = 0i64;
+        for &(c, s) in &self.dirs[..self.len] {
+            let side = c * dy - s * dx;
+            if side > margin {
+                passed += 1;
+            } else if side >= -margin {
+                return self.formula(dx, dy);
+            }
+        }
+        (self.k_lo - 1 + passed).rem_euclid(self.n as i64) as usize
     }
 }
 
