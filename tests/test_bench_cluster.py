@@ -190,23 +190,23 @@ def test_dask_cluster_gives_identical_rows(
 #: the runner leaves the timeout to Dask's configuration, so users and tests can set it.
 CONNECT_TIMEOUT = "2s"
 CONNECT_ENV = "DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT"
-#: Well under Dask's default 30 s: a run that takes longer ignored the configured timeout.
-UNREACHABLE_BOUND_S = 15.0
+#: What Dask's error says when it gave up after the configured timeout (its default is 30 s):
+#: the tests check the timeout that was applied from the message, not from the wall clock,
+#: which on a shared machine says nothing.
+APPLIED_TIMEOUT = "after 2 s"
 
 
 def test_unreachable_scheduler_is_one_error(tiny_file: Path, tmp_path: Path) -> None:
     import dask
 
-    start = time.monotonic()
     with (
         dask.config.set({"distributed.comm.timeouts.connect": CONNECT_TIMEOUT}),
         pytest.raises(MapbenchError) as info,
     ):
         run_suite(load(tiny_file), scheduler=UNREACHABLE, output=tmp_path)
-    elapsed = time.monotonic() - start
-    assert elapsed < UNREACHABLE_BOUND_S, f"{elapsed:.1f} s: the connect timeout was not 2 s"
     message = str(info.value)
     assert message.startswith(f"cannot reach the Dask scheduler at {UNREACHABLE}: ")
+    assert message.endswith(APPLIED_TIMEOUT), message
     assert "\n" not in message
     assert isinstance(info.value.__cause__, OSError)
     with Store(tmp_path) as store:
@@ -225,8 +225,7 @@ def test_malformed_scheduler_address_is_one_error(
 
 
 def test_cli_unreachable_scheduler_prints_one_line(tiny_file: Path, tmp_path: Path) -> None:
-    """The connect timeout comes from Dask's environment variable: about 3 s in all."""
-    start = time.monotonic()
+    """The connect timeout comes from Dask's environment variable."""
     proc = subprocess.run(
         [*MAPBENCH_RUN, str(tiny_file), "--scheduler", UNREACHABLE, "-o", str(tmp_path / "out")],
         capture_output=True,
@@ -235,11 +234,10 @@ def test_cli_unreachable_scheduler_prints_one_line(tiny_file: Path, tmp_path: Pa
         check=False,
         env={**os.environ, CONNECT_ENV: CONNECT_TIMEOUT},
     )
-    elapsed = time.monotonic() - start
     assert proc.returncode == 1, proc.stderr
     assert proc.stdout == ""
     # Exactly the one error line: no traceback, no progress bar left behind.
     prefix = f"mapbench: error: cannot reach the Dask scheduler at {UNREACHABLE}: "
     lines = proc.stderr.splitlines()
     assert len(lines) == 1 and lines[0].startswith(prefix), proc.stderr
-    assert elapsed < UNREACHABLE_BOUND_S, f"{elapsed:.1f} s: {CONNECT_ENV} was not honoured"
+    assert lines[0].endswith(APPLIED_TIMEOUT), f"{CONNECT_ENV} was not honoured: {lines[0]}"

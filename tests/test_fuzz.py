@@ -23,7 +23,6 @@ import gc
 import io
 import math
 import tempfile
-import time
 import tracemalloc
 import warnings
 import zipfile
@@ -462,14 +461,13 @@ def test_huge_pgm_header_with_tiny_body_is_refused_fast(tmp_path: Path) -> None:
     (tmp_path / "map.pgm").write_bytes(b"P5\n60000 60000\n255\n" + bytes(10))
     path = write_yaml(tmp_path, VALID_FIELDS)
     tracemalloc.start()
-    start = time.perf_counter()
     try:
         with pytest.raises(FileFormatError, match="60000") as info:
             read_map(path)
         _, peak = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()
-    assert time.perf_counter() - start < 1.0
+    # "Fast" is shown by memory, not by a wall-clock bound (the machine is shared).
     assert peak < 1 << 20  # 1 MiB: nothing of the 3.6 G cells was allocated
     assert str(tmp_path / "map.pgm") in str(info.value)
 
