@@ -2,7 +2,8 @@
 
 Three families (DESIGN section 8): Baron's cross correlation, Martin & Moravec's map score
 (raw, normalised, occupied-only), and path analysis over Voronoi graphs; plus the environment
-difficulty of the ideal map alone. :func:`score` computes them all.
+difficulty of the ideal map alone. :func:`score` computes them all; :func:`prepare` analyses an
+ideal map once, for many scores.
 """
 
 from mapbench.metrics.align import Alignment, align_to, transform_onto
@@ -24,6 +25,7 @@ from mapbench.metrics.common import (
 )
 from mapbench.metrics.difficulty import Difficulty, environment_difficulty, free_space_geometry
 from mapbench.metrics.paths import DEFAULT_MIN_BRANCH_M, PathAnalysis, path_analysis, traversable
+from mapbench.metrics.prepared import IdealAnalysis, prepare
 from mapbench.metrics.score import ScoreResult, score
 
 __all__ = [
@@ -33,6 +35,7 @@ __all__ = [
     "ROBOT_RADIUS_M",
     "Alignment",
     "Difficulty",
+    "IdealAnalysis",
     "MapScore",
     "MetricWarning",
     "PathAnalysis",
@@ -47,6 +50,7 @@ __all__ = [
     "occupied_map_score",
     "on_ideal_grid",
     "path_analysis",
+    "prepare",
     "reachable_space",
     "score",
     "transform_onto",

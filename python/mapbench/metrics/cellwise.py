@@ -141,12 +141,31 @@ def cross_correlation(
     1.0
     """
     gen = on_ideal_grid(ideal, generated)
+    return correlate(ideal, gen, known_only, ideal_statistics(ideal, known_only=known_only))
+
+
+def ideal_statistics(ideal: OccupancyGrid, *, known_only: bool) -> tuple[int, float, float]:
+    """``(n, mean, std)`` of the ideal map's cells that :func:`cross_correlation` compares, as
+    it computes them (what :func:`mapbench.metrics.prepare` keeps)."""
+    cells = _Cells((ideal.data,), (ideal.data != 0.5) if known_only else None)
+    if cells.n == 0:
+        return 0, math.nan, math.nan
+    return (cells.n, *_mean_std(cells, 0))
+
+
+def correlate(
+    ideal: OccupancyGrid,
+    gen: OccupancyGrid,
+    known_only: bool,
+    stats: tuple[int, float, float],
+) -> float:
+    """:func:`cross_correlation` of ``gen`` (on the ideal grid) with the ideal's
+    :func:`ideal_statistics` ``stats`` given."""
     # The sums numpy would take over float64 copies of the maps, taken block by block.
     cells = _Cells((ideal.data, gen.data), (ideal.data != 0.5) if known_only else None)
-    n = cells.n
+    n, mi, si = stats
     if n == 0:
         return warn_undefined("cross correlation is undefined: no cell to compare")
-    mi, si = _mean_std(cells, 0)
     mg, sg = _mean_std(cells, 1)
     if si == 0.0 or sg == 0.0:
         which = "ideal" if si == 0.0 else "generated"
@@ -286,16 +305,41 @@ def _score(
         start=start,
         reachable=reachable,
     )
+    worst_s, blank = ideal_sums(ideal, w, occupied_only=occupied_only)
+    return score_against(
+        ideal, gen, occupied_only, worst_s, blank, worst_map=w if return_worst else None
+    )
+
+
+def ideal_sums(
+    ideal: OccupancyGrid, worst: OccupancyGrid, *, occupied_only: bool
+) -> tuple[float, float]:
+    """``(S(I, W), S(I, U))`` of the map score (``occupied_only``: of the occupied-only score),
+    the sums that depend on the ideal map alone (what :func:`mapbench.metrics.prepare`
+    keeps)."""
+    i = ideal.data
+    if occupied_only:
+        return _sum_sq(i, worst.data, (i > 0.5) | (worst.data > 0.5)), _sum_sq(i, UNKNOWN, i > 0.5)
+    return _sum_sq(i, worst.data, None), _sum_sq(i, UNKNOWN, None)
+
+
+def score_against(
+    ideal: OccupancyGrid,
+    gen: OccupancyGrid,
+    occupied_only: bool,
+    worst_s: float,
+    blank: float,
+    *,
+    worst_map: OccupancyGrid | None = None,
+) -> MapScore:
+    """The :class:`MapScore` of ``gen`` (on the ideal grid) given the ideal's
+    :func:`ideal_sums`."""
     i = ideal.data
     if occupied_only:
         raw = _sum_sq(i, gen.data, (i > 0.5) | (gen.data > 0.5))
-        worst_s = _sum_sq(i, w.data, (i > 0.5) | (w.data > 0.5))
-        blank = _sum_sq(i, UNKNOWN, i > 0.5)
         what = "occupied map score"
     else:
         raw = _sum_sq(i, gen.data, None)
-        worst_s = _sum_sq(i, w.data, None)
-        blank = _sum_sq(i, UNKNOWN, None)
         what = "map score"
     if not math.isfinite(raw):
         raise MapbenchError(f"the {what} is not finite")
@@ -309,7 +353,7 @@ def _score(
         _normalise(raw, worst_s, what),
         blank=blank,
         skill=skill,
-        worst_map=w if return_worst else None,
+        worst_map=worst_map,
     )
 
 

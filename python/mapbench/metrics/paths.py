@@ -386,12 +386,153 @@ def path_analysis(
     gen = on_ideal_grid(ideal, generated)
     reach = reachable or reachable_space(ideal, robot_radius_m=radius, start=start)
     ig = ideal_graph or voronoi_graph(ideal, robot_radius_m=radius, min_branch_m=branch)
-    res = ideal.resolution_m
+    side = ideal_side(ideal, reach, ig, radius)
+    # R is handed over (no reference left here): generated_side drops it before its last and
+    # largest step, the generated map's Voronoi graph.
+    handed = [reach]
+    del reach, reachable
+    return generated_side(
+        side,
+        handed,
+        gen,
+        radius=radius,
+        branch=branch,
+        unknown_traversable=unknown_traversable,
+        tol=tol,
+        max_path_sources=max_path_sources,
+        max_failed_listed=max_failed_listed,
+    )
 
-    on_r = reach.mask[ig.node_cells[:, 0], ig.node_cells[:, 1]] if ig.n_nodes else np.zeros(0, bool)
+
+@dataclass(frozen=True)
+class IdealSide:
+    """What the path analysis takes from the ideal map alone (:func:`ideal_side`).
+
+    Attributes
+    ----------
+    ideal : OccupancyGrid
+    graph : VoronoiGraph
+        The ideal map's Voronoi graph.
+    keep : (K,) ndarray of int64
+        The graph's nodes on R, the endpoints, as node indices.
+    endpoints : (K, 2) ndarray of int64
+        Their ``[row, col]``.
+    components : (K,) ndarray of int64
+        The ideal graph component of each endpoint.
+    bad_bits : ndarray of uint8
+        ``np.packbits`` of the flat mask of cells a robot cannot stand on in the ideal map:
+        occupied, or clearance below the robot radius.
+    wall_cells : int
+        Occupied ideal cells.
+    distances : dict of int to ndarray, optional
+        Ideal path lengths from an endpoint (the key) to every endpoint of its component, in
+        endpoint order (see :meth:`ideal_distances`); None: no memo, each search stops at the
+        targets it is asked for.
+    """
+
+    ideal: OccupancyGrid
+    graph: VoronoiGraph = field(repr=False)
+    keep: np.ndarray
+    endpoints: np.ndarray
+    components: np.ndarray
+    bad_bits: np.ndarray = field(repr=False)
+    wall_cells: int
+    distances: dict[int, np.ndarray] | None = field(default=None, repr=False)
+
+    def bad(self) -> np.ndarray:
+        """The cells of :attr:`bad_bits` as a (rows, cols) bool mask (a new array)."""
+        shape = self.ideal.shape
+        n = shape[0] * shape[1]
+        return np.unpackbits(self.bad_bits, count=n).reshape(shape).view(np.bool_)
+
+    def members(self, a: int) -> np.ndarray:
+        """The endpoints of the component of endpoint ``a``, ``a`` among them, in order."""
+        return np.flatnonzero(self.components == self.components[a])
+
+    def ideal_distances(self, reach: Reachable, a: int, targets: np.ndarray) -> np.ndarray:
+        """Ideal path lengths [m] over R from endpoint ``a`` to the endpoints ``targets`` (all
+        of ``a``'s component). With a memo, the search runs once per source to every endpoint
+        of the component and is kept; a settled distance does not depend on when the search
+        stops, so the values are those of a search to ``targets`` alone."""
+        cols = self.ideal.spec.cols
+        flat = self.endpoints[:, 0] * cols + self.endpoints[:, 1]
+        res = self.ideal.resolution_m
+        if self.distances is None:
+            return grid_distances_to(reach.mask, [int(flat[a])], flat[targets], resolution_m=res)
+        if a not in self.distances:
+            m = self.members(a)
+            self.distances[a] = grid_distances_to(
+                reach.mask, [int(flat[a])], flat[m], resolution_m=res
+            )
+        return self.distances[a][np.searchsorted(self.members(a), targets)]
+
+
+def default_sources(components: np.ndarray, max_path_sources: int) -> np.ndarray:
+    """The sources :func:`path_analysis` picks when every endpoint completes its pairs: up to
+    ``max_path_sources`` spread evenly over the endpoints that have a partner."""
+    return _pick_sources(
+        _Groups(components, np.ones(len(components))).with_completed_pairs(), max_path_sources
+    )
+
+
+def _pick_sources(sources: np.ndarray, max_path_sources: int) -> np.ndarray:
+    if len(sources) > max_path_sources:
+        pick = np.linspace(0, len(sources) - 1, max_path_sources).round().astype(int)
+        sources = sources[np.unique(pick)] if max_path_sources else sources[:0]
+    return sources
+
+
+def ideal_side(
+    ideal: OccupancyGrid,
+    reach: Reachable,
+    graph: VoronoiGraph,
+    radius: float,
+    *,
+    memo: bool = False,
+) -> IdealSide:
+    """The ideal map's part of the path analysis: endpoints, their components, the cells a
+    robot cannot stand on (see :class:`IdealSide`); ``memo`` keeps the ideal searches."""
+    on_r = (
+        reach.mask[graph.node_cells[:, 0], graph.node_cells[:, 1]]
+        if graph.n_nodes
+        else np.zeros(0, bool)
+    )
     keep = np.flatnonzero(on_r)
-    endpoints = ig.node_cells[keep]
-    comps = ig.node_components()[keep]
+    bad = reach.clearance_below(radius)
+    walls = ideal.occupied
+    np.logical_or(bad, walls, out=bad)
+    return IdealSide(
+        ideal=ideal,
+        graph=graph,
+        keep=keep,
+        endpoints=graph.node_cells[keep],
+        components=graph.node_components()[keep],
+        bad_bits=np.packbits(bad.reshape(-1)),
+        wall_cells=int(np.count_nonzero(walls)),
+        distances={} if memo else None,
+    )
+
+
+def generated_side(
+    side: IdealSide,
+    handed: list[Reachable],
+    gen: OccupancyGrid,
+    *,
+    radius: float,
+    branch: float,
+    unknown_traversable: bool,
+    tol: float,
+    max_path_sources: int,
+    max_failed_listed: int,
+) -> PathAnalysis:
+    """The path analysis of ``gen`` (on the ideal grid) against the ideal's :class:`IdealSide`;
+    ``handed`` holds R, which is taken out of it (and so released, when the caller kept no
+    other reference) before the generated map's Voronoi graph."""
+    ideal = side.ideal
+    reach = handed.pop()
+    ig = side.graph
+    res = ideal.resolution_m
+    keep, endpoints, comps = side.keep, side.endpoints, side.components
     gen_trav = traversable(gen, robot_radius_m=radius, unknown_traversable=unknown_traversable)
     labels, _ = label_u32(gen_trav, connectivity=4)  # the components grid_distances moves in
     # Each endpoint in the generated map: itself, or the nearest traversable cell within tol,
@@ -420,26 +561,21 @@ def path_analysis(
     # sources spread evenly over the endpoints with a completed pair, to each endpoint they
     # complete a pair with.
     cols = ideal.spec.cols
-    flat = endpoints[:, 0] * cols + endpoints[:, 1]
     flat_gen = snapped[:, 0] * cols + snapped[:, 1]
-    sources = groups.with_completed_pairs()
-    if len(sources) > max_path_sources:
-        pick = np.linspace(0, len(sources) - 1, max_path_sources).round().astype(int)
-        sources = sources[np.unique(pick)] if max_path_sources else sources[:0]
+    sources = _pick_sources(groups.with_completed_pairs(), max_path_sources)
     ratios = []
     for a in sources:
         targets = groups.partners(int(a))
         # Searches that stop once every target is settled (the same distances).
-        di = grid_distances_to(reach.mask, [int(flat[a])], flat[targets], resolution_m=res)
+        di = side.ideal_distances(reach, int(a), targets)
         dg = grid_distances_to(gen_trav, [int(flat_gen[a])], flat_gen[targets], resolution_m=res)
         ok = np.isfinite(di) & (di > 0)
         ratios.append(dg[ok] / di[ok])
 
-    bad = reach.clearance_below(radius)
+    bad = side.bad()
     walls = ideal.occupied
-    np.logical_or(bad, walls, out=bad)
     n_trav = int(np.count_nonzero(gen_trav))
-    n_walls = int(np.count_nonzero(walls))
+    n_walls = side.wall_cells
     np.logical_and(walls, gen_trav, out=walls)
     n_crossed = int(np.count_nonzero(walls))
     del walls
@@ -448,8 +584,8 @@ def path_analysis(
     del gen_trav
     if not n_trav:
         warn_undefined("the breach rate is undefined: the generated map has no traversable cell")
-    # R is not needed past here: when the caller handed it over (score does), it goes now.
-    del reach, reachable
+    # R is not needed past here: when the caller handed it over, it goes now.
+    del reach
     gg = voronoi_graph(
         gen, robot_radius_m=radius, min_branch_m=branch, unknown_traversable=unknown_traversable
     )

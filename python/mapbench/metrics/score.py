@@ -6,19 +6,21 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from mapbench.errors import InvalidInputError
 from mapbench.grid import OccupancyGrid
-from mapbench.kernels import voronoi_graph
 from mapbench.metrics.align import Alignment, align_to
-from mapbench.metrics.cellwise import (
-    DETECT_RANGE_M,
-    MapScore,
-    cross_correlation,
-    map_score,
-    occupied_map_score,
-    worst_map,
+from mapbench.metrics.cellwise import DETECT_RANGE_M, MapScore, correlate, score_against
+from mapbench.metrics.common import ROBOT_RADIUS_M, _check_grid, check_length, on_ideal_grid
+from mapbench.metrics.paths import DEFAULT_MIN_BRANCH_M, PathAnalysis, generated_side
+from mapbench.metrics.prepared import (
+    MAX_PATH_SOURCES,
+    IdealAnalysis,
+    _analyse,
+    _settings,
 )
-from mapbench.metrics.common import ROBOT_RADIUS_M, check_length, on_ideal_grid, reachable_space
-from mapbench.metrics.paths import DEFAULT_MIN_BRANCH_M, PathAnalysis, path_analysis
+
+#: At most this many failed pairs are listed (:func:`mapbench.metrics.path_analysis`).
+MAX_FAILED_LISTED = 100_000
 
 __all__ = ["ScoreResult", "score"]
 
@@ -75,12 +77,12 @@ class ScoreResult:
 
 
 def score(
-    ideal: OccupancyGrid,
+    ideal: OccupancyGrid | IdealAnalysis,
     generated: OccupancyGrid,
     *,
-    robot_radius_m: float = ROBOT_RADIUS_M,
-    detect_range_m: float = DETECT_RANGE_M,
-    min_branch_m: float = DEFAULT_MIN_BRANCH_M,
+    robot_radius_m: float | None = None,
+    detect_range_m: float | None = None,
+    min_branch_m: float | None = None,
     unknown_traversable: bool = False,
     endpoint_tolerance_m: float | None = None,
     known_only: bool = False,
@@ -91,14 +93,19 @@ def score(
 
     Parameters
     ----------
-    ideal, generated : OccupancyGrid
+    ideal : OccupancyGrid or IdealAnalysis
+        The ideal map, or its analysis from :func:`mapbench.metrics.prepare` (the same
+        results, without recomputing what depends on the ideal map alone).
+    generated : OccupancyGrid
         A generated map on another grid is resampled onto the ideal grid (nearest cell).
-    robot_radius_m : float
-        Robot radius for the reachable space and the Voronoi graphs (default 0.26 m).
-    detect_range_m : float
-        Sensor range for the worst map (default 5 m, the sonar's maximum range).
-    min_branch_m : float
-        Voronoi spurs shorter than this are pruned (default 0.5 m).
+    robot_radius_m : float, optional
+        Robot radius for the reachable space and the Voronoi graphs (default 0.26 m, or the
+        analysis's).
+    detect_range_m : float, optional
+        Sensor range for the worst map (default 5 m, the sonar's maximum range, or the
+        analysis's).
+    min_branch_m : float, optional
+        Voronoi spurs shorter than this are pruned (default 0.5 m, or the analysis's).
     unknown_traversable : bool
         Unknown generated cells count as traversable in the path analysis.
     endpoint_tolerance_m : float, optional
@@ -108,7 +115,7 @@ def score(
         Cross correlation over the ideal's known cells only.
     start : (x_m, y_m[, theta_rad]), optional
         The robot's start; the reachable space is the component that holds it (default the
-        largest component).
+        largest component, or the analysis's start).
     align : bool
         Estimate an SE(2) transform of the generated map onto the ideal first
         (:func:`mapbench.metrics.align_to`); refuses when the match is poor.
@@ -116,6 +123,12 @@ def score(
     Returns
     -------
     ScoreResult
+
+    Raises
+    ------
+    InvalidInputError
+        A setting given with an :class:`IdealAnalysis` differs from the one it was prepared
+        with.
 
     Examples
     --------
@@ -127,47 +140,88 @@ def score(
     >>> r.path_analysis.false_negative_rate, r.path_analysis.breach_rate
     (0.0, 0.0)
     """
+    given = {
+        "robot_radius_m": robot_radius_m,
+        "detect_range_m": detect_range_m,
+        "min_branch_m": min_branch_m,
+        "start": start,
+    }
+    if isinstance(ideal, IdealAnalysis):
+        analysis = ideal
+        explicit = {k: v for k, v in given.items() if v is not None}
+        resolved = _settings(**{**analysis.settings, **explicit})
+        differ = analysis.matches(resolved)
+        if differ:
+            raise InvalidInputError(
+                "the ideal analysis was prepared with "
+                + ", ".join(f"{k}={analysis.settings[k]!r}" for k in differ)
+                + "; got "
+                + ", ".join(f"{k}={resolved[k]!r}" for k in differ)
+                + " (prepare it with these settings, or leave them out)"
+            )
+    else:
+        resolved = _settings(
+            ROBOT_RADIUS_M if robot_radius_m is None else robot_radius_m,
+            DETECT_RANGE_M if detect_range_m is None else detect_range_m,
+            DEFAULT_MIN_BRANCH_M if min_branch_m is None else min_branch_m,
+            start,
+        )
+        analysis = None
+    radius = resolved["robot_radius_m"]
     settings = {
-        "robot_radius_m": check_length(robot_radius_m, "robot_radius_m"),
-        "detect_range_m": check_length(detect_range_m, "detect_range_m"),
-        "min_branch_m": check_length(min_branch_m, "min_branch_m"),
+        "robot_radius_m": radius,
+        "detect_range_m": resolved["detect_range_m"],
+        "min_branch_m": resolved["min_branch_m"],
         "unknown_traversable": bool(unknown_traversable),
         "endpoint_tolerance_m": check_length(
-            robot_radius_m if endpoint_tolerance_m is None else endpoint_tolerance_m,
+            radius if endpoint_tolerance_m is None else endpoint_tolerance_m,
             "endpoint_tolerance_m",
         ),
         "known_only": bool(known_only),
-        "start": None if start is None else [float(v) for v in start],
+        "start": resolved["start"],
         "align": bool(align),
     }
+    ideal_grid = analysis.ideal if analysis is not None else ideal
+    _check_grid(ideal_grid, "ideal")
     alignment = None
     if align:
-        alignment = align_to(ideal, generated)
+        alignment = align_to(ideal_grid, generated)
         generated = alignment.aligned
-    gen = on_ideal_grid(ideal, generated)
-    reach = reachable_space(ideal, robot_radius_m=robot_radius_m, start=start)
-    worst = worst_map(ideal, detect_range_m=detect_range_m, reachable=reach)
-    common = {"reachable": reach, "worst": worst}
-    # The cell-by-cell families first, so that the worst map (4 bytes a cell) is gone before
-    # the path analysis, the step that needs the most memory.
-    cc = cross_correlation(ideal, gen, known_only=known_only)
-    ms = map_score(ideal, gen, **common)
-    oms = occupied_map_score(ideal, gen, **common)
-    del common, worst
-    ideal_graph = voronoi_graph(ideal, robot_radius_m=robot_radius_m, min_branch_m=min_branch_m)
-    # R is handed over to the path analysis (no reference left here), which drops it before its
-    # last and largest step, the generated map's Voronoi graph.
-    handed = [reach]
-    del reach
-    pa = path_analysis(
-        ideal,
+    gen = on_ideal_grid(ideal_grid, generated)
+    # A one-off analysis keeps no path search of the ideal beyond the targets this map asks
+    # for, and is handed over, so that R goes before the generated map's Voronoi graph.
+    holder = [analysis if analysis is not None else _analyse(ideal_grid, resolved, memo=False)]
+    del analysis, ideal
+    return _score_prepared(holder, gen, settings, alignment)
+
+
+def _score_prepared(
+    holder: list[IdealAnalysis],
+    gen: OccupancyGrid,
+    settings: dict[str, Any],
+    alignment: Alignment | None,
+) -> ScoreResult:
+    """Scores ``gen`` (on the ideal grid) against the analysis taken out of ``holder``; when
+    nothing else holds the analysis, its R is released before the generated map's Voronoi
+    graph, the step that needs the most memory."""
+    analysis = holder.pop()
+    ideal = analysis.ideal
+    known_only = settings["known_only"]
+    cc = correlate(ideal, gen, known_only, analysis.statistics[known_only])
+    ms = score_against(ideal, gen, False, analysis.map_score_worst, analysis.map_score_blank)
+    oms = score_against(ideal, gen, True, analysis.occupied_worst, analysis.occupied_blank)
+    side, handed = analysis.paths, [analysis.reachable]
+    del analysis
+    pa = generated_side(
+        side,
+        handed,
         gen,
-        robot_radius_m=robot_radius_m,
-        min_branch_m=min_branch_m,
-        unknown_traversable=unknown_traversable,
-        endpoint_tolerance_m=settings["endpoint_tolerance_m"],
-        reachable=handed.pop(),
-        ideal_graph=ideal_graph,
+        radius=settings["robot_radius_m"],
+        branch=settings["min_branch_m"],
+        unknown_traversable=settings["unknown_traversable"],
+        tol=settings["endpoint_tolerance_m"],
+        max_path_sources=MAX_PATH_SOURCES,
+        max_failed_listed=MAX_FAILED_LISTED,
     )
     return ScoreResult(
         cross_correlation=cc,
