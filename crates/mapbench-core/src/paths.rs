@@ -109,7 +109,8 @@ fn check_resolution(resolution_m: f64) -> Result<()> {
 /// Errors: `Error::InvalidArgument` when `resolution_m` is not finite and > 0, or a source index
 /// is out of the grid or on a non-traversable cell (the message names the index).
 ///
-/// Time O(cells log cells), memory one `f64` per cell plus the heap.
+/// Time O(settled cells log cells) plus the output, memory eight bytes a cell plus the heap (the
+/// distances of the cells a search never reaches are never written: see `Distances`).
 ///
 /// # Panics
 ///
@@ -121,7 +122,7 @@ pub fn grid_distances(
     sources: &[usize],
     resolution_m: f64,
 ) -> Result<Vec<f64>> {
-    search(traversable, rows, cols, sources, resolution_m, None)
+    search(traversable, rows, cols, sources, resolution_m, None).map(Distances::into_vec)
 }
 
 /// [`grid_distances`] at `targets` only (flat indices, in their order): the search stops once
@@ -156,7 +157,7 @@ pub fn grid_distances_to(
         resolution_m,
         Some(targets),
     )?;
-    Ok(targets.iter().map(|&t| dist[t]).collect())
+    Ok(targets.iter().map(|&t| dist.get(t)).collect())
 }
 
 fn search(
@@ -166,7 +167,7 @@ fn search(
     sources: &[usize],
     resolution_m: f64,
     targets: Option<&[usize]>,
-) -> Result<Vec<f64>> {
+) -> Result<Distances> {
     assert_eq!(
         traversable.len(),
         rows * cols,
@@ -174,7 +175,7 @@ fn search(
     );
     check_resolution(resolution_m)?;
     let n = rows * cols;
-    let mut dist = vec![f64::INFINITY; n];
+    let mut dist = Distances::new(n);
     let mut heap = BinaryHeap::new();
     for &s in sources {
         if s >= n {
@@ -189,8 +190,8 @@ fn search(
                 s % cols
             )));
         }
-        if dist[s] != 0.0 {
-            dist[s] = 0.0;
+        if dist.get(s) != 0.0 {
+            dist.set(s, 0.0);
             heap.push(Entry { dist: 0.0, cell: s });
         }
     }
@@ -205,7 +206,7 @@ fn search(
         return Ok(dist);
     }
     while let Some(Entry { dist: d, cell: i }) = heap.pop() {
-        if d > dist[i] {
+        if d > dist.get(i) {
             continue; // a stale entry: i was reached more cheaply since
         }
         if targets.is_some() {
@@ -221,13 +222,49 @@ fn search(
         }
         for (j, cost) in steps(traversable, rows, cols, i, edge, diagonal) {
             let nd = d + cost;
-            if nd < dist[j] {
-                dist[j] = nd;
+            if nd < dist.get(j) {
+                dist.set(j, nd);
                 heap.push(Entry { dist: nd, cell: j });
             }
         }
     }
     Ok(dist)
+}
+
+/// The distance of every cell, as `f64` bits plus one so that the zeroed allocation (which the
+/// allocator takes from zero pages it never writes) means "not reached", infinity: a search
+/// that settles a small part of a large grid touches only the memory of that part, instead of
+/// writing eight bytes a cell before it starts.
+struct Distances(Vec<u64>);
+
+impl Distances {
+    fn new(n: usize) -> Self {
+        Distances(vec![0; n])
+    }
+
+    #[inline]
+    fn get(&self, i: usize) -> f64 {
+        match self.0[i] {
+            0 => f64::INFINITY,
+            b => f64::from_bits(b - 1),
+        }
+    }
+
+    /// `d` is finite and >= 0, so its bits plus one neither overflow nor make 0.
+    #[inline]
+    fn set(&mut self, i: usize, d: f64) {
+        self.0[i] = d.to_bits() + 1;
+    }
+
+    fn into_vec(self) -> Vec<f64> {
+        self.0
+            .into_iter()
+            .map(|b| match b {
+                0 => f64::INFINITY,
+                b => f64::from_bits(b - 1),
+            })
+            .collect()
+    }
 }
 
 /// A shortest path from a source to `target`, as flat cell indices from the source to `target`
