@@ -19,6 +19,7 @@ from mapbench.metrics.common import MetricWarning
 if TYPE_CHECKING:
     from numpy.typing import NDArray
 
+    from mapbench.metrics.prepared import IdealAnalysis
     from mapbench.metrics.score import ScoreResult
 
 __all__ = ["BASELINES", "baselines", "trivial_maps"]
@@ -81,12 +82,14 @@ def trivial_maps(ideal: OccupancyGrid) -> dict[str, OccupancyGrid]:
     }
 
 
-def baselines(ideal: OccupancyGrid, **settings: Any) -> dict[str, ScoreResult]:
+def baselines(ideal: OccupancyGrid | IdealAnalysis, **settings: Any) -> dict[str, ScoreResult]:
     """Every trivial map of :func:`trivial_maps` scored against the ideal.
 
     Parameters
     ----------
-    ideal : OccupancyGrid
+    ideal : OccupancyGrid or IdealAnalysis
+        The ideal map, or its analysis (:func:`mapbench.metrics.prepare`); a map is analysed
+        once for all the trivial maps.
     **settings
         The settings of :func:`mapbench.metrics.score` (``robot_radius_m``,
         ``detect_range_m``, ...), so that the baselines are scored as the maps they are shown
@@ -101,12 +104,19 @@ def baselines(ideal: OccupancyGrid, **settings: Any) -> dict[str, ScoreResult]:
         expected answer.
     """
     from mapbench.errors import InvalidInputError
+    from mapbench.metrics.prepared import IDEAL_SETTINGS, IdealAnalysis, prepare
     from mapbench.metrics.score import score
 
     if settings.get("align"):
         raise InvalidInputError("baselines are in the ideal map's frame: align must be False")
+    if not isinstance(ideal, IdealAnalysis):
+        ideal = prepare(
+            ideal,
+            max_path_sources=0,
+            **{k: v for k, v in settings.items() if k in IDEAL_SETTINGS and v is not None},
+        )
     out = {}
-    for name, grid in trivial_maps(ideal).items():
+    for name, grid in trivial_maps(ideal.ideal).items():
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", MetricWarning)
             out[name] = score(ideal, grid, **settings)
