@@ -14,41 +14,9 @@
 //! cells a search reaches are exactly the 4-connected components of its sources
 //! (`crate::label::label(traversable, rows, cols, false)`), not the 8-connected ones.
 
-use std::cmp::Ordering;
-use std::collections::BinaryHeap;
 use std::f64::consts::SQRT_2;
 
 use crate::error::{Error, Result};
-
-/// A heap entry ordered so that `BinaryHeap` (a max-heap) pops the smallest distance first; the
-/// cell index breaks ties so the order is total and the search deterministic.
-struct Entry {
-    dist: f64,
-    cell: usize,
-}
-
-impl Ord for Entry {
-    fn cmp(&self, other: &Self) -> Ordering {
-        other
-            .dist
-            .total_cmp(&self.dist)
-            .then_with(|| other.cell.cmp(&self.cell))
-    }
-}
-
-impl PartialOrd for Entry {
-    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
-        Some(self.cmp(other))
-    }
-}
-
-impl PartialEq for Entry {
-    fn eq(&self, other: &Self) -> bool {
-        self.cmp(other) == Ordering::Equal
-    }
-}
-
-impl Eq for Entry {}
 
 /// The legal steps out of cell `i` as `(neighbour, cost)`, edge steps first, then diagonal ones;
 /// `traversable[i]` itself is not checked.
@@ -175,8 +143,8 @@ fn search(
     );
     check_resolution(resolution_m)?;
     let n = rows * cols;
-    let mut dist = Distances::new(n);
-    let mut heap = BinaryHeap::new();
+    let mut dist = Distances::new(n, targets.is_some());
+    let mut queue = Buckets::new(resolution_m);
     for &s in sources {
         if s >= n {
             return Err(Error::InvalidArgument(format!(
@@ -192,7 +160,7 @@ fn search(
         }
         if dist.get(s) != 0.0 {
             dist.set(s, 0.0);
-            heap.push(Entry { dist: 0.0, cell: s });
+            queue.push(0.0, s);
         }
     }
     let (edge, diagonal) = (resolution_m, resolution_m * SQRT_2);
@@ -205,64 +173,129 @@ fn search(
     if targets.is_some() && left == 0 {
         return Ok(dist);
     }
-    while let Some(Entry { dist: d, cell: i }) = heap.pop() {
-        if d > dist.get(i) {
-            continue; // a stale entry: i was reached more cheaply since
-        }
-        if targets.is_some() {
-            if let Ok(k) = wanted.binary_search(&i) {
-                if !settled[k] {
-                    settled[k] = true;
-                    left -= 1;
-                    if left == 0 {
-                        break;
+    // Zeroed, so untouched pages are never written (as the distances).
+    let mut done = vec![false; n];
+    let mut bucket = Vec::new();
+    'search: while queue.next_bucket(&mut bucket) {
+        for &i in &bucket {
+            if done[i] {
+                continue; // a stale entry: i was settled from a cheaper one
+            }
+            done[i] = true;
+            if targets.is_some() {
+                if let Ok(k) = wanted.binary_search(&i) {
+                    if !settled[k] {
+                        settled[k] = true;
+                        left -= 1;
+                        if left == 0 {
+                            break 'search;
+                        }
                     }
                 }
             }
-        }
-        for (j, cost) in steps(traversable, rows, cols, i, edge, diagonal) {
-            let nd = d + cost;
-            if nd < dist.get(j) {
-                dist.set(j, nd);
-                heap.push(Entry { dist: nd, cell: j });
+            let d = dist.get(i);
+            for (j, cost) in steps(traversable, rows, cols, i, edge, diagonal) {
+                let nd = d + cost;
+                if nd < dist.get(j) {
+                    dist.set(j, nd);
+                    queue.push(nd, j);
+                }
             }
         }
     }
     Ok(dist)
 }
 
-/// The distance of every cell, as `f64` bits plus one so that the zeroed allocation (which the
-/// allocator takes from zero pages it never writes) means "not reached", infinity: a search
-/// that settles a small part of a large grid touches only the memory of that part, instead of
-/// writing eight bytes a cell before it starts.
+/// Dijkstra's priority queue as buckets of distances (Dial's, "Algorithm 360: shortest-path
+/// forest with topological ordering", CACM 12(11) (1969) 632-633), each bucket narrower than
+/// the cheapest step. A cell settled from bucket `k` reaches its neighbours in bucket `k + 1`
+/// or later, never in `k`; so when bucket `k` is taken, no cell in it can get cheaper, every
+/// one of them is final, and they may be settled in any order. Each cell's distance is then the
+/// least of `d + cost` over its neighbours of smaller distance, the numbers the binary-heap
+/// search took its minimum over: the same distances, bit for bit (a test checks it against
+/// that search). A step costs at most sqrt(2) bucket widths and a little, so a ring of four
+/// buckets holds every pending entry.
+struct Buckets {
+    ring: [Vec<usize>; 4],
+    width: f64,
+    current: u64,
+    pending: usize,
+}
+
+impl Buckets {
+    fn new(resolution_m: f64) -> Self {
+        Buckets {
+            ring: Default::default(),
+            // 1/64 below the cheapest step: far more than the rounding of d / width.
+            width: resolution_m * (1.0 - 1.0 / 64.0),
+            current: 0,
+            pending: 0,
+        }
+    }
+
+    #[inline]
+    fn push(&mut self, d: f64, cell: usize) {
+        let k = (d / self.width) as u64;
+        debug_assert!(k >= self.current && k < self.current + 4);
+        self.ring[(k % 4) as usize].push(cell);
+        self.pending += 1;
+    }
+
+    /// Moves the entries of the next non-empty bucket into `out` (emptied first); false when
+    /// no entry is left.
+    fn next_bucket(&mut self, out: &mut Vec<usize>) -> bool {
+        out.clear();
+        if self.pending == 0 {
+            return false;
+        }
+        // An entry is pending in one of the four buckets from `current` on.
+        while self.ring[(self.current % 4) as usize].is_empty() {
+            self.current += 1;
+        }
+        let slot = (self.current % 4) as usize;
+        std::mem::swap(out, &mut self.ring[slot]);
+        self.pending -= out.len();
+        self.current += 1;
+        true
+    }
+}
+
+/// The distance of every cell, as its `f64` bits XOR those of infinity, so that 0 means "not
+/// reached". A search to targets takes the zeroed allocation (the allocator maps zero pages it
+/// never writes), so it touches only the memory of the part of the grid it settles, instead of
+/// writing eight bytes a cell before it starts; a full search, which writes every cell's
+/// distance out, fills it at once (touching a zero page first and writing it later would
+/// fault on it twice).
 struct Distances(Vec<u64>);
 
+const INF_BITS: u64 = 0x7ff0_0000_0000_0000;
+
 impl Distances {
-    fn new(n: usize) -> Self {
-        Distances(vec![0; n])
+    fn new(n: usize, sparse: bool) -> Self {
+        if sparse {
+            Distances(vec![0; n])
+        } else {
+            let mut v = Vec::with_capacity(n);
+            v.resize(n, 0);
+            Distances(v)
+        }
     }
 
     #[inline]
     fn get(&self, i: usize) -> f64 {
-        match self.0[i] {
-            0 => f64::INFINITY,
-            b => f64::from_bits(b - 1),
-        }
+        f64::from_bits(self.0[i] ^ INF_BITS)
     }
 
-    /// `d` is finite and >= 0, so its bits plus one neither overflow nor make 0.
     #[inline]
     fn set(&mut self, i: usize, d: f64) {
-        self.0[i] = d.to_bits() + 1;
+        self.0[i] = d.to_bits() ^ INF_BITS;
     }
 
+    /// The distances as `f64`, in place.
     fn into_vec(self) -> Vec<f64> {
         self.0
             .into_iter()
-            .map(|b| match b {
-                0 => f64::INFINITY,
-                b => f64::from_bits(b - 1),
-            })
+            .map(|b| f64::from_bits(b ^ INF_BITS))
             .collect()
     }
 }
@@ -334,6 +367,95 @@ pub fn path_to(
 
 #[cfg(test)]
 mod tests {
+    use std::cmp::Ordering;
+    use std::collections::BinaryHeap;
+
+    /// A heap entry ordered so that `BinaryHeap` (a max-heap) pops the smallest distance first; the
+    /// cell index breaks ties so the order is total and the search deterministic.
+    struct Entry {
+        dist: f64,
+        cell: usize,
+    }
+
+    impl Ord for Entry {
+        fn cmp(&self, other: &Self) -> Ordering {
+            other
+                .dist
+                .total_cmp(&self.dist)
+                .then_with(|| other.cell.cmp(&self.cell))
+        }
+    }
+
+    impl PartialOrd for Entry {
+        fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+            Some(self.cmp(other))
+        }
+    }
+
+    impl PartialEq for Entry {
+        fn eq(&self, other: &Self) -> bool {
+            self.cmp(other) == Ordering::Equal
+        }
+    }
+
+    impl Eq for Entry {}
+
+    /// The search as it was before the bucket queue: a binary heap with lazy deletion, all
+    /// distances in a `Vec<f64>` set to infinity first.
+    fn heap_search(mask: &[u8], rows: usize, cols: usize, src: &[usize], res: f64) -> Vec<f64> {
+        let mut dist = vec![f64::INFINITY; rows * cols];
+        let mut heap = BinaryHeap::new();
+        for &s in src {
+            dist[s] = 0.0;
+            heap.push(Entry { dist: 0.0, cell: s });
+        }
+        while let Some(Entry { dist: d, cell: i }) = heap.pop() {
+            if d > dist[i] {
+                continue;
+            }
+            for (j, cost) in super::steps(mask, rows, cols, i, res, res * super::SQRT_2) {
+                if d + cost < dist[j] {
+                    dist[j] = d + cost;
+                    heap.push(Entry {
+                        dist: d + cost,
+                        cell: j,
+                    });
+                }
+            }
+        }
+        dist
+    }
+
+    #[test]
+    fn buckets_give_the_binary_heap_distances_bit_for_bit() {
+        let mut state = 99u64;
+        let mut next = move || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            state >> 33
+        };
+        for (trial, &res) in [1.0, 0.05, 0.0247, 0.1, 3.7, 1e-4, 1e4].iter().enumerate() {
+            let (rows, cols) = (17 + trial * 13, 29 + trial * 7);
+            let density = 5 + (trial as u64 % 4);
+            let mask: Vec<u8> = (0..rows * cols)
+                .map(|_| (next() % 10 < density) as u8)
+                .collect();
+            let free: Vec<usize> = (0..rows * cols).filter(|&i| mask[i] != 0).collect();
+            for k in 0..4 {
+                let src: Vec<usize> = (0..=k)
+                    .map(|j| free[(j * 97 + k * 31) % free.len()])
+                    .collect();
+                let want = heap_search(&mask, rows, cols, &src, res);
+                let got = super::grid_distances(&mask, rows, cols, &src, res).unwrap();
+                let same = want
+                    .iter()
+                    .zip(&got)
+                    .all(|(a, b)| a.to_bits() == b.to_bits());
+                assert!(same, "resolution {res}, sources {src:?}");
+            }
+        }
+    }
     #[test]
     fn distances_to_targets_equal_the_full_search() {
         let (rows, cols) = (23, 31);
