@@ -271,6 +271,8 @@ struct Distances(Vec<u64>);
 const INF_BITS: u64 = 0x7ff0_0000_0000_0000;
 
 impl Distances {
+    // The resize is the point: it writes the pages once, where vec![0; n] would map zero pages.
+    #[allow(clippy::slow_vector_initialization)]
     fn new(n: usize, sparse: bool) -> Self {
         if sparse {
             Distances(vec![0; n])
