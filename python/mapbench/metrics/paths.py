@@ -14,6 +14,7 @@ from mapbench.errors import InvalidInputError
 from mapbench.grid import OccupancyGrid
 from mapbench.kernels import (
     VoronoiGraph,
+    clearance,
     grid_distances_to,
     label_u32,
     traversable,
@@ -205,31 +206,45 @@ def _clearance_at(free: np.ndarray, cell: tuple[int, int], reach_cells: int) -> 
 def _retreat(
     graph: VoronoiGraph,
     node: int,
-    ideal_free: np.ndarray,
+    ideal_free: np.ndarray | None,
     traversable: np.ndarray,
     tol_cells: float,
+    clear: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[int, int] | None:
     """The last cell traversable in the generated map walking from ``node`` along one of the
     ideal graph's edges while the ideal clearance exceeds the node's by at most ``tol_cells``
     (of the edges that have one, the walk that goes least far); ``None`` when there is none.
     The last, not the first: a jagged wall can leave a pocket of traversable cells near a dead
-    end that the rest of the map does not connect to."""
+    end that the rest of the map does not connect to. The ideal clearance [cells] comes from
+    windows of ``ideal_free``, or from ``clear``: its exact value at every node and at every
+    cell of ``graph.edge_cells_flat`` (what a window returns when the value lies within it,
+    which is all a comparison with the limit needs)."""
     start = tuple(int(v) for v in graph.node_cells[node])
-    reach_cells = 16.0
-    while math.isinf(base := _clearance_at(ideal_free, start, reach_cells)):
-        reach_cells *= 2  # the grid's border bounds it: ends by max(rows, cols)
+    if clear is None:
+        assert ideal_free is not None
+        reach_cells = 16.0
+        while math.isinf(base := _clearance_at(ideal_free, start, reach_cells)):
+            reach_cells *= 2  # the grid's border bounds it: ends by max(rows, cols)
+    else:
+        base = float(clear[0][node])
     limit = base + tol_cells
     best: tuple[float, tuple[int, int]] | None = None
     for e in np.flatnonzero((graph.edges[:, 0] == node) | (graph.edges[:, 1] == node)):
-        cells = graph.edge_cells_flat[graph.edge_offsets[e] : graph.edge_offsets[e + 1]]
+        o0, o1 = graph.edge_offsets[e], graph.edge_offsets[e + 1]
+        cells = graph.edge_cells_flat[o0:o1]
+        along = None if clear is None else clear[1][o0:o1]
         if int(graph.edges[e, 0]) != node:
             cells = cells[::-1]
+            along = None if along is None else along[::-1]
         walked = 0.0
         found: tuple[float, tuple[int, int]] | None = None
         for j, (r, c) in enumerate(cells.tolist()):
             if j:
                 walked += math.hypot(r - cells[j - 1][0], c - cells[j - 1][1])
-            if _clearance_at(ideal_free, (r, c), limit) > limit:
+            if along is not None:
+                if float(along[j]) > limit:
+                    break
+            elif _clearance_at(ideal_free, (r, c), limit) > limit:  # type: ignore[arg-type]
                 break
             if traversable[r, c]:
                 found = (walked, (r, c))
@@ -424,6 +439,10 @@ class IdealSide:
         occupied, or clearance below the robot radius.
     wall_cells : int
         Occupied ideal cells.
+    clearance : (ndarray, ndarray), optional
+        The ideal clearance [cells] at every node of the graph and at every cell of its
+        ``edge_cells_flat`` (for walking back from an endpoint); None: measured in windows
+        around the cells when needed.
     distances : dict of int to ndarray, optional
         Ideal path lengths from an endpoint (the key) to every endpoint of its component, in
         endpoint order (see :meth:`ideal_distances`); None: no memo, each search stops at the
@@ -437,6 +456,7 @@ class IdealSide:
     components: np.ndarray
     bad_bits: np.ndarray = field(repr=False)
     wall_cells: int
+    clearance: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
     distances: dict[int, np.ndarray] | None = field(default=None, repr=False)
 
     def bad(self) -> np.ndarray:
@@ -491,7 +511,8 @@ def ideal_side(
     memo: bool = False,
 ) -> IdealSide:
     """The ideal map's part of the path analysis: endpoints, their components, the cells a
-    robot cannot stand on (see :class:`IdealSide`); ``memo`` keeps the ideal searches."""
+    robot cannot stand on (see :class:`IdealSide`); ``memo`` keeps the ideal searches and
+    measures the ideal clearance along the graph at once (one distance transform)."""
     on_r = (
         reach.mask[graph.node_cells[:, 0], graph.node_cells[:, 1]]
         if graph.n_nodes
@@ -501,6 +522,13 @@ def ideal_side(
     bad = reach.clearance_below(radius)
     walls = ideal.occupied
     np.logical_or(bad, walls, out=bad)
+    clear = None
+    if memo:
+        # In cells, as the windows of _clearance_at measure it: sqrt of a whole number.
+        c = clearance(reach._free(), resolution_m=1.0)
+        cells = graph.edge_cells_flat
+        clear = (c[graph.node_cells[:, 0], graph.node_cells[:, 1]], c[cells[:, 0], cells[:, 1]])
+        del c
     return IdealSide(
         ideal=ideal,
         graph=graph,
@@ -509,6 +537,7 @@ def ideal_side(
         components=graph.node_components()[keep],
         bad_bits=np.packbits(bad.reshape(-1)),
         wall_cells=int(np.count_nonzero(walls)),
+        clearance=clear,
         distances={} if memo else None,
     )
 
@@ -540,9 +569,10 @@ def generated_side(
     snapped = _snap(endpoints, gen_trav, tol / res)
     lost = np.flatnonzero(snapped[:, 0] < 0)
     if len(lost):
-        ideal_free = reach._free()
+        clear = side.clearance
+        ideal_free = reach._free() if clear is None else None
         for i in lost:
-            cell = _retreat(ig, int(keep[i]), ideal_free, gen_trav, tol / res)
+            cell = _retreat(ig, int(keep[i]), ideal_free, gen_trav, tol / res, clear)
             if cell is not None:
                 snapped[i] = cell
         del ideal_free

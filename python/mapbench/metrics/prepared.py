@@ -272,6 +272,8 @@ def _arrays(a: IdealAnalysis) -> dict[str, np.ndarray]:
         "keep": p.keep.astype(np.int64),
         "components": p.components.astype(np.int64),
         "bad": p.bad_bits,
+        "node_clearance": np.zeros(0) if p.clearance is None else p.clearance[0],
+        "edge_clearance": np.zeros(0) if p.clearance is None else p.clearance[1],
         "memo_sources": sources,
         "memo_offsets": np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64),
         "memo_values": (
@@ -379,6 +381,8 @@ _ARRAY_NAMES = (
     "keep",
     "components",
     "bad",
+    "node_clearance",
+    "edge_clearance",
     "memo_sources",
     "memo_offsets",
     "memo_values",
@@ -428,6 +432,9 @@ def _rebuild(ideal: OccupancyGrid, h: dict[str, Any], a: dict[str, np.ndarray]) 
     if len(offsets) != len(sources) + 1 or (len(offsets) and offsets[-1] != len(values)):
         raise ValueError("the kept path lengths do not add up")
     memo = {int(s): values[offsets[i] : offsets[i + 1]] for i, s in enumerate(sources)}
+    clear = (a["node_clearance"].astype(np.float64), a["edge_clearance"].astype(np.float64))
+    if clear[0].shape != (graph.n_nodes,) or clear[1].shape != (len(graph.edge_cells_flat),):
+        raise ValueError("the clearance along the graph does not match the graph")
     side = IdealSide(
         ideal=ideal,
         graph=graph,
@@ -436,6 +443,7 @@ def _rebuild(ideal: OccupancyGrid, h: dict[str, Any], a: dict[str, np.ndarray]) 
         components=a["components"],
         bad_bits=a["bad"],
         wall_cells=int(h["wall_cells"]),
+        clearance=clear,
         distances=memo,
     )
     if len(side.components) != len(keep):
