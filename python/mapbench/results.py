@@ -21,7 +21,8 @@ def load(path: str | os.PathLike[str]) -> Any:
     (``run_id``, ``world``, ``paradigm``, ``seed``, ``localisation``, ``status``, ``error``,
     ``version``, ``git_rev``, ``host``, ``finished_at``), every scalar metric as a column
     (the path analysis' under their own names, e.g. ``false_negative_rate``; NaN for failed
-    runs), the stage timings as ``simulate_s``, ``build_s``, ``score_s`` and the resolved
+    runs), the stage timings as ``simulate_s``, ``build_s``, ``prepare_s`` (the ideal map's
+    analysis: read from its cache, or computed once per world), ``score_s`` and the resolved
     configuration as ``config`` (a dict).
 
     Raises

@@ -92,6 +92,7 @@ def execute(spec: RunSpec, folder: str | os.PathLike[str]) -> dict[str, Any]:
     an :class:`Exception` for a failing run: the row then has status ``failed`` and the error
     message. (:func:`run_suite` calls this in a child process, which also turns a
     ``SystemExit``, a ``KeyboardInterrupt``, a crash and a timeout into a failed row.)"""
+    from mapbench.bench.prepared import cached_analysis
     from mapbench.builders import build_map
     from mapbench.metrics import MetricWarning, score
 
@@ -119,11 +120,15 @@ def execute(spec: RunSpec, folder: str | os.PathLike[str]) -> dict[str, Any]:
         timings["build"] = perf_counter() - t0
         _publish(out / "runs" / spec.run_id / "map.npz", grid.write)
         t0 = perf_counter()
+        # The ideal's part of the score, once per world and metric settings (bench/prepared.py).
+        analysis, _ = cached_analysis(ideal, ideal_file, cfg["metrics"])
+        timings["prepare"] = perf_counter() - t0
+        t0 = perf_counter()
         # A figure undefined for this map is NaN, stored as null and counted apart in the
         # tables; its warning is the expected answer here, not a failure of the run.
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", MetricWarning)
-            result = score(ideal, grid, **cfg["metrics"])
+            result = score(analysis, grid, **cfg["metrics"])
         timings["score"] = perf_counter() - t0
         metrics = scalar_metrics(result.to_dict())
         if cfg.get("localise") is not None:
