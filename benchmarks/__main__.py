@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 import mapbench
+from benchmarks.profiling import WORKLOADS, profile
 from mapbench import kernels, metrics, worlds
 from mapbench.distort import distort
 from mapbench.errors import MapbenchError
@@ -69,6 +70,8 @@ DISTORTION_SEED = 1
 EDT_VS_SCIPY_GOAL = 15.0
 SKELETON_VS_SKIMAGE_GOAL = 10.0
 MAX_BYTES_PER_CELL = 16.0
+#: A cold score costs less than this many scipy EDTs of the map.
+COLD_SCORE_EDTS = 3.0
 #: Cost grows linearly: the log-log slope of time against cells may not exceed this.
 MAX_LINEAR_EXPONENT = 1.15
 MAP_BYTES_PER_CELL = 4  # float32
@@ -144,6 +147,11 @@ class Inputs:
         kind, severity = DISTORTION
         return distort(self.grid, kind, severity, seed=DISTORTION_SEED)
 
+    @cached_property
+    def prepared(self) -> metrics.IdealAnalysis:
+        """The tiled map's analysis (:func:`mapbench.metrics.prepare`), made untimed."""
+        return metrics.prepare(self.grid)
+
 
 #: Each benchmark: its label and a function that builds its inputs (untimed) and returns the
 #: call to time.
@@ -171,6 +179,14 @@ BENCHES: dict[str, tuple[str, Callable[[Inputs], Callable[[], Any]]]] = {
     "ours.score": (
         "mapbench.metrics.score",
         lambda x: partial(metrics.score, x.grid, x.generated),
+    ),
+    "ours.score_prepared": (
+        "mapbench.metrics.score (prepared ideal)",
+        lambda x: partial(metrics.score, x.prepared, x.generated),
+    ),
+    "ours.prepare": (
+        "mapbench.metrics.prepare",
+        lambda x: partial(metrics.prepare, x.grid),
     ),
 }
 
@@ -412,6 +428,9 @@ def measure_side(runner: Runner, side: int, sections: Sequence[str]) -> SideResu
             del skel
     if "score" in sections or "scaling" in sections:
         res.timings["ours.score"], _ = runner.run("ours.score", x)
+    if "score" in sections:
+        res.timings["ours.prepare"], _ = runner.run("ours.prepare", x)
+        res.timings["ours.score_prepared"], _ = runner.run("ours.score_prepared", x)
     del x
     if "memory" in sections:
         res.memory = runner.too_long("ours.score", res.cells, "memory")
@@ -557,36 +576,50 @@ def skeleton_report(results: Sequence[SideResult]) -> str:
 
 
 def score_report(results: Sequence[SideResult]) -> str:
-    """The score table: one scipy EDT against our full score."""
+    """The score table: one scipy EDT against our full score, cold and against a prepared
+    ideal, and the preparation itself."""
     rows = []
     for r in results:
-        peer, ours = r.timings.get("scipy.edt"), r.timings.get("ours.score")
-        ratio = _ratio(peer, ours)
+        peer = r.timings.get("scipy.edt")
+        cold = r.timings.get("ours.score")
+        warm = r.timings.get("ours.score_prepared")
+        prep = r.timings.get("ours.prepare")
+        cold_ratio, warm_ratio = _ratio(peer, cold), _ratio(peer, warm)
         rows.append(
             [
                 str(r.side),
                 _seconds(peer),
-                _seconds(ours),
-                _x(ratio),
-                _runs(peer, ours),
-                "> 1x",
-                _verdict(None if ratio is None else ratio > 1),
+                _seconds(cold),
+                _seconds(warm),
+                _seconds(prep),
+                _x(cold_ratio),
+                _verdict(None if cold_ratio is None else cold_ratio > 1 / COLD_SCORE_EDTS),
+                _x(warm_ratio),
+                _verdict(None if warm_ratio is None else warm_ratio > 1),
+                _runs(peer, cold, warm, prep),
             ]
         )
     headers = [
         "side",
         "one scipy EDT [s]",
-        "score [s]",
-        "EDT/score",
-        "runs (peer/ours)",
-        "goal",
-        "",
+        "cold score [s]",
+        "prepared score [s]",
+        "prepare [s]",
+        "EDT/cold",
+        f"cold < {COLD_SCORE_EDTS:g} EDTs",
+        "EDT/prepared",
+        "prepared < 1 EDT",
+        "runs (EDT/cold/prepared/prepare)",
     ]
     kind, severity = DISTORTION
     return (
         "## Score: `mapbench.metrics.score(ideal, generated)` against one scipy EDT\n\n"
         f"generated = `distort(ideal, {kind!r}, {severity}, seed={DISTORTION_SEED})` "
-        "(not timed).\n\n" + _table(headers, rows)
+        "(not timed). Cold: `score(ideal, generated)`; prepared: `score(prepare(ideal), "
+        "generated)` with `prepare(ideal)` made beforehand (its time is the 'prepare' "
+        "column), as a suite does once per world. DESIGN's goals: a cold score in less time "
+        f"than {COLD_SCORE_EDTS:g} EDTs (EDT/cold > {1 / COLD_SCORE_EDTS:.2f}x), a prepared one "
+        "in less than one (EDT/prepared > 1x).\n\n" + _table(headers, rows)
     )
 
 
@@ -799,12 +832,34 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         default=SECTIONS,
         help=f"comma-separated subset of {','.join(SECTIONS)} (default all)",
     )
+    p.add_argument(
+        "--profile",
+        metavar="NAME",
+        choices=sorted(WORKLOADS),
+        help="instead of the tables, profile one workload and write benchmarks/profiles/NAME.md "
+        f"(py-spy or perf when installed, else cProfile): {', '.join(WORKLOADS)}",
+    )
+    p.add_argument(
+        "--profile-side",
+        type=_sizes,
+        default=(2048,),
+        help="the map side of the score and prepare workloads (default 2048)",
+    )
+    p.add_argument(
+        "--profiler",
+        choices=("py-spy", "perf", "cProfile"),
+        help="the profiler to use (default: the first of these installed)",
+    )
     return p.parse_args(argv)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Runs the benchmarks and prints the report; returns the exit code."""
     args = parse_args(argv)
+    if args.profile:
+        path = profile(args.profile, args.profile_side[0], args.profiler)
+        print(path)
+        return 0
     sizes = args.sizes or (QUICK_SIZES if args.quick else DEFAULT_SIZES)
     cv2.setNumThreads(1)
     try:
