@@ -36,7 +36,8 @@ def test_computed_once_then_read_from_memory_and_file(tmp_path: Path, fresh_memo
     assert how == "computed"
     path = cache.analysis_path(ideal_file, METRICS)
     assert path.is_file() and path.parent == ideal_file.parent
-    assert [p.name for p in path.parent.iterdir()] == [path.name]  # no temporary file left
+    # No temporary file left; the lock file that made other processes wait stays.
+    assert sorted(p.name for p in path.parent.iterdir()) == [path.name, path.name + ".lock"]
     b, how = cache.cached_analysis(ideal, ideal_file, METRICS)
     assert how == "memory" and b is a
     cache._memory.clear()
@@ -104,6 +105,25 @@ def test_another_process_reads_the_file(tmp_path: Path, fresh_memory) -> None:  
         check=True,
     )
     assert out.stdout.strip() == "file"
+
+
+def test_processes_that_start_together_compute_it_once(tmp_path: Path) -> None:
+    code = (
+        "import sys; from pathlib import Path; from mapbench import worlds; "
+        "from mapbench.bench.prepared import cached_analysis; "
+        "ideal = worlds.ideal_map('office', resolution_m=0.1); print('go', flush=True); "
+        "a, how = cached_analysis(ideal, Path(sys.argv[1]), "
+        f"{METRICS!r}); print(how)"
+    )
+    ideal_file = tmp_path / "office-0.1.npz"
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", code, str(ideal_file)], stdout=subprocess.PIPE, text=True
+        )
+        for _ in range(3)
+    ]
+    said = sorted(p.communicate(timeout=120)[0].split()[-1] for p in procs)
+    assert said == ["computed", "file", "file"]
 
 
 SUITE = """\

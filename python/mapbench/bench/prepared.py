@@ -3,11 +3,12 @@ settings for the runs of a suite: in memory in each child process, and on disk b
 map, so that every child and every later run of the suite reads it instead of recomputing it.
 
 The file is ``worlds/<world>-<resolution>-analysis-<key>.npz``, ``key`` a hash of the settings
-that affect the analysis and of its format version (:func:`mapbench.metrics.prepared
-.analysis_key`). It is written under a temporary name and renamed, so it is whole or absent;
-on reading it is checked against the ideal map, the settings and the SHA-256 of its arrays
-(:func:`~mapbench.metrics.prepared.read_analysis`), and a file that fails any check is
-recomputed and replaced, never trusted.
+that affect the analysis and of its format version
+(:func:`~mapbench.metrics.prepared.analysis_key`). It is written under a temporary name and
+renamed, so it is whole or absent; on reading it is checked against the ideal map, the
+settings and the SHA-256 of its arrays (:func:`~mapbench.metrics.prepared.read_analysis`), and
+a file that fails any check is recomputed and replaced, never trusted. While one process
+computes it, the others wait on a lock file beside it (``flock``) and then read it.
 """
 
 from __future__ import annotations
@@ -15,6 +16,8 @@ from __future__ import annotations
 import os
 import uuid
 from collections import OrderedDict
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -66,14 +69,18 @@ def cached_analysis(
     if held is not None and held.ideal is ideal:
         _memory.move_to_end(key)
         return held, "memory"
-    source = "file"
     try:
-        analysis = read_analysis(path, ideal, settings)
+        analysis, source = read_analysis(path, ideal, settings), "file"
     except FileFormatError:
-        source = "computed"
-        given = {k: v for k, v in settings.items() if v is not None}
-        analysis = prepare(ideal, **given)
-        _write(analysis, path)
+        # One process computes, the others wait for its file (the first runs of a world
+        # start together in every child).
+        with _locked(path):
+            try:
+                analysis, source = read_analysis(path, ideal, settings), "file"
+            except FileFormatError:
+                given = {k: v for k, v in settings.items() if v is not None}
+                analysis, source = prepare(ideal, **given), "computed"
+                _write(analysis, path)
     _memory[key] = analysis
     while len(_memory) > _KEEP:
         _memory.popitem(last=False)
@@ -84,6 +91,29 @@ def _tag(ideal: OccupancyGrid) -> str:
     # The same object for the runs of one world in a process (the runner keeps the ideal maps);
     # another object (another world built at this path) is looked up on disk and checked.
     return str(id(ideal))
+
+
+@contextmanager
+def _locked(path: Path) -> Iterator[None]:
+    """An exclusive ``flock`` on ``path`` + ``.lock`` while the block runs (released when the
+    process ends, however it ends); no lock where ``fcntl`` is missing or the file system
+    refuses it: then two processes may both compute, and the last rename wins."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        import fcntl
+    except ImportError:  # not POSIX
+        yield
+        return
+    with open(path.with_name(path.name + ".lock"), "a") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX)
+        except OSError:
+            yield
+            return
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
 
 
 def _write(analysis: IdealAnalysis, path: Path) -> None:
