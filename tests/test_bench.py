@@ -71,7 +71,7 @@ def test_tiny_suite_inline(inline_run: Path, tiny_file: Path) -> None:
         m = json.loads(r["metrics_json"])
         assert 0.0 <= m["path_analysis"]["false_negative_rate"] <= 1.0
         assert "failed_pair_cells" not in m["path_analysis"]
-        assert set(json.loads(r["timings_json"])) == {"simulate", "build", "score"}
+        assert set(json.loads(r["timings_json"])) == {"simulate", "build", "prepare", "score"}
         assert r["version"] and r["git_rev"] and r["finished_at"]
         assert read_map(out / "runs" / r["run_id"] / "map.npz").spec.resolution_m == 0.1
     # One simulated log per (world, seed), shared by the paradigms and localisations.
