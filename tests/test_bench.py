@@ -76,10 +76,12 @@ def test_tiny_suite_inline(inline_run: Path, tiny_file: Path) -> None:
         assert read_map(out / "runs" / r["run_id"] / "map.npz").spec.resolution_m == 0.1
     # One simulated log per (world, seed), shared by the paradigms and localisations.
     assert len(list((out / "logs").glob("*.log.gz"))) == 4
-    assert sorted(p.name for p in (out / "worlds").iterdir()) == [
-        "corridor-0.1.npz",
-        "star-0.1.npz",
-    ]
+    names = sorted(p.name for p in (out / "worlds").iterdir())
+    assert [n for n in names if "-analysis-" not in n] == ["corridor-0.1.npz", "star-0.1.npz"]
+    # One cached analysis of each ideal map (bench/prepared.py), and the lock it was made under.
+    analyses = [n for n in names if "-analysis-" in n and n.endswith(".npz")]
+    assert [n.split("-analysis-")[0] for n in analyses] == ["corridor-0.1", "star-0.1"]
+    assert len(names) == 2 + 2 * len(analyses)
     conn = sqlite3.connect(inline_run)
     try:
         assert conn.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
