@@ -71,15 +71,17 @@ def test_tiny_suite_inline(inline_run: Path, tiny_file: Path) -> None:
         m = json.loads(r["metrics_json"])
         assert 0.0 <= m["path_analysis"]["false_negative_rate"] <= 1.0
         assert "failed_pair_cells" not in m["path_analysis"]
-        assert set(json.loads(r["timings_json"])) == {"simulate", "build", "score"}
+        assert set(json.loads(r["timings_json"])) == {"simulate", "build", "prepare", "score"}
         assert r["version"] and r["git_rev"] and r["finished_at"]
         assert read_map(out / "runs" / r["run_id"] / "map.npz").spec.resolution_m == 0.1
     # One simulated log per (world, seed), shared by the paradigms and localisations.
     assert len(list((out / "logs").glob("*.log.gz"))) == 4
-    assert sorted(p.name for p in (out / "worlds").iterdir()) == [
-        "corridor-0.1.npz",
-        "star-0.1.npz",
-    ]
+    names = sorted(p.name for p in (out / "worlds").iterdir())
+    assert [n for n in names if "-analysis-" not in n] == ["corridor-0.1.npz", "star-0.1.npz"]
+    # One cached analysis of each ideal map (bench/prepared.py), and the lock it was made under.
+    analyses = [n for n in names if "-analysis-" in n and n.endswith(".npz")]
+    assert [n.split("-analysis-")[0] for n in analyses] == ["corridor-0.1", "star-0.1"]
+    assert len(names) == 2 + 2 * len(analyses)
     conn = sqlite3.connect(inline_run)
     try:
         assert conn.execute("PRAGMA journal_mode").fetchone()[0] == "wal"

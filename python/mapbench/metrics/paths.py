@@ -14,6 +14,7 @@ from mapbench.errors import InvalidInputError
 from mapbench.grid import OccupancyGrid
 from mapbench.kernels import (
     VoronoiGraph,
+    clearance,
     grid_distances_to,
     label_u32,
     traversable,
@@ -205,31 +206,45 @@ def _clearance_at(free: np.ndarray, cell: tuple[int, int], reach_cells: int) -> 
 def _retreat(
     graph: VoronoiGraph,
     node: int,
-    ideal_free: np.ndarray,
+    ideal_free: np.ndarray | None,
     traversable: np.ndarray,
     tol_cells: float,
+    clear: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[int, int] | None:
     """The last cell traversable in the generated map walking from ``node`` along one of the
     ideal graph's edges while the ideal clearance exceeds the node's by at most ``tol_cells``
     (of the edges that have one, the walk that goes least far); ``None`` when there is none.
     The last, not the first: a jagged wall can leave a pocket of traversable cells near a dead
-    end that the rest of the map does not connect to."""
+    end that the rest of the map does not connect to. The ideal clearance [cells] comes from
+    windows of ``ideal_free``, or from ``clear``: its exact value at every node and at every
+    cell of ``graph.edge_cells_flat`` (what a window returns when the value lies within it,
+    which is all a comparison with the limit needs)."""
     start = tuple(int(v) for v in graph.node_cells[node])
-    reach_cells = 16.0
-    while math.isinf(base := _clearance_at(ideal_free, start, reach_cells)):
-        reach_cells *= 2  # the grid's border bounds it: ends by max(rows, cols)
+    if clear is None:
+        assert ideal_free is not None
+        reach_cells = 16.0
+        while math.isinf(base := _clearance_at(ideal_free, start, reach_cells)):
+            reach_cells *= 2  # the grid's border bounds it: ends by max(rows, cols)
+    else:
+        base = float(clear[0][node])
     limit = base + tol_cells
     best: tuple[float, tuple[int, int]] | None = None
     for e in np.flatnonzero((graph.edges[:, 0] == node) | (graph.edges[:, 1] == node)):
-        cells = graph.edge_cells_flat[graph.edge_offsets[e] : graph.edge_offsets[e + 1]]
+        o0, o1 = graph.edge_offsets[e], graph.edge_offsets[e + 1]
+        cells = graph.edge_cells_flat[o0:o1]
+        along = None if clear is None else clear[1][o0:o1]
         if int(graph.edges[e, 0]) != node:
             cells = cells[::-1]
+            along = None if along is None else along[::-1]
         walked = 0.0
         found: tuple[float, tuple[int, int]] | None = None
         for j, (r, c) in enumerate(cells.tolist()):
             if j:
                 walked += math.hypot(r - cells[j - 1][0], c - cells[j - 1][1])
-            if _clearance_at(ideal_free, (r, c), limit) > limit:
+            if along is not None:
+                if float(along[j]) > limit:
+                    break
+            elif _clearance_at(ideal_free, (r, c), limit) > limit:  # type: ignore[arg-type]
                 break
             if traversable[r, c]:
                 found = (walked, (r, c))
@@ -386,12 +401,167 @@ def path_analysis(
     gen = on_ideal_grid(ideal, generated)
     reach = reachable or reachable_space(ideal, robot_radius_m=radius, start=start)
     ig = ideal_graph or voronoi_graph(ideal, robot_radius_m=radius, min_branch_m=branch)
-    res = ideal.resolution_m
+    side = ideal_side(ideal, reach, ig, radius)
+    # R is handed over (no reference left here): generated_side drops it before its last and
+    # largest step, the generated map's Voronoi graph.
+    handed = [reach]
+    del reach, reachable
+    return generated_side(
+        side,
+        handed,
+        gen,
+        radius=radius,
+        branch=branch,
+        unknown_traversable=unknown_traversable,
+        tol=tol,
+        max_path_sources=max_path_sources,
+        max_failed_listed=max_failed_listed,
+    )
 
-    on_r = reach.mask[ig.node_cells[:, 0], ig.node_cells[:, 1]] if ig.n_nodes else np.zeros(0, bool)
+
+@dataclass(frozen=True)
+class IdealSide:
+    """What the path analysis takes from the ideal map alone (:func:`ideal_side`).
+
+    Attributes
+    ----------
+    ideal : OccupancyGrid
+    graph : VoronoiGraph
+        The ideal map's Voronoi graph.
+    keep : (K,) ndarray of int64
+        The graph's nodes on R, the endpoints, as node indices.
+    endpoints : (K, 2) ndarray of int64
+        Their ``[row, col]``.
+    components : (K,) ndarray of int64
+        The ideal graph component of each endpoint.
+    bad_bits : ndarray of uint8
+        ``np.packbits`` of the flat mask of cells a robot cannot stand on in the ideal map:
+        occupied, or clearance below the robot radius.
+    wall_cells : int
+        Occupied ideal cells.
+    clearance : (ndarray, ndarray), optional
+        The ideal clearance [cells] at every node of the graph and at every cell of its
+        ``edge_cells_flat`` (for walking back from an endpoint); None: measured in windows
+        around the cells when needed.
+    distances : dict of int to ndarray, optional
+        Ideal path lengths from an endpoint (the key) to every endpoint of its component, in
+        endpoint order (see :meth:`ideal_distances`); None: no memo, each search stops at the
+        targets it is asked for.
+    """
+
+    ideal: OccupancyGrid
+    graph: VoronoiGraph = field(repr=False)
+    keep: np.ndarray
+    endpoints: np.ndarray
+    components: np.ndarray
+    bad_bits: np.ndarray = field(repr=False)
+    wall_cells: int
+    clearance: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
+    distances: dict[int, np.ndarray] | None = field(default=None, repr=False)
+
+    def bad(self) -> np.ndarray:
+        """The cells of :attr:`bad_bits` as a (rows, cols) bool mask (a new array)."""
+        shape = self.ideal.shape
+        n = shape[0] * shape[1]
+        return np.unpackbits(self.bad_bits, count=n).reshape(shape).view(np.bool_)
+
+    def members(self, a: int) -> np.ndarray:
+        """The endpoints of the component of endpoint ``a``, ``a`` among them, in order."""
+        return np.flatnonzero(self.components == self.components[a])
+
+    def ideal_distances(self, reach: Reachable, a: int, targets: np.ndarray) -> np.ndarray:
+        """Ideal path lengths [m] over R from endpoint ``a`` to the endpoints ``targets`` (all
+        of ``a``'s component). With a memo, the search runs once per source to every endpoint
+        of the component and is kept; a settled distance does not depend on when the search
+        stops, so the values are those of a search to ``targets`` alone."""
+        cols = self.ideal.spec.cols
+        flat = self.endpoints[:, 0] * cols + self.endpoints[:, 1]
+        res = self.ideal.resolution_m
+        if self.distances is None:
+            return grid_distances_to(reach.mask, [int(flat[a])], flat[targets], resolution_m=res)
+        if a not in self.distances:
+            m = self.members(a)
+            self.distances[a] = grid_distances_to(
+                reach.mask, [int(flat[a])], flat[m], resolution_m=res
+            )
+        return self.distances[a][np.searchsorted(self.members(a), targets)]
+
+
+def default_sources(components: np.ndarray, max_path_sources: int) -> np.ndarray:
+    """The sources :func:`path_analysis` picks when every endpoint completes its pairs: up to
+    ``max_path_sources`` spread evenly over the endpoints that have a partner."""
+    return _pick_sources(
+        _Groups(components, np.ones(len(components))).with_completed_pairs(), max_path_sources
+    )
+
+
+def _pick_sources(sources: np.ndarray, max_path_sources: int) -> np.ndarray:
+    if len(sources) > max_path_sources:
+        pick = np.linspace(0, len(sources) - 1, max_path_sources).round().astype(int)
+        sources = sources[np.unique(pick)] if max_path_sources else sources[:0]
+    return sources
+
+
+def ideal_side(
+    ideal: OccupancyGrid,
+    reach: Reachable,
+    graph: VoronoiGraph,
+    radius: float,
+    *,
+    memo: bool = False,
+) -> IdealSide:
+    """The ideal map's part of the path analysis: endpoints, their components, the cells a
+    robot cannot stand on (see :class:`IdealSide`); ``memo`` keeps the ideal searches and
+    measures the ideal clearance along the graph at once (one distance transform)."""
+    on_r = (
+        reach.mask[graph.node_cells[:, 0], graph.node_cells[:, 1]]
+        if graph.n_nodes
+        else np.zeros(0, bool)
+    )
     keep = np.flatnonzero(on_r)
-    endpoints = ig.node_cells[keep]
-    comps = ig.node_components()[keep]
+    bad = reach.clearance_below(radius)
+    walls = ideal.occupied
+    np.logical_or(bad, walls, out=bad)
+    clear = None
+    if memo:
+        # In cells, as the windows of _clearance_at measure it: sqrt of a whole number.
+        c = clearance(reach._free(), resolution_m=1.0)
+        cells = graph.edge_cells_flat
+        clear = (c[graph.node_cells[:, 0], graph.node_cells[:, 1]], c[cells[:, 0], cells[:, 1]])
+        del c
+    return IdealSide(
+        ideal=ideal,
+        graph=graph,
+        keep=keep,
+        endpoints=graph.node_cells[keep],
+        components=graph.node_components()[keep],
+        bad_bits=np.packbits(bad.reshape(-1)),
+        wall_cells=int(np.count_nonzero(walls)),
+        clearance=clear,
+        distances={} if memo else None,
+    )
+
+
+def generated_side(
+    side: IdealSide,
+    handed: list[Reachable],
+    gen: OccupancyGrid,
+    *,
+    radius: float,
+    branch: float,
+    unknown_traversable: bool,
+    tol: float,
+    max_path_sources: int,
+    max_failed_listed: int,
+) -> PathAnalysis:
+    """The path analysis of ``gen`` (on the ideal grid) against the ideal's :class:`IdealSide`;
+    ``handed`` holds R, which is taken out of it (and so released, when the caller kept no
+    other reference) before the generated map's Voronoi graph."""
+    ideal = side.ideal
+    reach = handed.pop()
+    ig = side.graph
+    res = ideal.resolution_m
+    keep, endpoints, comps = side.keep, side.endpoints, side.components
     gen_trav = traversable(gen, robot_radius_m=radius, unknown_traversable=unknown_traversable)
     labels, _ = label_u32(gen_trav, connectivity=4)  # the components grid_distances moves in
     # Each endpoint in the generated map: itself, or the nearest traversable cell within tol,
@@ -399,9 +569,10 @@ def path_analysis(
     snapped = _snap(endpoints, gen_trav, tol / res)
     lost = np.flatnonzero(snapped[:, 0] < 0)
     if len(lost):
-        ideal_free = reach._free()
+        clear = side.clearance
+        ideal_free = reach._free() if clear is None else None
         for i in lost:
-            cell = _retreat(ig, int(keep[i]), ideal_free, gen_trav, tol / res)
+            cell = _retreat(ig, int(keep[i]), ideal_free, gen_trav, tol / res, clear)
             if cell is not None:
                 snapped[i] = cell
         del ideal_free
@@ -420,26 +591,21 @@ def path_analysis(
     # sources spread evenly over the endpoints with a completed pair, to each endpoint they
     # complete a pair with.
     cols = ideal.spec.cols
-    flat = endpoints[:, 0] * cols + endpoints[:, 1]
     flat_gen = snapped[:, 0] * cols + snapped[:, 1]
-    sources = groups.with_completed_pairs()
-    if len(sources) > max_path_sources:
-        pick = np.linspace(0, len(sources) - 1, max_path_sources).round().astype(int)
-        sources = sources[np.unique(pick)] if max_path_sources else sources[:0]
+    sources = _pick_sources(groups.with_completed_pairs(), max_path_sources)
     ratios = []
     for a in sources:
         targets = groups.partners(int(a))
         # Searches that stop once every target is settled (the same distances).
-        di = grid_distances_to(reach.mask, [int(flat[a])], flat[targets], resolution_m=res)
+        di = side.ideal_distances(reach, int(a), targets)
         dg = grid_distances_to(gen_trav, [int(flat_gen[a])], flat_gen[targets], resolution_m=res)
         ok = np.isfinite(di) & (di > 0)
         ratios.append(dg[ok] / di[ok])
 
-    bad = reach.clearance_below(radius)
+    bad = side.bad()
     walls = ideal.occupied
-    np.logical_or(bad, walls, out=bad)
     n_trav = int(np.count_nonzero(gen_trav))
-    n_walls = int(np.count_nonzero(walls))
+    n_walls = side.wall_cells
     np.logical_and(walls, gen_trav, out=walls)
     n_crossed = int(np.count_nonzero(walls))
     del walls
@@ -448,8 +614,8 @@ def path_analysis(
     del gen_trav
     if not n_trav:
         warn_undefined("the breach rate is undefined: the generated map has no traversable cell")
-    # R is not needed past here: when the caller handed it over (score does), it goes now.
-    del reach, reachable
+    # R is not needed past here: when the caller handed it over, it goes now.
+    del reach
     gg = voronoi_graph(
         gen, robot_radius_m=radius, min_branch_m=branch, unknown_traversable=unknown_traversable
     )
