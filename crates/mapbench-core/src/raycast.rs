@@ -327,18 +327,20 @@ impl Dda {
         let n = n.min(SKIM_MAX);
         // Truncation errs by under one unit per column, SKIM_MAX units in all: within FIX_EPS.
         let step = (self.m * self.si as f64 * FIX) as i64;
-        let (behind, ahead) = if UP {
-            (-FIX_EPS, FIX_EPS)
-        } else {
-            (FIX_EPS, -FIX_EPS)
-        };
+        // A ray along a row (no minor component) meets the origin's row only, exactly: no
+        // tolerance, which for an origin on the grid's bottom edge would look at row -1.
+        let eps = if self.sj == 0 { 0 } else { FIX_EPS };
+        let (behind, ahead) = if UP { (-eps, eps) } else { (eps, -eps) };
         let mut b_out = (self.b_at(i + self.up) * FIX) as i64;
         // The origin's row exactly (the origin may lie anywhere in its cell), else with the
         // tolerance.
+        // The tolerance behind may reach past the grid's edge (a ray from its bottom edge at a
+        // slope of 1e-16, say): clamped to it, it still bounds the rows met.
+        let clamp = |p: i64| if UP { p.max(0) } else { p.min(self.nb - 1) };
         let mut p = if origin {
             floor(b_in) as i64
         } else {
-            ((b_in * FIX) as i64 + behind) >> 32
+            clamp(((b_in * FIX) as i64 + behind) >> 32)
         };
         let mut base = i * self.stride_a;
         let (sb, next) = (self.stride_b, self.si * self.stride_a);
@@ -350,7 +352,7 @@ impl Dda {
             if seen != 0 || wide {
                 break;
             }
-            p = (b_out + behind) >> 32;
+            p = clamp((b_out + behind) >> 32);
             b_out += step;
             base += next;
             passed += 1;
@@ -890,6 +892,236 @@ pub fn cast_many(
             max_range,
         )
     })
+}
+
+/// Log2 of the side of the blocks of [`RayCaster`]'s coarse map: 8 x 8 cells.
+const BLOCK_SHIFT: u32 = 3;
+/// Side of a block [cells].
+const BLOCK: i64 = 1 << BLOCK_SHIFT;
+/// Tolerance of the coarse fast path's row bounds [cells]: the bounds are computed by the same
+/// expression as the exact traversal's ([`Dda::b_at`]), so any margin is safe; a small one only
+/// costs a block looked at needlessly now and then.
+const LEAP_EPS: f64 = 1e-7;
+
+/// A mask prepared for many casts: the mask itself and a coarse map of blocks of 8 x 8 cells,
+/// one byte each, non-zero where any cell of the block is occupied (cells beyond the grid's
+/// edge count as free). The casts of [`RayCaster::cast`] are exactly those of [`cast_exact`]
+/// (the same cell, distance and normal, bit for bit; tested against it on random and real
+/// maps), found faster: runs of empty blocks along a ray are passed a block at a time, reading
+/// the coarse map (1/64 of the mask: 256 KiB for 4096 x 4096, which stays in the cache)
+/// instead of the mask, the "empty space skipping" of hierarchical grid traversal (K. Musgrave,
+/// "Grid tracing: fast ray tracing for height fields", Yale tech. report 639, 1988; the
+/// two-level grids of J. Amanatides and A. Woo's traversal in ray tracers). Where a block holds
+/// an occupied cell the column-by-column traversal of [`cast_exact`] takes over, with the same
+/// expressions, so it makes the same decisions.
+pub struct RayCaster {
+    occ: Vec<u8>,
+    blocks: Vec<u8>,
+    rows: usize,
+    cols: usize,
+    block_cols: usize,
+}
+
+impl RayCaster {
+    /// Copies `occ` (non-zero: occupied) and builds its block map, in one pass.
+    ///
+    /// # Errors
+    ///
+    /// [`crate::error::Error::InvalidArgument`] when `occ.len() != rows * cols`,
+    /// [`crate::error::Error::TooLarge`] when the copy or the block map cannot be allocated.
+    pub fn new(occ: &[u8], rows: usize, cols: usize) -> crate::error::Result<RayCaster> {
+        if rows.checked_mul(cols) != Some(occ.len()) {
+            return Err(crate::error::Error::InvalidArgument(format!(
+                "mask of {} cells does not match {rows} x {cols}",
+                occ.len()
+            )));
+        }
+        let (block_rows, block_cols) =
+            (rows.div_ceil(BLOCK as usize), cols.div_ceil(BLOCK as usize));
+        let mut copy = crate::alloc::filled(occ.len(), 0u8, "ray caster mask")?;
+        let mut blocks = crate::alloc::filled(block_rows * block_cols, 0u8, "ray caster blocks")?;
+        for r in 0..rows {
+            let line = &occ[r * cols..(r + 1) * cols];
+            copy[r * cols..(r + 1) * cols].copy_from_slice(line);
+            let out = &mut blocks[(r >> BLOCK_SHIFT) * block_cols..][..block_cols];
+            for (b, chunk) in out.iter_mut().zip(line.chunks(BLOCK as usize)) {
+                *b |= chunk.iter().fold(0u8, |a, &c| a | (c != 0) as u8);
+            }
+        }
+        for b in copy.iter_mut() {
+            *b = (*b != 0) as u8;
+        }
+        Ok(RayCaster {
+            occ: copy,
+            blocks,
+            rows,
+            cols,
+            block_cols,
+        })
+    }
+
+    /// Rows and columns of the grid.
+    pub fn shape(&self) -> (usize, usize) {
+        (self.rows, self.cols)
+    }
+
+    /// The hit of [`cast_exact`] for the ray from `origin` at `angle` (grid frame) within
+    /// `max_range` cells.
+    ///
+    /// # Panics
+    ///
+    /// When `max_range` is negative or NaN.
+    pub fn cast(&self, origin: (f64, f64), angle: f64, max_range: f64) -> Hit {
+        check_sizes(&self.occ, self.rows, self.cols, max_range);
+        self.cast_dir(origin, unit(angle), max_range)
+    }
+
+    /// [`RayCaster::cast`] for a direction vector, as [`cast_dir_exact`].
+    pub(crate) fn cast_dir(&self, origin: (f64, f64), dir: (f64, f64), max_range: f64) -> Hit {
+        let (occ, rows, cols) = (&self.occ[..], self.rows, self.cols);
+        let Some(dda) = Dda::new(origin, dir, rows, cols) else {
+            return Hit::miss(max_range);
+        };
+        match start(&dda, max_range) {
+            Start::Done(hit) => hit,
+            Start::At {
+                i,
+                b_in,
+                origin,
+                inside: false,
+            } => walk_columns(occ, &dda, i, b_in, origin, max_range),
+            Start::At {
+                i, b_in, origin, ..
+            } => self.finish(&dda, i, b_in, origin, max_range),
+        }
+    }
+
+    /// [`finish`] with the coarse fast path first at every block.
+    fn finish(
+        &self,
+        dda: &Dda,
+        mut i: i64,
+        mut b_in: f64,
+        mut origin: bool,
+        max_range: f64,
+    ) -> Hit {
+        let occ = &self.occ[..];
+        let end = dda.fast_end(floor(dda.a0) as i64, max_range);
+        let (bsa, bsb) = if dda.x_major {
+            (1, self.block_cols as i64)
+        } else {
+            (self.block_cols as i64, 1)
+        };
+        let mut entered = true;
+        loop {
+            let n = (end - i) * dda.si;
+            if n > 0 {
+                let leapt = self.leap(dda, i, b_in, end, bsa, bsb);
+                if leapt > 0 {
+                    i += dda.si * leapt;
+                    b_in = dda.b_at(i + 1 - dda.up);
+                    origin = false;
+                }
+                // The fine fast path to the end of the block at most, then the coarse one again.
+                let to_block_end = if dda.si > 0 {
+                    (i | (BLOCK - 1)) - i + 1
+                } else {
+                    i - (i & !(BLOCK - 1)) + 1
+                };
+                let n = ((end - i) * dda.si).min(to_block_end);
+                if n > 0 {
+                    let passed = dda.skim_any(occ, i, b_in, origin, n);
+                    if passed > 0 {
+                        i += dda.si * passed;
+                        b_in = dda.b_at(i + 1 - dda.up);
+                        origin = false;
+                        if passed == n {
+                            continue; // a block boundary: try the coarse path again
+                        }
+                    }
+                }
+            }
+            if !origin && dda.t_major(i + 1 - dda.up) > max_range {
+                return Hit::miss(max_range); // the next column is entered beyond range
+            }
+            match dda.column(occ, i, b_in, origin, &mut entered, max_range) {
+                Col::Done(hit) => return hit,
+                Col::Next(b_out) => {
+                    i += dda.si;
+                    b_in = b_out;
+                    origin = false;
+                }
+            }
+        }
+    }
+
+    /// The coarse fast path: from column `i` (entered at minor coordinate `b_in`, or holding
+    /// the origin there), whole runs of columns to the far edge of their block, as long as
+    /// every block holding a cell the ray may meet in them is empty and the run ends before
+    /// column `end` (see [`Dda::fast_end`]: inside the grid and within range). The rows met in
+    /// a run of columns lie between the ray's minor coordinates where it enters and leaves it,
+    /// corners included (see [`Dda::column`]), so the blocks of the rows from
+    /// `floor(min - eps)` to `floor(max + eps)` hold them all. Returns the number of columns
+    /// passed, all of whose cells are free.
+    #[inline(always)]
+    fn leap(&self, dda: &Dda, i0: i64, b_in: f64, end: i64, bsa: i64, bsb: i64) -> i64 {
+        let blocks = &self.blocks[..];
+        let (mut i, mut b) = (i0, b_in);
+        loop {
+            let last = if dda.si > 0 {
+                i | (BLOCK - 1)
+            } else {
+                i & !(BLOCK - 1)
+            };
+            if (end - last) * dda.si <= 0 {
+                break;
+            }
+            let b_out = dda.b_at(last + dda.up);
+            let (lo, hi) = if b_out >= b { (b, b_out) } else { (b_out, b) };
+            // Inside the grid (fast_end keeps b a thousandth of a cell inside), so truncation
+            // is floor; a bound a hair below zero truncates to row 0, the origin's own row.
+            let (p, q) = (
+                ((lo - LEAP_EPS) as i64) >> BLOCK_SHIFT,
+                (((hi + LEAP_EPS) as i64).min(dda.nb - 1)) >> BLOCK_SHIFT,
+            );
+            let base = (i >> BLOCK_SHIFT) * bsa;
+            let mut seen = blocks[(base + p * bsb) as usize] | blocks[(base + q * bsb) as usize];
+            if q - p >= 2 {
+                seen |= blocks[(base + (p + 1) * bsb) as usize];
+            }
+            if seen != 0 {
+                break;
+            }
+            i = last + dda.si;
+            b = b_out;
+        }
+        (i - i0) * dda.si
+    }
+
+    /// Casts ray `k` from `origins[k]` at `angles[k]`, as [`cast_many`] without a distance
+    /// field (the same hits), spread over up to `max_threads` threads (0: all cores) for large
+    /// batches; the output is in input order and does not depend on the number of threads.
+    ///
+    /// # Panics
+    ///
+    /// When the slices differ in length or `max_range` is negative or NaN.
+    pub fn cast_many(
+        &self,
+        origins: &[(f64, f64)],
+        angles: &[f64],
+        max_range: f64,
+        max_threads: usize,
+    ) -> Vec<Hit> {
+        check_sizes(&self.occ, self.rows, self.cols, max_range);
+        assert_eq!(
+            origins.len(),
+            angles.len(),
+            "origins and angles differ in length"
+        );
+        par_map_on(origins.len(), RAYS_PER_THREAD, max_threads, |k| {
+            self.cast_dir(origins[k], unit(angles[k]), max_range)
+        })
+    }
 }
 
 /// Largest `radius` accepted by [`surface_normal`].
@@ -1441,6 +1673,144 @@ mod tests {
         }
     }
 
+    /// Rays for the caster checks: origins anywhere (inside, outside, on cell boundaries and
+    /// block boundaries), angles uniform plus the axes and diagonals, ranges short to infinite.
+    fn mixed_ray(rng: &mut Lcg, rows: usize, cols: usize, k: usize) -> ((f64, f64), f64, f64) {
+        let origin = match k % 7 {
+            0 => (rng.below(cols as u64 + 1) as f64, rng.unit() * rows as f64),
+            1 => (
+                rng.unit() * cols as f64,
+                (rng.below(rows as u64 / 8 + 1) * 8) as f64,
+            ),
+            2 => (
+                (rng.unit() - 0.25) * 2.0 * cols as f64,
+                (rng.unit() - 0.25) * 2.0 * rows as f64,
+            ),
+            _ => (rng.unit() * cols as f64, rng.unit() * rows as f64),
+        };
+        let angle = if k % 11 == 3 {
+            rng.below(8) as f64 * std::f64::consts::FRAC_PI_4
+        } else {
+            rng.unit() * std::f64::consts::TAU
+        };
+        let max_range = [3.0, 12.5, 40.0, 100.0, 1000.0, f64::INFINITY][k % 6];
+        (origin, angle, max_range)
+    }
+
+    #[test]
+    fn ray_caster_matches_the_exact_kernel_bit_for_bit_on_random_grids() {
+        // Grids from 1 cell to a few blocks, densities from empty to cluttered, sides that are
+        // not multiples of the block: every hit, distance and normal identical to cast_exact's.
+        let mut rng = Lcg(99);
+        let mut hits = 0usize;
+        for trial in 0..300 {
+            let rows = 1 + (trial * 13) % 71;
+            let cols = 1 + (trial * 7) % 83;
+            let density = [0u64, 1, 3, 10, 30][trial % 5];
+            let occ: Vec<u8> = (0..rows * cols)
+                .map(|_| {
+                    if rng.below(1000) < density * 10 {
+                        1 + rng.below(255) as u8
+                    } else {
+                        0
+                    }
+                })
+                .collect();
+            let caster = RayCaster::new(&occ, rows, cols).unwrap();
+            for k in 0..60 {
+                let (origin, angle, max_range) = mixed_ray(&mut rng, rows, cols, k);
+                let old = cast_exact(&occ, rows, cols, origin, angle, max_range);
+                let new = caster.cast(origin, angle, max_range);
+                assert_eq!(
+                    new, old,
+                    "trial {trial} ray {k}: {origin:?} {angle} {max_range}"
+                );
+                hits += old.cell.is_some() as usize;
+            }
+        }
+        assert!(hits > 3000, "{hits} hits");
+    }
+
+    #[test]
+    fn ray_caster_matches_the_exact_kernel_on_floor_plans_and_open_space() {
+        // Large grids where the coarse path leaps far: rooms with doors, scattered pillars,
+        // an empty grid (every ray leaves it or runs out of range).
+        let mut rng = Lcg(5);
+        let plans: Vec<(Vec<u8>, usize, usize)> = vec![
+            (floor_plan(300, 60, 4, 20), 300, 300),
+            (floor_plan(257, 37, 1, 9), 257, 257),
+            (vec![0u8; 200 * 333], 200, 333),
+            {
+                let (rows, cols) = (301, 203);
+                let mut occ = vec![0u8; rows * cols];
+                for _ in 0..60 {
+                    let (r, c) = (
+                        rng.below(rows as u64) as usize,
+                        rng.below(cols as u64) as usize,
+                    );
+                    occ[r * cols + c] = 1;
+                }
+                (occ, rows, cols)
+            },
+        ];
+        for (p, (occ, rows, cols)) in plans.iter().enumerate() {
+            let caster = RayCaster::new(occ, *rows, *cols).unwrap();
+            assert_eq!(caster.shape(), (*rows, *cols));
+            let origins: Vec<(f64, f64)> = (0..3000)
+                .map(|k| mixed_ray(&mut rng, *rows, *cols, k).0)
+                .collect();
+            let angles: Vec<f64> = (0..3000).map(|_| rng.unit() * 7.0 - 0.5).collect();
+            for max_range in [100.0, f64::INFINITY] {
+                let many = caster.cast_many(&origins, &angles, max_range, 0);
+                let old = cast_many(occ, None, *rows, *cols, &origins, &angles, max_range);
+                assert_eq!(many, old, "plan {p}");
+            }
+        }
+    }
+
+    #[test]
+    fn ray_caster_by_hand() {
+        // 16 x 16, one occupied cell at row 11, col 13 (block (1, 1)); blocks (0, 0), (0, 1) and
+        // (1, 0) are empty. A ray from (0.5, 11.5) along +u leaps block column 0 and enters
+        // the cell's west face at u = 13: distance 12.5, normal (-1, 0).
+        let mut occ = vec![0u8; 256];
+        occ[11 * 16 + 13] = 1;
+        let caster = RayCaster::new(&occ, 16, 16).unwrap();
+        let hit = caster.cast((0.5, 11.5), 0.0, 100.0);
+        assert_eq!(hit.cell, Some(11 * 16 + 13));
+        assert_eq!(hit.distance, 12.5);
+        assert_eq!(hit.normal, (-1.0, 0.0));
+        // Along +v from (13.5, 0.5): enters the south face at v = 11, distance 10.5.
+        let up = caster.cast((13.5, 0.5), std::f64::consts::FRAC_PI_2, 100.0);
+        assert_eq!((up.cell, up.distance), (Some(11 * 16 + 13), 10.5));
+        // Short of it: a miss at the range; along row 5: leaves the grid, a miss.
+        assert_eq!(caster.cast((0.5, 11.5), 0.0, 12.0), Hit::miss(12.0));
+        assert_eq!(caster.cast((0.5, 5.5), 0.0, 100.0), Hit::miss(100.0));
+        // Along the bottom edge of the grid (v = 0 exactly, angle 0): the old fast path looked
+        // at row -1 there and panicked; the ray runs along row 0 and leaves the grid.
+        assert_eq!(
+            cast_exact(&occ, 16, 16, (11.0, 0.0), 0.0, 3.0),
+            Hit::miss(3.0)
+        );
+        assert_eq!(caster.cast((11.0, 0.0), 0.0, 3.0), Hit::miss(3.0));
+        assert_eq!(caster.cast((0.5, 0.0), 0.0, 100.0), Hit::miss(100.0));
+        // At angle pi the direction's minor component is 1.2e-16, not 0: the tolerance behind
+        // the ray reached row -1 (a panic too); it now stops at the grid's edge. The ray runs
+        // along row 0 to the west edge.
+        let west = std::f64::consts::PI;
+        assert_eq!(
+            cast_exact(&occ, 16, 16, (12.5, 0.0), west, 3.0),
+            Hit::miss(3.0)
+        );
+        assert_eq!(caster.cast((12.5, 0.0), west, 30.0), Hit::miss(30.0));
+        assert_eq!(
+            caster.cast((3.5, 16.0 - 1e-12), -1e-17, 30.0),
+            Hit::miss(30.0)
+        );
+        // A size that does not match is an error, not a panic.
+        assert!(RayCaster::new(&occ, 16, 15).is_err());
+    }
+
     #[test]
     fn cast_many_keeps_order_and_agrees_with_single_casts() {
         let mut rng = Lcg(5);
@@ -1668,6 +2038,18 @@ mod tests {
             }
             let field_secs = t.elapsed().as_secs_f64() - draw_secs;
             assert_eq!(sum_exact, sum_field);
+            let caster = RayCaster::new(&occ, side, side).unwrap();
+            let t = std::time::Instant::now();
+            let mut sum_caster = 0.0;
+            for (o, a) in rays(1) {
+                sum_caster += caster.cast(o, a, range).distance;
+            }
+            let caster_secs = t.elapsed().as_secs_f64() - draw_secs;
+            assert_eq!(sum_exact, sum_caster);
+            println!(
+                "{side} x {side}: RayCaster {:.1} M rays/s (single thread)",
+                n as f64 / caster_secs / 1e6
+            );
             let (origins, angles): (Vec<_>, Vec<_>) = rays(1).take(n / 4).unzip();
             let t = std::time::Instant::now();
             let many = cast_many(&occ, Some(&d), side, side, &origins, &angles, range);
