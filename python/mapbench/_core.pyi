@@ -74,6 +74,14 @@ def cast_rays(
     poses: NDArray[np.float64],
     max_range: float,
 ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64]]: ...
+class RayCaster:
+    def __init__(self, occ: NDArray[np.uint8]) -> None: ...
+    @property
+    def shape(self) -> tuple[int, int]: ...
+    def cast(
+        self, poses: NDArray[np.float64], max_range: float, threads: int = 0
+    ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64]]: ...
+
 def sonar_scan(
     occ: NDArray[np.uint8],
     dist: NDArray[np.float64] | None,

@@ -22,6 +22,7 @@ if TYPE_CHECKING:
     from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
+    "RayCaster",
     "RayHits",
     "VoronoiGraph",
     "cast_rays",
@@ -705,6 +706,111 @@ class RayHits:
     normals: NDArray[np.float64]
 
 
+class RayCaster:
+    """A map prepared for many ray casts: its occupied cells (``p > 0.5``) copied once, with a
+    coarse map of 8 x 8-cell blocks that lets rays leap over empty space.
+
+    :meth:`cast` gives exactly the hits of :func:`cast_rays` (the same cells, ranges and
+    normals, bit for bit), without the per-call work of preparing the map, so a batch of rays
+    costs its rays only. The map is copied: changing ``grid`` afterwards does not change the
+    caster.
+
+    Parameters
+    ----------
+    grid : OccupancyGrid
+
+    Notes
+    -----
+    Exact grid traversal (Amanatides & Woo [1]_), organised column by column along each ray's
+    major axis; runs of empty blocks are passed a block at a time, reading the block map (1/64
+    of the grid) instead of the cells, the empty-space skipping of hierarchical grid traversal
+    (Musgrave [2]_). See ``crates/mapbench-core/src/raycast.rs``.
+
+    References
+    ----------
+    .. [1] J. Amanatides and A. Woo, "A Fast Voxel Traversal Algorithm for Ray Tracing",
+       Eurographics 1987.
+    .. [2] F. K. Musgrave, "Grid Tracing: Fast Ray Tracing for Height Fields", Yale University
+       technical report YALEU/DCS/RR-639, 1988.
+
+    Examples
+    --------
+    >>> from mapbench import GridSpec, OccupancyGrid
+    >>> g = OccupancyGrid([[0, 0, 0, 1]], GridSpec(0.5, rows=1, cols=4))
+    >>> RayCaster(g).cast([(0.25, 0.25)], [0.0], max_range_m=5.0).ranges_m.tolist()
+    [1.25]
+    """
+
+    def __init__(self, grid: OccupancyGrid) -> None:
+        if not isinstance(grid, OccupancyGrid):
+            raise InvalidInputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
+        checks.check_allocation(grid.spec.rows * grid.spec.cols * 2, "grid")
+        self.spec = grid.spec
+        self._caster = _core.RayCaster(np.ascontiguousarray(grid.occupied, np.uint8))
+
+    def cast(
+        self, origins: ArrayLike, angles: ArrayLike, *, max_range_m: float, threads: int = 0
+    ) -> RayHits:
+        """Casts one ray from each origin at each angle, on up to ``threads`` cores.
+
+        Parameters
+        ----------
+        origins : (N, 2) array_like of float
+            World ``(x_m, y_m)`` of each ray's origin.
+        angles : (N,) array_like of float
+            World heading of each ray [rad].
+        max_range_m : float
+        threads : int, optional
+            Most threads to use (0, the default: all cores; a batch under 8192 rays a thread
+            runs on one).
+
+        Returns
+        -------
+        RayHits
+        """
+        spec = self.spec
+        rng = check_length(max_range_m, "max_range_m")
+        if isinstance(threads, bool) or not isinstance(threads, int | np.integer) or threads < 0:
+            raise InvalidInputError(f"threads must be a whole number >= 0, got {threads!r}")
+        poses = _local_poses(spec, origins, angles)
+        d, cells, normal = self._caster.cast(poses, rng / spec.resolution_m, int(threads))
+        return _hits(spec, d, cells, normal, rng)
+
+
+def _local_poses(spec: GridSpec, origins: ArrayLike, angles: ArrayLike) -> NDArray[np.float64]:
+    """Checked world origins and headings as grid-local ``(u, v, angle)`` rows."""
+    o = checks.as_array(origins, "origins", np.float64)
+    if o.size % 2:
+        raise InvalidInputError(f"origins must be (N, 2) points (x_m, y_m), got shape {o.shape}")
+    o = o.reshape(-1, 2)
+    a = checks.as_array(angles, "angles", np.float64).ravel()
+    if len(o) != len(a):
+        raise InvalidInputError(f"{len(o)} origins but {len(a)} angles")
+    if not (np.isfinite(o).all() and np.isfinite(a).all()):
+        raise InvalidInputError("origins and angles must be finite")
+    poses = np.empty((len(a), 3))
+    poses[:, 0], poses[:, 1] = spec.world_to_local(o[:, 0], o[:, 1])
+    np.subtract(a, spec.origin_yaw_rad, out=poses[:, 2])
+    return poses
+
+
+def _hits(
+    spec: GridSpec,
+    d: NDArray[np.float64],
+    cells: NDArray[np.int64],
+    normal: NDArray[np.float64],
+    rng: float,
+) -> RayHits:
+    """The kernel's grid-local hits as world :class:`RayHits`."""
+    if spec.origin_yaw_rad != 0.0:
+        c, s = math.cos(spec.origin_yaw_rad), math.sin(spec.origin_yaw_rad)
+        normal = np.stack(
+            [c * normal[:, 0] - s * normal[:, 1], s * normal[:, 0] + c * normal[:, 1]], axis=1
+        )
+    ranges = np.multiply(d, spec.resolution_m, out=d)
+    return RayHits(np.minimum(ranges, rng, out=ranges), cells, normal)
+
+
 def cast_rays(
     grid: OccupancyGrid,
     origins: ArrayLike,
@@ -726,7 +832,9 @@ def cast_rays(
     accelerated : bool, optional
         March on the distance field of the occupied cells before the exact traversal: the same
         results, but slower on every map measured here (each step is a random read of an
-        8-byte field, where the traversal reads the 1-byte mask in order), so off by default.
+        8-byte field), so off by default. Without it the rays are cast by a
+        :class:`RayCaster` made for the call; to cast many batches on one map, make one
+        :class:`RayCaster` and call its :meth:`~RayCaster.cast`.
 
     Notes
     -----
@@ -747,28 +855,15 @@ def cast_rays(
     """
     if not isinstance(grid, OccupancyGrid):
         raise InvalidInputError(f"grid must be an OccupancyGrid, got {type(grid).__name__}")
-    o = checks.as_array(origins, "origins", np.float64)
-    if o.size % 2:
-        raise InvalidInputError(f"origins must be (N, 2) points (x_m, y_m), got shape {o.shape}")
-    o = o.reshape(-1, 2)
-    a = checks.as_array(angles, "angles", np.float64).ravel()
-    if len(o) != len(a):
-        raise InvalidInputError(f"{len(o)} origins but {len(a)} angles")
-    if not (np.isfinite(o).all() and np.isfinite(a).all()):
-        raise InvalidInputError("origins and angles must be finite")
     spec = grid.spec
     rng = check_length(max_range_m, "max_range_m")
-    u, v = spec.world_to_local(o[:, 0], o[:, 1])
-    poses = np.ascontiguousarray(np.stack([u, v, a - spec.origin_yaw_rad], axis=1))
+    poses = _local_poses(spec, origins, angles)
+    if not accelerated:
+        d, cells, normal = RayCaster(grid)._caster.cast(poses, rng / spec.resolution_m)
+        return _hits(spec, d, cells, normal, rng)
     occ = np.ascontiguousarray(grid.occupied, np.uint8)
-    dist = None
-    if accelerated and grid.occupied.any():
-        dist = distance_transform(grid.occupied)
+    dist = distance_transform(grid.occupied) if grid.occupied.any() else None
     d, cell, normal = _core.cast_rays(occ, dist, poses, rng / spec.resolution_m)
-    c, s = math.cos(spec.origin_yaw_rad), math.sin(spec.origin_yaw_rad)
-    world_normal = np.stack(
-        [c * normal[:, 0] - s * normal[:, 1], s * normal[:, 0] + c * normal[:, 1]], axis=1
-    )
     cols = max(spec.cols, 1)
     cells = np.where(cell[:, None] >= 0, np.stack([cell // cols, cell % cols], axis=1), -1)
-    return RayHits(np.minimum(d * spec.resolution_m, rng), cells, world_normal)
+    return _hits(spec, d, cells, normal, rng)

@@ -84,23 +84,74 @@ pub(crate) fn column_pass<S: RowStore + ?Sized>(
 }
 
 /// Pass 2 for one row: the lower envelope of the parabolas `(c - q)² + f(q)`.
+///
+/// In integers: `f(q)` is a squared whole number of cells, and the abscissa where parabolas `p`
+/// and `q > p` meet is the fraction `s = ((f(q) + q²) - (f(p) + p²)) / (2 (q - p))`, kept as its
+/// numerator and denominator and compared by cross-multiplication, so the envelope is built
+/// without a division (the divisions were most of the pass). The comparisons are exact, as the
+/// floating-point ones they replace were (each side is a correctly rounded quotient of whole
+/// numbers that differ, when they differ, by far more than a rounding), so the envelope, its
+/// ties and the nearest features are the same. Products stay below 2^63 for sides up to 10^6.
 pub(crate) struct RowPass {
     cols: usize,
-    f: Vec<f64>,
-    v: Vec<usize>,
-    z: Vec<f64>,
+    /// `f(q)`, `i64::MAX` where there is no feature in the column.
+    f: Vec<i64>,
+    /// Columns of the parabolas on the envelope.
+    v: Vec<u32>,
+    /// `z[k] = zn[k] / zd[k]`: where parabola `k` starts to be lowest (`zd > 0`; `k >= 1`).
+    zn: Vec<i64>,
+    zd: Vec<i64>,
     br: Vec<u32>,
 }
+
+/// No feature in the column (pass 1) or the row (pass 2).
+const NONE: i64 = i64::MAX;
 
 impl RowPass {
     pub(crate) fn new(cols: usize) -> Self {
         RowPass {
             cols,
-            f: vec![0.0; cols],
+            f: vec![NONE; cols],
             v: vec![0; cols],
-            z: vec![0.0; cols + 1],
+            zn: vec![0; cols + 1],
+            zd: vec![1; cols + 1],
             br: vec![0; cols],
         }
+    }
+
+    /// The lower envelope of the parabolas of `self.f`; returns the index of its last
+    /// parabola, `None` when the row has no feature.
+    #[inline]
+    fn envelope(&mut self) -> Option<usize> {
+        let (f, v, zn, zd) = (&self.f, &mut self.v, &mut self.zn, &mut self.zd);
+        let mut k = usize::MAX;
+        for (q, &fq) in f.iter().enumerate() {
+            if fq == NONE {
+                continue;
+            }
+            let qi = q as i64;
+            let hq = fq + qi * qi;
+            if k == usize::MAX {
+                v[0] = q as u32;
+                k = 0;
+                continue;
+            }
+            loop {
+                let p = v[k] as i64;
+                let (num, den) = (hq - (f[p as usize] + p * p), 2 * (qi - p));
+                // s <= z[k] (z[0] is minus infinity): parabola k is nowhere lowest.
+                if k > 0 && num as i128 * zd[k] as i128 <= zn[k] as i128 * den as i128 {
+                    k -= 1;
+                    continue;
+                }
+                k += 1;
+                v[k] = q as u32;
+                zn[k] = num;
+                zd[k] = den;
+                break;
+            }
+        }
+        (k != usize::MAX).then_some(k)
     }
 
     /// Row `r`, whose column-pass rows are `br_of(c)`: writes the squared distances to `out`
@@ -113,77 +164,50 @@ impl RowPass {
         nearest: Option<&mut [i64]>,
     ) {
         let cols = self.cols;
-        let none = u32::MAX;
-        let (f, v, z, br) = (&mut self.f, &mut self.v, &mut self.z, &mut self.br);
-        let mut any = false;
         for c in 0..cols {
             let b = br_of(c);
-            br[c] = b.unwrap_or(none);
-            f[c] = match b {
-                None => f64::INFINITY,
+            self.br[c] = b.unwrap_or(u32::MAX);
+            self.f[c] = match b {
+                None => NONE,
                 Some(b) => {
-                    any = true;
-                    let d = (b as f64) - (r as f64);
+                    let d = b as i64 - r as i64;
                     d * d
                 }
             };
         }
-        if !any {
+        let Some(top) = self.envelope() else {
             out.fill(f64::INFINITY);
             if let Some(nn) = nearest {
                 nn.fill(-1);
             }
             return;
-        }
-        let mut k = 0usize;
-        let mut started = false;
-        for q in 0..cols {
-            if f[q].is_infinite() {
-                continue;
-            }
-            if !started {
-                v[0] = q;
-                z[0] = f64::NEG_INFINITY;
-                z[1] = f64::INFINITY;
-                started = true;
-                continue;
-            }
-            let qf = q as f64;
-            loop {
-                let p = v[k] as f64;
-                let s = ((f[q] + qf * qf) - (f[v[k]] + p * p)) / (2.0 * (qf - p));
-                if s <= z[k] && k > 0 {
-                    k -= 1;
-                    continue;
-                }
-                if s <= z[k] {
-                    // k == 0 and z[0] = -inf: cannot happen, s is finite.
-                    unreachable!("lower envelope lost its first parabola");
-                }
-                k += 1;
-                v[k] = q;
-                z[k] = s;
-                z[k + 1] = f64::INFINITY;
-                break;
-            }
-        }
-        k = 0;
-        for (c, o) in out.iter_mut().enumerate() {
-            let cf = c as f64;
-            while z[k + 1] < cf {
-                k += 1;
-            }
-            let p = v[k] as f64;
-            *o = (cf - p) * (cf - p) + f[v[k]];
-        }
+        };
+        self.fill(top, out);
         if let Some(line) = nearest {
-            k = 0;
+            let (v, zn, zd, br) = (&self.v, &self.zn, &self.zd, &self.br);
+            let mut k = 0;
             for (c, o) in line.iter_mut().enumerate() {
-                while z[k + 1] < c as f64 {
+                while k < top && zn[k + 1] < c as i64 * zd[k + 1] {
                     k += 1;
                 }
-                *o = br[v[k]] as i64 * cols as i64 + v[k] as i64;
+                let p = v[k] as usize;
+                *o = br[p] as i64 * cols as i64 + p as i64;
             }
+        }
+    }
+
+    /// The envelope's values at every column, as `f64`.
+    #[inline]
+    fn fill(&self, top: usize, out: &mut [f64]) {
+        let (f, v, zn, zd) = (&self.f, &self.v, &self.zn, &self.zd);
+        let mut k = 0;
+        for (c, o) in out.iter_mut().enumerate() {
+            let ci = c as i64;
+            while k < top && zn[k + 1] < ci * zd[k + 1] {
+                k += 1;
+            }
+            let p = v[k] as i64;
+            *o = ((ci - p) * (ci - p) + f[p as usize]) as f64;
         }
     }
 }
@@ -197,24 +221,70 @@ pub fn squared_edt(features: &[u8], rows: usize, cols: usize, want_nearest: bool
         "mask size does not match rows x cols"
     );
     let n = rows * cols;
+    if !want_nearest {
+        return Edt {
+            squared: squared_only(features, rows, cols),
+            nearest: None,
+        };
+    }
     // The column pass keeps its rows in the output buffer, which row r of pass 2 reads (through
     // a copy of the row) before overwriting it.
     let mut squared = vec![f64::INFINITY; n];
     column_pass(features, rows, cols, |f| f != 0, squared.as_mut_slice());
-    let mut nearest = if want_nearest {
-        Some(vec![-1i64; n])
-    } else {
-        None
-    };
+    let mut nearest = vec![-1i64; n];
     let mut pass = RowPass::new(cols);
     let mut line = vec![f64::INFINITY; cols];
     for r in 0..rows {
         let out = &mut squared[r * cols..(r + 1) * cols];
         line.copy_from_slice(out);
-        let nn = nearest.as_mut().map(|v| &mut v[r * cols..(r + 1) * cols]);
-        pass.run(r, |c| RowStore::get(line.as_slice(), c), out, nn);
+        let nn = &mut nearest[r * cols..(r + 1) * cols];
+        pass.run(r, |c| RowStore::get(line.as_slice(), c), out, Some(nn));
     }
-    Edt { squared, nearest }
+    Edt {
+        squared,
+        nearest: Some(nearest),
+    }
+}
+
+/// Vertical distances of pass 1 at or above this mean no feature in the column (a distance is
+/// below `rows`, which is below 2^31 for any grid that fits in memory).
+const FAR: u32 = u32::MAX / 2;
+
+/// [`squared_edt`] without nearest features: pass 1 as two branch-free sweeps of vertical
+/// distances (one row at a time, the compiler's vector code), kept in the output buffer, then
+/// pass 2 on each row.
+fn squared_only(features: &[u8], rows: usize, cols: usize) -> Vec<f64> {
+    let mut out = vec![0.0f64; rows * cols];
+    let mut run = vec![FAR; cols];
+    for r in 0..rows {
+        let line = &features[r * cols..(r + 1) * cols];
+        let dst = &mut out[r * cols..(r + 1) * cols];
+        for ((d, &m), o) in run.iter_mut().zip(line).zip(dst.iter_mut()) {
+            *d = if m != 0 { 0 } else { (*d + 1).min(FAR) };
+            *o = *d as f64;
+        }
+    }
+    run.fill(FAR);
+    let mut pass = RowPass::new(cols);
+    for r in (0..rows).rev() {
+        let line = &features[r * cols..(r + 1) * cols];
+        let dst = &mut out[r * cols..(r + 1) * cols];
+        for (((d, &m), o), f) in run
+            .iter_mut()
+            .zip(line)
+            .zip(dst.iter())
+            .zip(pass.f.iter_mut())
+        {
+            *d = if m != 0 { 0 } else { (*d + 1).min(FAR) };
+            let g = (*d).min(*o as u32) as i64;
+            *f = if g >= FAR as i64 { NONE } else { g * g };
+        }
+        match pass.envelope() {
+            Some(top) => pass.fill(top, dst),
+            None => dst.fill(f64::INFINITY),
+        }
+    }
+    out
 }
 
 /// Whether each cell's distance to the nearest non-free cell is at least `min_m`, for square
@@ -327,7 +397,14 @@ mod tests {
                 })
                 .collect();
             let e = squared_edt(&m, rows, cols, true);
-            assert_eq!(e.squared, brute(&m, rows, cols), "trial {trial}");
+            let want = brute(&m, rows, cols);
+            assert_eq!(e.squared, want, "trial {trial}");
+            // The path without nearest features (its own pass 1) gives the same distances.
+            assert_eq!(
+                squared_edt(&m, rows, cols, false).squared,
+                want,
+                "trial {trial}"
+            );
             let nn = e.nearest.unwrap();
             for (i, &j) in nn.iter().enumerate() {
                 if j < 0 {

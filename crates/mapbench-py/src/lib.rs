@@ -5,6 +5,7 @@
 //! kernel, and kernel errors become Python exceptions in one place, [`to_py_err`].
 
 mod builders;
+mod raycaster;
 use mapbench_core::{
     edt, label as cc, lines, localise, paths, raster, raycast, sonar, visibility, voronoi, Error,
     GridSpec,
@@ -738,6 +739,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(cast_rays, m)?)?;
     m.add_function(wrap_pyfunction!(sonar_scan, m)?)?;
     builders::register(m)?;
+    raycaster::register(m)?;
     register_localise(m)?;
     Ok(())
 }
