@@ -20,7 +20,9 @@ machine hits every row alike):
   Localization", ICRA 2018), built beside the project (``/work/peers/range_libc`` or
   ``$RANGE_LIBC_PATH``, the folder holding the compiled ``range_libc`` module), single-threaded
   C++: Bresenham's line (``BL``), ray marching on a distance field (``RM``), compressed
-  directional distance transform with pruning (``CDDT``). None of them is exact in mapbench's
+  directional distance transform (``CDDT``, 108 headings, unpruned: its ``prune()`` ran for
+  more than 15 minutes on one 4096 x 4096 plan here without finishing, in ``std::set``
+  inserts, and is not run). None of them is exact in mapbench's
   sense (the cell entered, the distance to its face); their mean and 95th-percentile range errors
   against the exact ranges are shown. Its giant lookup table (``GLT``) would need
   4096^2 x 108 x 2 bytes (3.6 GB) and is not run. When range_libc is absent, its rows say so.
@@ -132,9 +134,9 @@ def measure(
         omap = rlc.PyOMap(np.ascontiguousarray(occ.T.astype(bool)))  # x = u (column), y = v
         peers["range_libc BL"] = rlc.PyBresenhamsLine(omap, RANGE_CELLS)
         peers["range_libc RM"] = rlc.PyRayMarching(omap, RANGE_CELLS)
-        cddt = rlc.PyCDDTCast(omap, RANGE_CELLS, THETA_DISC)
-        cddt.prune()
-        peers["range_libc CDDT (pruned)"] = cddt
+        t = time.perf_counter()
+        peers["range_libc CDDT"] = rlc.PyCDDTCast(omap, RANGE_CELLS, THETA_DISC)
+        print(f"- {name}: range_libc CDDT built in {time.perf_counter() - t:.1f} s", flush=True)
     rows = []
     for qname, poses in _queries(occ, seed=len(name)).items():
         rows += _one_set(qname, poses, occ, caster, api, peers)

@@ -251,8 +251,8 @@ pub fn squared_edt(features: &[u8], rows: usize, cols: usize, want_nearest: bool
 const FAR: u32 = u32::MAX / 2;
 
 /// [`squared_edt`] without nearest features: pass 1 as two branch-free sweeps of vertical
-/// distances (one row at a time, the compiler's vector code), kept in the output buffer, then
-/// pass 2 on each row.
+/// distances (one row at a time, the compiler's vector code), the first kept in the output
+/// buffer as raw bits, the second feeding pass 2 row by row as it completes.
 fn squared_only(features: &[u8], rows: usize, cols: usize) -> Vec<f64> {
     let mut out = vec![0.0f64; rows * cols];
     let mut run = vec![FAR; cols];
@@ -261,7 +261,8 @@ fn squared_only(features: &[u8], rows: usize, cols: usize) -> Vec<f64> {
         let dst = &mut out[r * cols..(r + 1) * cols];
         for ((d, &m), o) in run.iter_mut().zip(line).zip(dst.iter_mut()) {
             *d = if m != 0 { 0 } else { (*d + 1).min(FAR) };
-            *o = *d as f64;
+            // Kept as the bits of the f64 (no conversion either way); overwritten in pass 2.
+            *o = f64::from_bits(*d as u64);
         }
     }
     run.fill(FAR);
@@ -276,7 +277,7 @@ fn squared_only(features: &[u8], rows: usize, cols: usize) -> Vec<f64> {
             .zip(pass.f.iter_mut())
         {
             *d = if m != 0 { 0 } else { (*d + 1).min(FAR) };
-            let g = (*d).min(*o as u32) as i64;
+            let g = (*d).min(o.to_bits() as u32) as i64;
             *f = if g >= FAR as i64 { NONE } else { g * g };
         }
         match pass.envelope() {

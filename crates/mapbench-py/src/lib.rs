@@ -200,6 +200,14 @@ fn distance_transform<'py>(
     guard_cells(rows * cols, per_cell, "distance_transform")?;
     let m = slice(&features, "features")?;
     let e = py.detach(|| {
+        if !return_indices {
+            // The square root is taken as each row of the second pass completes.
+            let squared = edt::distance(m, rows, cols, resolution_m);
+            return edt::Edt {
+                squared,
+                nearest: None,
+            };
+        }
         let mut e = edt::squared_edt(m, rows, cols, return_indices);
         for x in e.squared.iter_mut() {
             *x = x.sqrt() * resolution_m;
