@@ -49,6 +49,30 @@ fn ceil(x: f64) -> f64 {
     -floor(-x)
 }
 
+/// A mask's cells by flat index `row * cols + col`: non-zero where occupied.
+pub(crate) trait Mask {
+    fn at(&self, k: usize) -> u8;
+}
+
+impl Mask for [u8] {
+    #[inline(always)]
+    fn at(&self, k: usize) -> u8 {
+        self[k]
+    }
+}
+
+/// A mask packed one bit a cell, bit `k % 64` of word `k / 64` for flat index `k` (rows run on
+/// from word to word without padding): 1/8 of the bytes, so a 4096 x 4096 mask (2 MiB) stays in
+/// a core's second-level cache where the byte mask (16 MiB) does not.
+pub(crate) struct Bits<'a>(&'a [u64]);
+
+impl Mask for Bits<'_> {
+    #[inline(always)]
+    fn at(&self, k: usize) -> u8 {
+        ((self.0[k >> 6] >> (k & 63)) & 1) as u8
+    }
+}
+
 /// What a ray met.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Hit {
@@ -237,9 +261,9 @@ impl Dda {
     /// it at minor coordinate `b_in` (from the origin when `origin`). `entered` says whether the
     /// ray has been inside the grid yet: cells outside it before that are skipped, after it the
     /// ray has left.
-    fn column(
+    fn column<M: Mask + ?Sized>(
         &self,
-        occ: &[u8],
+        occ: &M,
         i: i64,
         b_in: f64,
         origin: bool,
@@ -293,7 +317,7 @@ impl Dda {
                     return miss;
                 }
                 let idx = self.idx(i, j);
-                if occ[idx] != 0 {
+                if occ.at(idx) != 0 {
                     return Col::Done(Hit {
                         distance: t,
                         cell: Some(idx),
@@ -323,7 +347,14 @@ impl Dda {
     /// traversal. `b` is tracked in fixed point (2^32 per cell) by one integer addition per
     /// column, so the loop has no branch the processor cannot predict and no conversion.
     #[inline(always)]
-    fn skim<const UP: bool>(&self, occ: &[u8], i: i64, b_in: f64, origin: bool, n: i64) -> i64 {
+    fn skim<const UP: bool, M: Mask + ?Sized>(
+        &self,
+        occ: &M,
+        i: i64,
+        b_in: f64,
+        origin: bool,
+        n: i64,
+    ) -> i64 {
         let n = n.min(SKIM_MAX);
         // Truncation errs by under one unit per column, SKIM_MAX units in all: within FIX_EPS.
         let step = (self.m * self.si as f64 * FIX) as i64;
@@ -348,7 +379,7 @@ impl Dda {
         while passed < n {
             let q = (b_out + ahead) >> 32;
             let wide = if UP { q - p >= 2 } else { p - q >= 2 };
-            let seen = occ[(base + p * sb) as usize] | occ[(base + q * sb) as usize];
+            let seen = occ.at((base + p * sb) as usize) | occ.at((base + q * sb) as usize);
             if seen != 0 || wide {
                 break;
             }
@@ -362,11 +393,11 @@ impl Dda {
 
     /// [`Dda::skim`] for the ray's direction.
     #[inline(always)]
-    fn skim_any(&self, occ: &[u8], i: i64, b_in: f64, origin: bool, n: i64) -> i64 {
+    fn skim_any<M: Mask + ?Sized>(&self, occ: &M, i: i64, b_in: f64, origin: bool, n: i64) -> i64 {
         if self.sj >= 0 {
-            self.skim::<true>(occ, i, b_in, origin, n)
+            self.skim::<true, M>(occ, i, b_in, origin, n)
         } else {
-            self.skim::<false>(occ, i, b_in, origin, n)
+            self.skim::<false, M>(occ, i, b_in, origin, n)
         }
     }
 
@@ -467,8 +498,8 @@ fn start(dda: &Dda, max_range: f64) -> Start {
 }
 
 /// The traversal from `start` to the end, exact columns only (rays from outside the grid).
-fn walk_columns(
-    occ: &[u8],
+fn walk_columns<M: Mask + ?Sized>(
+    occ: &M,
     dda: &Dda,
     mut i: i64,
     mut b_in: f64,
@@ -643,6 +674,13 @@ pub(crate) fn cast_dir_exact(
             i, b_in, origin, ..
         } => finish(occ, &dda, i, b_in, origin, max_range),
     }
+}
+
+fn check_range(max_range: f64) {
+    assert!(
+        max_range >= 0.0,
+        "max_range must be >= 0 (infinite allowed), got {max_range}"
+    );
 }
 
 fn check_sizes(occ: &[u8], rows: usize, cols: usize, max_range: f64) {
@@ -903,8 +941,8 @@ const BLOCK: i64 = 1 << BLOCK_SHIFT;
 /// costs a block looked at needlessly now and then.
 const LEAP_EPS: f64 = 1e-7;
 
-/// A mask prepared for many casts: the mask itself and a coarse map of blocks of 8 x 8 cells,
-/// one byte each, non-zero where any cell of the block is occupied (cells beyond the grid's
+/// A mask prepared for many casts: the mask packed one bit a cell and a coarse map of blocks of
+/// 8 x 8 cells, one byte each, non-zero where any cell of the block is occupied (cells beyond the grid's
 /// edge count as free). The casts of [`RayCaster::cast`] are exactly those of [`cast_exact`]
 /// (the same cell, distance and normal, bit for bit; tested against it on random and real
 /// maps), found faster: runs of empty blocks along a ray are passed a block at a time, reading
@@ -915,7 +953,8 @@ const LEAP_EPS: f64 = 1e-7;
 /// an occupied cell the column-by-column traversal of [`cast_exact`] takes over, with the same
 /// expressions, so it makes the same decisions.
 pub struct RayCaster {
-    occ: Vec<u8>,
+    /// The mask, one bit a cell ([`Bits`]).
+    bits: Vec<u64>,
     blocks: Vec<u8>,
     rows: usize,
     cols: usize,
@@ -923,7 +962,7 @@ pub struct RayCaster {
 }
 
 impl RayCaster {
-    /// Copies `occ` (non-zero: occupied) and builds its block map, in one pass.
+    /// Packs `occ` (non-zero: occupied) and builds its block map.
     ///
     /// # Errors
     ///
@@ -938,21 +977,23 @@ impl RayCaster {
         }
         let (block_rows, block_cols) =
             (rows.div_ceil(BLOCK as usize), cols.div_ceil(BLOCK as usize));
-        let mut copy = crate::alloc::filled(occ.len(), 0u8, "ray caster mask")?;
+        let mut bits = crate::alloc::filled(occ.len().div_ceil(64), 0u64, "ray caster mask")?;
         let mut blocks = crate::alloc::filled(block_rows * block_cols, 0u8, "ray caster blocks")?;
+        for (w, chunk) in bits.iter_mut().zip(occ.chunks(64)) {
+            *w = chunk
+                .iter()
+                .enumerate()
+                .fold(0u64, |a, (k, &c)| a | ((c != 0) as u64) << k);
+        }
         for r in 0..rows {
             let line = &occ[r * cols..(r + 1) * cols];
-            copy[r * cols..(r + 1) * cols].copy_from_slice(line);
             let out = &mut blocks[(r >> BLOCK_SHIFT) * block_cols..][..block_cols];
             for (b, chunk) in out.iter_mut().zip(line.chunks(BLOCK as usize)) {
                 *b |= chunk.iter().fold(0u8, |a, &c| a | (c != 0) as u8);
             }
         }
-        for b in copy.iter_mut() {
-            *b = (*b != 0) as u8;
-        }
         Ok(RayCaster {
-            occ: copy,
+            bits,
             blocks,
             rows,
             cols,
@@ -972,13 +1013,13 @@ impl RayCaster {
     ///
     /// When `max_range` is negative or NaN.
     pub fn cast(&self, origin: (f64, f64), angle: f64, max_range: f64) -> Hit {
-        check_sizes(&self.occ, self.rows, self.cols, max_range);
+        check_range(max_range);
         self.cast_dir(origin, unit(angle), max_range)
     }
 
     /// [`RayCaster::cast`] for a direction vector, as [`cast_dir_exact`].
     pub(crate) fn cast_dir(&self, origin: (f64, f64), dir: (f64, f64), max_range: f64) -> Hit {
-        let (occ, rows, cols) = (&self.occ[..], self.rows, self.cols);
+        let (occ, rows, cols) = (&Bits(&self.bits), self.rows, self.cols);
         let Some(dda) = Dda::new(origin, dir, rows, cols) else {
             return Hit::miss(max_range);
         };
@@ -1005,7 +1046,7 @@ impl RayCaster {
         mut origin: bool,
         max_range: f64,
     ) -> Hit {
-        let occ = &self.occ[..];
+        let occ = &Bits(&self.bits);
         let end = dda.fast_end(floor(dda.a0) as i64, max_range);
         let (bsa, bsb) = if dda.x_major {
             (1, self.block_cols as i64)
@@ -1098,6 +1139,67 @@ impl RayCaster {
         (i - i0) * dda.si
     }
 
+    /// Casts one ray per pose `(u, v, angle)` of `poses` (three values each), writing its hit
+    /// to `distance[k]`, `cell[2k..2k + 2]` (`(row, col)`, or `(-1, -1)` for none) and
+    /// `normal[2k..2k + 2]`, without intermediate arrays, on up to `max_threads` threads (0: all
+    /// cores) in contiguous chunks when there are at least 8192 rays a thread. The same hits as
+    /// [`RayCaster::cast_many`].
+    ///
+    /// # Panics
+    ///
+    /// When the slices' lengths do not match or `max_range` is negative or NaN.
+    pub fn cast_into(
+        &self,
+        poses: &[f64],
+        max_range: f64,
+        max_threads: usize,
+        distance: &mut [f64],
+        cell: &mut [i64],
+        normal: &mut [f64],
+    ) {
+        check_range(max_range);
+        let n = distance.len();
+        assert!(
+            poses.len() == 3 * n && cell.len() == 2 * n && normal.len() == 2 * n,
+            "poses and outputs differ in length"
+        );
+        let cols = self.cols;
+        let run = |poses: &[f64], distance: &mut [f64], cell: &mut [i64], normal: &mut [f64]| {
+            for (k, p) in poses.chunks_exact(3).enumerate() {
+                let h = self.cast_dir((p[0], p[1]), unit(p[2]), max_range);
+                distance[k] = h.distance;
+                let (r, c) = h
+                    .cell
+                    .map_or((-1, -1), |i| ((i / cols) as i64, (i % cols) as i64));
+                cell[2 * k] = r;
+                cell[2 * k + 1] = c;
+                normal[2 * k] = h.normal.0;
+                normal[2 * k + 1] = h.normal.1;
+            }
+        };
+        let cores = if max_threads == 0 {
+            std::thread::available_parallelism().map_or(1, |c| c.get())
+        } else {
+            max_threads
+        };
+        let threads = cores.min(n / RAYS_PER_THREAD).max(1);
+        if threads == 1 {
+            run(poses, distance, cell, normal);
+            return;
+        }
+        let chunk = n.div_ceil(threads);
+        std::thread::scope(|s| {
+            let parts = poses
+                .chunks(3 * chunk)
+                .zip(distance.chunks_mut(chunk))
+                .zip(cell.chunks_mut(2 * chunk))
+                .zip(normal.chunks_mut(2 * chunk));
+            for (((p, d), c), nm) in parts {
+                s.spawn(|| run(p, d, c, nm));
+            }
+        });
+    }
+
     /// Casts ray `k` from `origins[k]` at `angles[k]`, as [`cast_many`] without a distance
     /// field (the same hits), spread over up to `max_threads` threads (0: all cores) for large
     /// batches; the output is in input order and does not depend on the number of threads.
@@ -1112,7 +1214,7 @@ impl RayCaster {
         max_range: f64,
         max_threads: usize,
     ) -> Vec<Hit> {
-        check_sizes(&self.occ, self.rows, self.cols, max_range);
+        check_range(max_range);
         assert_eq!(
             origins.len(),
             angles.len(),
@@ -1764,6 +1866,26 @@ mod tests {
                 let many = caster.cast_many(&origins, &angles, max_range, 0);
                 let old = cast_many(occ, None, *rows, *cols, &origins, &angles, max_range);
                 assert_eq!(many, old, "plan {p}");
+                // The same hits written in place, on one thread and on two.
+                let poses: Vec<f64> = origins
+                    .iter()
+                    .zip(&angles)
+                    .flat_map(|(o, &a)| [o.0, o.1, a])
+                    .collect();
+                for threads in [1, 2] {
+                    let n = origins.len();
+                    let (mut d, mut c, mut nm) =
+                        (vec![0.0; n], vec![0i64; 2 * n], vec![0.0; 2 * n]);
+                    caster.cast_into(&poses, max_range, threads, &mut d, &mut c, &mut nm);
+                    for (k, h) in old.iter().enumerate() {
+                        let rc = h
+                            .cell
+                            .map_or((-1, -1), |i| ((i / cols) as i64, (i % cols) as i64));
+                        assert_eq!(d[k], h.distance);
+                        assert_eq!((c[2 * k], c[2 * k + 1]), rc);
+                        assert_eq!((nm[2 * k], nm[2 * k + 1]), h.normal);
+                    }
+                }
             }
         }
     }

@@ -1,9 +1,9 @@
 //! The prepared ray caster, `mapbench._core.RayCaster`: a mask copied and indexed once, cast on
 //! many times (the per-call cost of a batch is then its rays only).
 
-use crate::{slice, to_2d, to_py_err};
+use crate::{slice, to_py_err};
 use mapbench_core::raycast;
-use numpy::{PyArray1, PyArray2, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
@@ -61,30 +61,25 @@ impl PyRayCaster {
         if p.iter().any(|x| !x.is_finite()) {
             return Err(PyValueError::new_err("poses must be finite"));
         }
-        let cols = self.inner.shape().1;
-        let (distance, cell, normal) = py.detach(|| {
-            let origins: Vec<(f64, f64)> = p.chunks_exact(3).map(|q| (q[0], q[1])).collect();
-            let angles: Vec<f64> = p.chunks_exact(3).map(|q| q[2]).collect();
-            let hits = self.inner.cast_many(&origins, &angles, max_range, threads);
-            let mut distance = Vec::with_capacity(hits.len());
-            let mut cell = Vec::with_capacity(2 * hits.len());
-            let mut normal = Vec::with_capacity(2 * hits.len());
-            for h in &hits {
-                distance.push(h.distance);
-                match h.cell {
-                    Some(c) => cell.extend([(c / cols) as i64, (c % cols) as i64]),
-                    None => cell.extend([-1, -1]),
-                }
-                normal.extend([h.normal.0, h.normal.1]);
-            }
-            (distance, cell, normal)
-        });
-        let n = distance.len();
-        Ok((
-            PyArray1::from_vec(py, distance),
-            to_2d(py, cell, n, 2),
-            to_2d(py, normal, n, 2),
-        ))
+        let n = p.len() / 3;
+        let distance = PyArray1::<f64>::zeros(py, n, false);
+        let cell = PyArray2::<i64>::zeros(py, [n, 2], false);
+        let normal = PyArray2::<f64>::zeros(py, [n, 2], false);
+        {
+            let (mut dw, mut cw, mut nw) =
+                (distance.readwrite(), cell.readwrite(), normal.readwrite());
+            let (ds, cs, ns) = (
+                dw.as_slice_mut()
+                    .map_err(|_| PyValueError::new_err("distance buffer"))?,
+                cw.as_slice_mut()
+                    .map_err(|_| PyValueError::new_err("cell buffer"))?,
+                nw.as_slice_mut()
+                    .map_err(|_| PyValueError::new_err("normal buffer"))?,
+            );
+            // Written in place: no per-ray arrays besides the three outputs.
+            py.detach(|| self.inner.cast_into(p, max_range, threads, ds, cs, ns));
+        }
+        Ok((distance, cell, normal))
     }
 }
 
