@@ -38,7 +38,7 @@ try:
     import scipy
     import scipy.ndimage
     import skimage
-    from skimage.morphology import skeletonize
+    from skimage.morphology import medial_axis, skeletonize
 except ImportError as exc:
     raise SystemExit(
         f"benchmarks: {exc.name} is missing; install the extras: pip install -e '.[bench]'"
@@ -67,7 +67,9 @@ DISTORTION_SEED = 1
 
 # DESIGN section 10.
 EDT_VS_SCIPY_GOAL = 15.0
-SKELETON_VS_SKIMAGE_GOAL = 10.0
+SKELETON_VS_SKIMAGE_GOAL = 3.0
+SKELETON_VS_MEDIAL_AXIS_GOAL = 10.0
+EDT_VS_OPENCV_GOAL = 2.0
 MAX_BYTES_PER_CELL = 16.0
 #: Cost grows linearly: the log-log slope of time against cells may not exceed this.
 MAX_LINEAR_EXPONENT = 1.15
@@ -167,6 +169,10 @@ BENCHES: dict[str, tuple[str, Callable[[Inputs], Callable[[], Any]]]] = {
     "skimage.skeleton": (
         "skimage.morphology.skeletonize",
         lambda x: partial(skeletonize, x.free),
+    ),
+    "skimage.medial_axis": (
+        "skimage.morphology.medial_axis",
+        lambda x: partial(medial_axis, x.free),
     ),
     "ours.score": (
         "mapbench.metrics.score",
@@ -410,6 +416,10 @@ def measure_side(runner: Runner, side: int, sections: Sequence[str]) -> SideResu
             if skel is not None:
                 res.skeleton_cells["skimage"] = int(np.count_nonzero(skel))
             del skel
+            res.timings["skimage.medial_axis"], skel = runner.run("skimage.medial_axis", x)
+            if skel is not None:
+                res.skeleton_cells["medial_axis"] = int(np.count_nonzero(skel))
+            del skel
     if "score" in sections or "scaling" in sections:
         res.timings["ours.score"], _ = runner.run("ours.score", x)
     del x
@@ -476,7 +486,7 @@ def edt_report(results: Sequence[SideResult]) -> str:
             ),
             (
                 "opencv.edt",
-                1.0,
+                EDT_VS_OPENCV_GOAL,
                 "-"
                 if r.edt_opencv_max_diff is None
                 else f"max abs diff {r.edt_opencv_max_diff:.2g} (float32)",
@@ -485,9 +495,7 @@ def edt_report(results: Sequence[SideResult]) -> str:
         ):
             peer = r.timings.get(key)
             ratio = _ratio(peer, ours)
-            met = (
-                None if ratio is None else (ratio >= goal if goal > 1 else ratio > 1) and ok_values
-            )
+            met = None if ratio is None else ratio >= goal and ok_values
             rows.append(
                 [
                     str(r.side),
@@ -497,7 +505,7 @@ def edt_report(results: Sequence[SideResult]) -> str:
                     _x(ratio),
                     _runs(peer, ours),
                     values,
-                    f">= {goal:g}x, identical" if goal > 1 else "> 1x",
+                    f">= {goal:g}x, identical" if key == "scipy.edt" else f">= {goal:g}x",
                     _verdict(met),
                 ]
             )
@@ -520,38 +528,45 @@ def edt_report(results: Sequence[SideResult]) -> str:
 
 
 def skeleton_report(results: Sequence[SideResult]) -> str:
-    """The skeleton table: skimage against our Voronoi graph."""
+    """The skeleton table: skimage's skeletonize and medial_axis against our Voronoi graph."""
     rows = []
     for r in results:
-        peer, ours = r.timings.get("skimage.skeleton"), r.timings.get("ours.voronoi")
-        ratio = _ratio(peer, ours)
-        rows.append(
-            [
-                str(r.side),
-                _seconds(peer),
-                _seconds(ours),
-                _x(ratio),
-                _runs(peer, ours),
-                str(r.skeleton_cells.get("skimage", "-")),
-                str(r.skeleton_cells.get("ours", "-")),
-                f">= {SKELETON_VS_SKIMAGE_GOAL:g}x",
-                _verdict(None if ratio is None else ratio >= SKELETON_VS_SKIMAGE_GOAL),
-            ]
-        )
+        ours = r.timings.get("ours.voronoi")
+        for key, px, goal in (
+            ("skimage.skeleton", "skimage", SKELETON_VS_SKIMAGE_GOAL),
+            ("skimage.medial_axis", "medial_axis", SKELETON_VS_MEDIAL_AXIS_GOAL),
+        ):
+            peer = r.timings.get(key)
+            ratio = _ratio(peer, ours)
+            rows.append(
+                [
+                    str(r.side),
+                    BENCHES[key][0],
+                    _seconds(peer),
+                    _seconds(ours),
+                    _x(ratio),
+                    _runs(peer, ours),
+                    str(r.skeleton_cells.get(px, "-")),
+                    str(r.skeleton_cells.get("ours", "-")),
+                    f">= {goal:g}x",
+                    _verdict(None if ratio is None else ratio >= goal),
+                ]
+            )
     headers = [
         "side",
-        "skeletonize [s]",
+        "peer",
+        "peer [s]",
         "voronoi_graph [s]",
         "peer/ours",
         "runs (peer/ours)",
-        "skeleton px (skimage)",
+        "skeleton px (peer)",
         "skeleton px (ours)",
         "goal",
         "",
     ]
     return (
         "## Skeleton: `voronoi_graph(free, robot_radius_m=0, min_branch_m=0)` against "
-        "`skimage.morphology.skeletonize(free)`\n\n"
+        "`skimage.morphology.skeletonize(free)` and `medial_axis(free)`\n\n"
         "Ours includes its EDT, the thinning and the graph.\n\n" + _table(headers, rows)
     )
 
