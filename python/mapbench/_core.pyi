@@ -74,6 +74,7 @@ def cast_rays(
     poses: NDArray[np.float64],
     max_range: float,
 ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64]]: ...
+
 class RayCaster:
     def __init__(self, occ: NDArray[np.uint8]) -> None: ...
     @property
