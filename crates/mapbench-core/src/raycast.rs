@@ -28,7 +28,10 @@
 //! plan and 3 M rays/s on a 4096 x 4096 one for [`cast_exact`], whose reads of the one-byte mask are independent and
 //! pipelined. [`cast_distance_field`] is exact too but slower on such maps: each of its steps is
 //! a dependent random read of an eight-byte-per-cell field, which costs more than the columns it
-//! skips unless the free space is far wider than rooms of a few metres.
+//! skips unless the free space is far wider than rooms of a few metres. [`RayCaster`] gives the
+//! same hits as [`cast_exact`] faster on a prepared mask (one bit a cell, plus a map of empty
+//! 8 x 8 blocks to leap over): about 2x the rate of [`cast_exact`] on 4096 x 4096 floor plans
+//! for random queries, measured side by side with range_libc in `benchmarks/raycast.py`.
 
 use std::f64::consts::SQRT_2;
 
@@ -947,9 +950,9 @@ const LEAP_EPS: f64 = 1e-7;
 /// (the same cell, distance and normal, bit for bit; tested against it on random and real
 /// maps), found faster: runs of empty blocks along a ray are passed a block at a time, reading
 /// the coarse map (1/64 of the mask: 256 KiB for 4096 x 4096, which stays in the cache)
-/// instead of the mask, the "empty space skipping" of hierarchical grid traversal (K. Musgrave,
-/// "Grid tracing: fast ray tracing for height fields", Yale tech. report 639, 1988; the
-/// two-level grids of J. Amanatides and A. Woo's traversal in ray tracers). Where a block holds
+/// instead of the mask, the empty-space skipping of hierarchical grid traversal (F. K. Musgrave,
+/// "Grid Tracing: Fast Ray Tracing for Height Fields", Yale University technical report
+/// YALEU/DCS/RR-639, 1988). Where a block holds
 /// an occupied cell the column-by-column traversal of [`cast_exact`] takes over, with the same
 /// expressions, so it makes the same decisions.
 pub struct RayCaster {
