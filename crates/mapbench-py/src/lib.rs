@@ -6,6 +6,7 @@
 
 mod builders;
 mod pursuit;
+mod raycaster;
 use mapbench_core::{
     edt, label as cc, lines, localise, paths, raster, raycast, sonar, visibility, voronoi, Error,
     GridSpec,
@@ -200,6 +201,14 @@ fn distance_transform<'py>(
     guard_cells(rows * cols, per_cell, "distance_transform")?;
     let m = slice(&features, "features")?;
     let e = py.detach(|| {
+        if !return_indices {
+            // The square root is taken as each row of the second pass completes.
+            let squared = edt::distance(m, rows, cols, resolution_m);
+            return edt::Edt {
+                squared,
+                nearest: None,
+            };
+        }
         let mut e = edt::squared_edt(m, rows, cols, return_indices);
         for x in e.squared.iter_mut() {
             *x = x.sqrt() * resolution_m;
@@ -770,6 +779,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(sonar_scan, m)?)?;
     builders::register(m)?;
     pursuit::register(m)?;
+    raycaster::register(m)?;
     register_localise(m)?;
     Ok(())
 }

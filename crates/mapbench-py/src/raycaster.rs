@@ -1,0 +1,88 @@
+//! The prepared ray caster, `mapbench._core.RayCaster`: a mask copied and indexed once, cast on
+//! many times (the per-call cost of a batch is then its rays only).
+
+use crate::{slice, to_py_err};
+use mapbench_core::raycast;
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+
+#[pyclass(name = "RayCaster", module = "mapbench._core", frozen)]
+pub struct PyRayCaster {
+    inner: raycast::RayCaster,
+}
+
+#[pymethods]
+impl PyRayCaster {
+    /// Copies `occ` (non-zero: occupied) and builds its block map.
+    #[new]
+    fn new(py: Python<'_>, occ: PyReadonlyArray2<'_, u8>) -> PyResult<Self> {
+        let (rows, cols) = (occ.shape()[0], occ.shape()[1]);
+        let o = slice(&occ, "occ")?;
+        let inner = py
+            .detach(|| raycast::RayCaster::new(o, rows, cols))
+            .map_err(to_py_err)?;
+        Ok(PyRayCaster { inner })
+    }
+
+    /// `(rows, cols)` of the mask.
+    #[getter]
+    fn shape(&self) -> (usize, usize) {
+        self.inner.shape()
+    }
+
+    /// One ray per pose row (u, v, angle; grid-local cells and radians) on up to `threads`
+    /// threads (0: all cores): (distance [cells], hit cell (row, col) or (-1, -1) as (N, 2),
+    /// face normal in the grid frame (N, 2)). The hits of `cast_rays` without a field.
+    #[pyo3(signature = (poses, max_range, threads=0))]
+    #[allow(clippy::type_complexity)]
+    fn cast<'py>(
+        &self,
+        py: Python<'py>,
+        poses: PyReadonlyArray2<'py, f64>,
+        max_range: f64,
+        threads: usize,
+    ) -> PyResult<(
+        Bound<'py, PyArray1<f64>>,
+        Bound<'py, PyArray2<i64>>,
+        Bound<'py, PyArray2<f64>>,
+    )> {
+        if poses.shape()[1] != 3 {
+            return Err(PyValueError::new_err(
+                "poses must be an (N, 3) array of (u, v, angle)",
+            ));
+        }
+        if !(max_range.is_finite() && max_range >= 0.0) {
+            return Err(PyValueError::new_err(format!(
+                "max range must be finite and >= 0, got {max_range}"
+            )));
+        }
+        let p = slice(&poses, "poses")?;
+        if p.iter().any(|x| !x.is_finite()) {
+            return Err(PyValueError::new_err("poses must be finite"));
+        }
+        let n = p.len() / 3;
+        let distance = PyArray1::<f64>::zeros(py, n, false);
+        let cell = PyArray2::<i64>::zeros(py, [n, 2], false);
+        let normal = PyArray2::<f64>::zeros(py, [n, 2], false);
+        {
+            let (mut dw, mut cw, mut nw) =
+                (distance.readwrite(), cell.readwrite(), normal.readwrite());
+            let (ds, cs, ns) = (
+                dw.as_slice_mut()
+                    .map_err(|_| PyValueError::new_err("distance buffer"))?,
+                cw.as_slice_mut()
+                    .map_err(|_| PyValueError::new_err("cell buffer"))?,
+                nw.as_slice_mut()
+                    .map_err(|_| PyValueError::new_err("normal buffer"))?,
+            );
+            // Written in place: no per-ray arrays besides the three outputs.
+            py.detach(|| self.inner.cast_into(p, max_range, threads, ds, cs, ns));
+        }
+        Ok((distance, cell, normal))
+    }
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyRayCaster>()
+}
