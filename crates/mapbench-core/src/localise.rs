@@ -406,13 +406,10 @@ impl MapModel {
             Model::LikelihoodField(f) => {
                 let rand = f.z_rand / sensors.max_range_m;
                 let norm = f.z_hit / (f.sigma_hit_m * (2.0 * PI).sqrt());
-                let table = dist_m
-                    .iter()
-                    .map(|&d| {
-                        let e = d / f.sigma_hit_m;
-                        (norm * (-0.5 * e * e).exp() + rand).ln() as f32
-                    })
-                    .collect();
+                let table = crate::alloc::mapped(dist_m, "the likelihood field", |&d| {
+                    let e = d / f.sigma_hit_m;
+                    (norm * (-0.5 * e * e).exp() + rand).ln() as f32
+                })?;
                 (table, rand.ln() as f32)
             }
             Model::Beam(_) => (Vec::new(), 0.0),
@@ -423,7 +420,7 @@ impl MapModel {
             spec,
             cos_yaw,
             sin_yaw,
-            occ: occ.to_vec(),
+            occ: crate::alloc::mapped(occ, "the localisation map's occupancy", |&o| o)?,
             field_log,
             field_log_outside,
             model,

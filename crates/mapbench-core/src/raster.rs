@@ -46,7 +46,13 @@ pub fn fill_even_odd(spec: &GridSpec, rings: &[Vec<(f64, f64)>]) -> Result<Vec<u
                 continue;
             }
             let slope = (ub - ua) / (vb - va);
-            for r in first as usize..=last as usize {
+            let (first, last) = (first as usize, last as usize);
+            crate::alloc::reserve(
+                &mut crossings,
+                last - first + 1,
+                "the polygon edge crossings",
+            )?;
+            for r in first..=last {
                 let y = r as f64 + 0.5;
                 crossings.push((r, ua + (y - va) * slope));
             }

@@ -15,6 +15,9 @@
 //! half-integer offsets, doubled; squared distances are whole numbers, exact in `f64`), so both
 //! functions agree with the definition exactly, without rounding.
 
+use crate::alloc;
+use crate::error::Result;
+
 /// Whether the centres of cells `a` and `b` (flat indices `row * cols + col`) see each other:
 /// the segment between them meets no occluder cell other than `a` and `b` (closed squares, so
 /// a segment through a corner exactly is blocked by an occluder on either side of it; see the
@@ -315,6 +318,11 @@ fn disc_run(m: i64, range2: f64) -> Option<(i64, i64)> {
 /// cell besides the output. On a 2000 x 2000 floor plan of 100-cell rooms with range 100 cells it
 /// takes about 0.6 s (see the ignored timing test).
 ///
+/// # Errors
+///
+/// [`Error::TooLarge`] when the output and the one byte a cell of working memory cannot be
+/// allocated.
+///
 /// # Panics
 ///
 /// When a mask's length differs from `rows * cols`, or `range_cells` is negative or NaN.
@@ -324,7 +332,7 @@ pub fn seen_from(
     rows: usize,
     cols: usize,
     range_cells: f64,
-) -> Vec<u8> {
+) -> Result<Vec<u8>> {
     let n = rows * cols;
     assert_eq!(region.len(), n, "region size does not match rows x cols");
     assert_eq!(
@@ -336,20 +344,19 @@ pub fn seen_from(
         range_cells >= 0.0,
         "range_cells must be >= 0, got {range_cells}"
     );
-    let mut seen: Vec<u8> = region.iter().map(|&x| (x != 0) as u8).collect();
+    let mut seen = alloc::mapped(region, "seen_from's output", |&x| (x != 0) as u8)?;
     let range2 = range_cells * range_cells;
     if range2 < 1.0 {
-        return seen; // no other centre is within range
+        return Ok(seen); // no other centre is within range
     }
-    let kind: Vec<u8> = region
-        .iter()
-        .zip(occluders)
-        .map(|(&r, &o)| match (r != 0, o != 0) {
+    let mut kind = alloc::filled(n, PLAIN, "seen_from's cell kinds")?;
+    for ((k, &r), &o) in kind.iter_mut().zip(region).zip(occluders) {
+        *k = match (r != 0, o != 0) {
             (_, true) => OCCLUDER,
             (true, false) => REGION,
             (false, false) => PLAIN,
-        })
-        .collect();
+        };
+    }
     // Rings with a cell within range; they end at floor(range * sqrt 2), or at the grid's
     // diagonal extent.
     let disc: Vec<(i64, i64)> = (0..=(rows + cols) as i64)
@@ -392,7 +399,7 @@ pub fn seen_from(
             }
         }
     }
-    seen
+    Ok(seen)
 }
 
 #[cfg(test)]
@@ -524,11 +531,11 @@ mod tests {
                 acc.iter().zip(m).map(|(a, b)| a | b).collect()
             });
         assert_eq!(want.iter().filter(|&&x| x == 1).count(), 81 - 4 - 3 - 3);
-        let got = seen_from(&region, &occ, 9, 9, 10.0);
+        let got = seen_from(&region, &occ, 9, 9, 10.0).unwrap();
         assert_eq!(got, want);
         assert_eq!(got, brute(&region, &occ, 9, 9, 10.0));
         // Range 4 cuts the far corners of the room: [1, 1] is at distance sqrt(18) > 4.
-        let got = seen_from(&region, &occ, 9, 9, 4.0);
+        let got = seen_from(&region, &occ, 9, 9, 4.0).unwrap();
         assert_eq!(got, brute(&region, &occ, 9, 9, 4.0));
         assert_eq!(got[9 + 1], 0);
         assert_eq!(got[4 * 9], 1); // [4, 0], at distance 4
@@ -546,7 +553,7 @@ mod tests {
                 region[r * 5 + c] = 1;
             }
         }
-        let got = seen_from(&region, &occ, 5, 5, 3.0);
+        let got = seen_from(&region, &occ, 5, 5, 3.0).unwrap();
         let mut want = vec![1u8; 25];
         for corner in [0, 4, 20, 24] {
             want[corner] = 0;
@@ -554,7 +561,7 @@ mod tests {
         assert_eq!(got, want);
         assert_eq!(got, brute(&region, &occ, 5, 5, 3.0));
         // Range below one cell: only the region.
-        assert_eq!(seen_from(&region, &occ, 5, 5, 0.9), region);
+        assert_eq!(seen_from(&region, &occ, 5, 5, 0.9).unwrap(), region);
     }
 
     #[test]
@@ -590,7 +597,7 @@ mod tests {
                 [1.0, 1.5, 2.9, 4.0, 6.5, 30.0][trial % 6]
             };
             let (r0, o0) = (region.clone(), occ.clone());
-            let got = seen_from(&region, &occ, rows, cols, range);
+            let got = seen_from(&region, &occ, rows, cols, range).unwrap();
             assert_eq!((region.clone(), occ.clone()), (r0, o0), "input modified");
             assert_eq!(
                 got,
@@ -624,7 +631,7 @@ mod tests {
                 }
             }
             let range = [2.0, 3.5, 5.0][trial % 3];
-            let got = seen_from(&region, &occ, rows, cols, range);
+            let got = seen_from(&region, &occ, rows, cols, range).unwrap();
             let want = brute(&region, &occ, rows, cols, range);
             for i in 0..rows * cols {
                 assert!(
@@ -670,7 +677,7 @@ mod tests {
             let clearance = crate::edt::squared_edt(&occ, rows, cols, false).squared;
             let region: Vec<u8> = clearance.iter().map(|&d2| (d2 >= 4.0) as u8).collect();
             let range = [4.0, 6.0, 9.0][trial % 3];
-            let got = seen_from(&region, &occ, rows, cols, range);
+            let got = seen_from(&region, &occ, rows, cols, range).unwrap();
             let want = brute(&region, &occ, rows, cols, range);
             for i in 0..rows * cols {
                 assert!(
@@ -724,7 +731,7 @@ mod tests {
         let clearance = crate::edt::squared_edt(&occ, rows, cols, false).squared;
         let region: Vec<u8> = clearance.iter().map(|&d2| (d2 >= 25.0) as u8).collect();
         let t = std::time::Instant::now();
-        let seen = seen_from(&region, &occ, rows, cols, 100.0);
+        let seen = seen_from(&region, &occ, rows, cols, 100.0).unwrap();
         let secs = t.elapsed().as_secs_f64();
         let count = |m: &[u8]| m.iter().filter(|&&x| x != 0).count();
         println!(
@@ -745,7 +752,7 @@ mod tests {
             }
         }
         let t = std::time::Instant::now();
-        let seen = seen_from(&region, &occ, rows, cols, 100.0);
+        let seen = seen_from(&region, &occ, rows, cols, 100.0).unwrap();
         let secs = t.elapsed().as_secs_f64();
         println!(
             "open square: seen {} cells, seen_from {secs:.2} s",

@@ -105,15 +105,18 @@ where
         )));
     }
     let n = xs.len();
-    let out = py.detach(|| {
-        let mut out = Vec::with_capacity(2 * n);
-        for (&x, &y) in xs.iter().zip(ys) {
-            let (p, q) = f(x, y);
-            out.push(p);
-            out.push(q);
-        }
-        out
-    });
+    let out = py
+        .detach(|| {
+            let mut out = Vec::new();
+            mapbench_core::alloc::reserve(&mut out, 2 * n, "the converted points")?;
+            for (&x, &y) in xs.iter().zip(ys) {
+                let (p, q) = f(x, y);
+                out.push(p);
+                out.push(q);
+            }
+            Ok(out)
+        })
+        .map_err(to_py_err)?;
     Ok(to_2d(py, out, n, 2))
 }
 
@@ -373,13 +376,14 @@ fn seen_from<'py>(
             "range must be finite and >= 0, got {range_cells}"
         )));
     }
-    guard_cells(rows * cols, 8, "seen_from")?;
     let (r, o) = (slice(&region, "region")?, slice(&occluders, "occluders")?);
-    let seen = py.detach(|| {
-        let seen = visibility::seen_from(r, o, rows, cols, range_cells);
-        release_scratch();
-        seen
-    });
+    let seen = py
+        .detach(|| {
+            let seen = visibility::seen_from(r, o, rows, cols, range_cells);
+            release_scratch();
+            seen
+        })
+        .map_err(to_py_err)?;
     Ok(to_2d(py, seen, rows, cols))
 }
 

@@ -27,8 +27,8 @@ import numpy as np
 
 from mapbench.errors import FileFormatError, InvalidInputError
 from mapbench.grid import GridSpec, OccupancyGrid
-from mapbench.logs.core import POSE_LIMIT, TIME_LIMIT_S, shown
-from mapbench.logs.rosbag import check_bag_path, topic_list
+from mapbench.logs.core import MAX_LOG_BYTES, POSE_LIMIT, TIME_LIMIT_S, check_limit, shown
+from mapbench.logs.rosbag import cap_chunks, check_bag_path, topic_list
 
 __all__ = ["MAP_MSGTYPE", "read_bag_map"]
 
@@ -46,6 +46,7 @@ def read_bag_map(
     topic: str | None = None,
     at_s: float | None = None,
     max_cells: int | None = None,
+    max_bytes: int = MAX_LOG_BYTES,
 ) -> OccupancyGrid:
     """The map of a bag: the last ``nav_msgs/msg/OccupancyGrid`` on a topic, or the last at
     or before a time.
@@ -63,6 +64,9 @@ def read_bag_map(
     max_cells : int, optional
         Refuse maps of more cells (checked from ``info`` before the cells are converted);
         default :data:`mapbench.mapfiles.DEFAULT_MAX_CELLS`.
+    max_bytes : int
+        Most bytes decompressed from a ROS 1 bag's compressed chunks, in total [bytes]
+        (:func:`mapbench.logs.rosbag.cap_chunks`).
 
     Returns
     -------
@@ -72,7 +76,8 @@ def read_bag_map(
     Raises
     ------
     FileFormatError
-        For an unreadable bag; a missing topic or one of another type, naming the topics
+        For an unreadable bag (a chunk that does not decompress or passes ``max_bytes``); a
+        missing topic or one of another type, naming the topics
         the bag has; no map at or before ``at_s``; a message whose cells are not ``width x
         height`` values in {-1, 0..100}, that has no cells or more than ``max_cells``,
         whose resolution or origin is not finite or out of range, or whose origin is tilted.
@@ -98,10 +103,12 @@ def read_bag_map(
         raise InvalidInputError(f"at_s must be a finite time [s], got {shown(at_s)}")
     if topic is not None and not isinstance(topic, str):
         raise InvalidInputError(f"topic must be a string, got {shown(topic)}")
+    check_limit(max_bytes, "max_bytes")
     path = Path(path)
     check_bag_path(path)
     try:
         with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+            cap_chunks(reader, path, max_bytes)
             topics = {name: info.msgtype for name, info in reader.topics.items()}
             chosen = _choose_topic(path, topics, topic)
             connections = [c for c in reader.connections if c.topic == chosen]

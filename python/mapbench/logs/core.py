@@ -32,6 +32,7 @@ beam width             ``0 <= w <= 2 pi``
 
 from __future__ import annotations
 
+import bz2
 import gzip
 import math
 import os
@@ -57,6 +58,7 @@ __all__ = [
     "check_limit",
     "compose",
     "count_token",
+    "decompress_within",
     "finite_in",
     "interpolate",
     "is_number",
@@ -202,6 +204,53 @@ def read_bytes(
         except OSError as e:
             raise FileFormatError(name, f"cannot read: {e.strerror or e}") from e
     return data
+
+
+def decompress_within(data: bytes, codec: str, limit: int) -> bytes | None:
+    """``data`` decompressed, or None when it decompresses to more than ``limit`` bytes.
+
+    The decoder is asked for at most ``limit + 1`` bytes, so a decompression bomb costs at most
+    the limit in memory and time, whatever its ratio. Concatenated streams (frames) are
+    decoded one after the other, as ``bz2.decompress`` and ``lz4.frame.decompress`` do.
+
+    Parameters
+    ----------
+    data : bytes
+    codec : {"bz2", "lz4"}
+        A bzip2 stream, or an LZ4 frame (the LZ4 frame format, as ROS 1 bags store chunks).
+    limit : int
+        Most bytes of output [bytes].
+
+    Raises
+    ------
+    ValueError
+        For data that is not a complete stream of the codec (the message says why).
+    """
+    if codec == "bz2":
+        make: Any = bz2.BZ2Decompressor
+    elif codec == "lz4":
+        import lz4.frame  # a dependency of rosbags, which alone writes such data
+
+        make = lz4.frame.LZ4FrameDecompressor
+    else:
+        raise ValueError(f"unknown codec {shown(codec)}")
+    parts: list[bytes] = []
+    size = 0
+    rest = bytes(data)
+    while rest:
+        decoder = make()
+        try:
+            part = decoder.decompress(rest, max_length=limit + 1 - size)
+        except (OSError, RuntimeError, EOFError) as e:  # how bz2 and lz4 report bad data
+            raise ValueError(f"not {codec} data: {e}") from e
+        parts.append(part)
+        size += len(part)
+        if size > limit:
+            return None
+        if not decoder.eof:
+            raise ValueError(f"the {codec} data ends before its end-of-stream marker")
+        rest = decoder.unused_data
+    return parts[0] if len(parts) == 1 else b"".join(parts)
 
 
 def _too_large(size: int | None, limit: int, what: str) -> str:

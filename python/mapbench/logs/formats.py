@@ -76,7 +76,8 @@ def read_log(
     max_range_m : float, optional
         CARMEN and Radish logs: the maximum range, overriding the log's.
     max_bytes : int
-        Text logs: most bytes read (decompressed).
+        Text logs: most bytes read (decompressed); ROS 1 bags: most bytes decompressed from
+        their chunks.
     poses_path : str or path-like, optional
         Udacity logs: the poses file (default: the measurement file's name with
         ``measurement`` replaced by ``poses``).
@@ -115,7 +116,7 @@ def read_log(
     check_max_range(max_range_m)
     check_limit(max_bytes, "max_bytes")
     if format == "rosbag" or (format == "auto" and is_bag(path)):
-        return read_rosbag(path)
+        return read_rosbag(path, max_bytes=max_bytes)
     if format == "udacity":
         return _udacity(path, poses_path)
     text = read_text(path, max_bytes=max_bytes)

@@ -21,6 +21,7 @@ References
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import stat
@@ -31,10 +32,19 @@ from typing import Any
 import numpy as np
 
 from mapbench.errors import FileFormatError, InvalidInputError
-from mapbench.logs.core import TIME_LIMIT_S, finite_in, interpolate, poses_ok, shown
+from mapbench.logs.core import (
+    MAX_LOG_BYTES,
+    TIME_LIMIT_S,
+    check_limit,
+    decompress_within,
+    finite_in,
+    interpolate,
+    poses_ok,
+    shown,
+)
 from mapbench.logs.sensorlog import SensorLog, SensorRig, Transducer
 
-__all__ = ["check_bag_path", "read_rosbag", "topic_list"]
+__all__ = ["cap_chunks", "check_bag_path", "read_rosbag", "topic_list"]
 
 _SCAN = "sensor_msgs/msg/LaserScan"
 _RANGE = "sensor_msgs/msg/Range"
@@ -52,6 +62,7 @@ def read_rosbag(
     base_frame: str = "base_link",
     transducers: Sequence[Transducer] | None = None,
     robot_radius_m: float = 0.26,
+    max_bytes: int = MAX_LOG_BYTES,
 ) -> SensorLog:
     """Read the range sensor and odometry topics of a ROS 1 or ROS 2 bag.
 
@@ -74,6 +85,9 @@ def read_rosbag(
         one for the laser scanner (its ``yaw_rad`` is the scanner's mounting yaw).
     robot_radius_m : float
         Radius of the robot [m], which a bag does not record.
+    max_bytes : int
+        Most bytes decompressed from a ROS 1 bag's compressed chunks, in total [bytes]
+        (:func:`cap_chunks`).
 
     Returns
     -------
@@ -96,7 +110,8 @@ def read_rosbag(
     ------
     FileFormatError
         For an unreadable bag, missing or ambiguous topics, a sensor frame with no static
-        transform from ``base_frame`` (pass ``transducers=``), or no odometry.
+        transform from ``base_frame`` (pass ``transducers=``), no odometry, or a chunk that
+        does not decompress or passes ``max_bytes`` (naming the chunk).
     InvalidInputError
         For bad arguments.
 
@@ -119,10 +134,12 @@ def read_rosbag(
         raise InvalidInputError("pass scan_topic or range_topics, not both")
     if not (math.isfinite(robot_radius_m) and robot_radius_m >= 0):
         raise InvalidInputError(f"robot_radius_m must be finite and >= 0, got {robot_radius_m}")
+    check_limit(max_bytes, "max_bytes")
     path = Path(path)
     check_bag_path(path)
     try:
         with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+            cap_chunks(reader, path, max_bytes)
             topics = {name: info.msgtype for name, info in reader.topics.items()}
             sensors, kind = _pick_sensors(path, topics, scan_topic, range_topics)
             odom = odom_topic or _only(path, topics, _ODOM, "odom_topic")
@@ -238,6 +255,59 @@ def check_bag_path(path: Path) -> None:
         raise FileFormatError(path, f"cannot read the bag: {e.strerror or e}") from e
     if not (stat.S_ISREG(mode) or stat.S_ISDIR(mode)):
         raise FileFormatError(path, "is not a regular file or a folder")
+
+
+def cap_chunks(reader: Any, path: Path, max_bytes: int) -> None:
+    """Makes the compressed chunks of the ROS 1 bags of ``reader`` (an open rosbags
+    ``AnyReader``) decompress within ``max_bytes`` in total.
+
+    A ROS 1 bag stores its messages in chunks, each compressed whole with bz2 or LZ4 [1]_,
+    and rosbags decompresses a chunk in one call when it first reads a message from it: a
+    chunk of a few kilobytes can expand to gigabytes. Here each chunk is decoded with
+    :func:`~mapbench.logs.core.decompress_within`, asked for no more than what is left of
+    ``max_bytes`` (a chunk read twice counts twice), and one past the limit, or one that does
+    not decode, is a :class:`~mapbench.errors.FileFormatError` naming the bag and the chunk
+    (its number in the file and byte offset). Uncompressed chunks are read as stored (their
+    size is bounded by the file's); ROS 2 bags are left as they are.
+
+    References
+    ----------
+    .. [1] ROS bag format 2.0, http://wiki.ros.org/Bags/Format/2.0 (the chunk record)
+    """
+    from rosbags.rosbag1 import Reader as Reader1
+    from rosbags.rosbag1.reader import decompressors
+
+    # rosbags keeps, per chunk, the function that decompresses it: one of these.
+    codecs = {id(function): name for name, function in decompressors.items()}
+    left = [max_bytes]
+    for sub in getattr(reader, "readers", ()):
+        if not isinstance(sub, Reader1):
+            continue
+        for number, pos in enumerate(sorted(sub.chunks)):
+            chunk = sub.chunks[pos]
+            codec = codecs[id(chunk.decompressor)]
+            if codec == "none":
+                continue
+            where = f"chunk {number} ({codec}, at byte {pos})"
+            decode = functools.partial(_decode_chunk, path, where, codec, max_bytes, left)
+            sub.chunks[pos] = chunk._replace(decompressor=decode)
+
+
+def _decode_chunk(
+    path: Path, where: str, codec: str, max_bytes: int, left: list[int], data: bytes
+) -> bytes:
+    try:
+        out = decompress_within(data, codec, left[0])
+    except ValueError as e:
+        raise FileFormatError(path, f"{where} does not decompress: {e}") from e
+    if out is None:
+        raise FileFormatError(
+            path,
+            f"{where} decompresses past the limit of {max_bytes} bytes decompressed from the "
+            "bag's chunks; pass max_bytes= to read it",
+        )
+    left[0] -= len(out)
+    return out
 
 
 def _read(reader: Any, wanted: list[str]) -> dict[str, list[tuple[int, Any]]]:
