@@ -675,6 +675,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         # Files that cannot be opened or written: the OS message names the file.
         print(f"mapbench: error: {e}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        # Ctrl-C: one line and the shell's code for SIGINT (128 + 2). What was written stays
+        # (`run` records each finished run in its own transaction, so it resumes from them).
+        print("mapbench: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -1,0 +1,91 @@
+"""Ctrl-C (issue 16): ``mapbench`` interrupted prints one line, no traceback, exits 130, and
+leaves a results file that a second ``mapbench run`` resumes."""
+
+from __future__ import annotations
+
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from mapbench.bench import Store, load, run_suite
+from test_bench import TINY_RUNS, stable
+
+# The CLI as the console script runs it.
+CLI = "import sys; from mapbench.cli import main; sys.exit(main())"
+
+
+def _ok_rows(db: Path) -> int:
+    if not db.exists():
+        return 0
+    conn = sqlite3.connect(db, timeout=5.0)
+    try:
+        return conn.execute("SELECT count(*) FROM runs WHERE status = 'ok'").fetchone()[0]
+    except sqlite3.OperationalError:  # the table is not created yet
+        return 0
+    finally:
+        conn.close()
+
+
+@pytest.mark.parametrize("group", [False, True], ids=["runner", "terminal-group"])
+def test_ctrl_c_is_one_line_exit_130_and_resumable(
+    inline_run: Path, tiny_file: Path, tmp_path: Path, group: bool
+) -> None:
+    # SIGINT to the runner alone, and to its whole process group as a terminal's Ctrl-C
+    # sends it (the runs' child processes ignore it; the runner stops them).
+    out = tmp_path / "out"
+    db = out / "results.sqlite"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", CLI, "run", str(tiny_file), "-o", str(out), "--jobs", "1"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        deadline = time.monotonic() + 120.0
+        while _ok_rows(db) < 2 and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert proc.poll() is None, "the suite ended before it could be interrupted"
+        if group:
+            os.killpg(proc.pid, signal.SIGINT)
+        else:
+            os.kill(proc.pid, signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr and stdout == "", (stdout, stderr)
+    assert stderr.strip().splitlines()[-1] == "mapbench: interrupted", stderr
+    assert stderr.count("mapbench:") == 1, stderr
+    interrupted = _ok_rows(db)
+    assert 2 <= interrupted < TINY_RUNS
+    # The folder is not left locked, and a second run does only the runs left.
+    calls: list[tuple[int, int, int]] = []
+    run_suite(load(tiny_file), jobs=1, output=out, progress=lambda *a: calls.append(a))
+    assert calls[-1][2] == TINY_RUNS - interrupted
+    with Store(out) as resumed, Store(inline_run.parent) as reference:
+        rows = resumed.rows()
+        assert len({r["run_id"] for r in rows}) == len(rows) == TINY_RUNS
+        assert stable(rows) == stable(reference.rows())
+
+
+def test_ctrl_c_in_any_command_is_the_same_line(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from mapbench import cli
+
+    def interrupted(args):  # type: ignore[no-untyped-def]
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "_cmd_worlds", interrupted)
+    assert cli.main(["worlds"]) == 130
+    captured = capsys.readouterr()
+    assert captured.err == "mapbench: interrupted\n" and captured.out == ""
