@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Fuzzes each map reader with atheris (libFuzzer) for SECONDS seconds (default 30), one after the
-# other, from seed corpora made at run time from the shared real maps (fuzz/seeds.py; nothing is
+# Fuzzes each map and log reader with atheris (libFuzzer) for SECONDS seconds (default 30), one
+# after the other (six harnesses: 2 minutes at CI's 20 s), from seed corpora made at run time
+# from the shared real maps and logs and small bags written there (fuzz/seeds.py; nothing is
 # copied into the repo). Installs the `fuzz` extra's requirements (pyproject.toml) into .venv
 # when absent. Exits non-zero on the first finding, with the input libFuzzer saved (crash-*,
 # in the scratch folder printed). Usage: bash fuzz/run.sh [SECONDS]
@@ -25,7 +26,7 @@ scratch=$(mktemp -d -t mapbench-fuzz-XXXXXX)
 export MAPBENCH_FUZZ_SCRATCH="$scratch"
 echo "== fuzz: scratch folder $scratch"
 "$py" fuzz/seeds.py "$scratch/seeds" >/dev/null
-for harness in yaml pgm image npz; do
+for harness in yaml pgm image npz log bag; do
   echo "== fuzz $harness for ${seconds}s"
   mkdir -p "$scratch/corpus-$harness" "$scratch/out-$harness"
   # The first folder gets libFuzzer's new inputs; the seeds are only read. One input may take

@@ -166,3 +166,37 @@ def test_a_chunk_bomb_is_refused_within_the_memory_cap(tmp_path: Path) -> None:
     assert done.returncode == 1 and not rest, done.stdout
     err = done.stderr.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("mapbench: error: ") and "chunk 0" in err[0], err
+
+
+# A ROS 1 bag and an MCAP file whose first record claims 2^40 (4 GiB - 16 for ROS 1) bytes:
+# rosbags allocated the claimed length for the read, a MemoryError in the capped child (found
+# by fuzz/fuzz_bag.py).
+CLAIMED_LENGTH = {
+    "claims.bag": b"#ROSBAG V2.0\n" + (0xFFFFFFF0).to_bytes(4, "little") + bytes(64),
+    "claims.mcap": b"\x89MCAP0\r\n\x01" + (1 << 40).to_bytes(8, "little") + bytes(64),
+}
+
+CAPPED_READ = """
+    import sys
+    from mapbench.logs import read_log
+    from mapbench.logs.bagmap import read_bag_map
+    for read in (read_log, read_bag_map):
+        try:
+            read(sys.argv[1])
+        except Exception as e:
+            print(type(e).__name__, str(e)[:300])
+        else:
+            print("read")
+"""
+
+
+@pytest.mark.parametrize("name", sorted(CLAIMED_LENGTH))
+def test_a_record_claiming_terabytes_is_one_error(tmp_path: Path, name: str) -> None:
+    path = tmp_path / name
+    path.write_bytes(CLAIMED_LENGTH[name])
+    done = run_capped(CAPPED_READ, str(path))
+    assert done.returncode == 0, done.stderr[-2000:]
+    lines = done.stdout.splitlines()
+    assert len(lines) == 2, done.stdout
+    for line in lines:
+        assert line.startswith(f"FileFormatError {path}: cannot read the bag: a record asks"), line

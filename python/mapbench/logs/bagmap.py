@@ -28,7 +28,7 @@ import numpy as np
 from mapbench.errors import FileFormatError, InvalidInputError
 from mapbench.grid import GridSpec, OccupancyGrid
 from mapbench.logs.core import MAX_LOG_BYTES, POSE_LIMIT, TIME_LIMIT_S, check_limit, shown
-from mapbench.logs.rosbag import cap_chunks, check_bag_path, topic_list
+from mapbench.logs.rosbag import BAG_MEMORY, cap_chunks, check_bag_path, topic_list
 
 __all__ = ["MAP_MSGTYPE", "read_bag_map"]
 
@@ -124,6 +124,8 @@ def read_bag_map(
                     best = (t, msg)
     except (AnyReaderError, FileNotFoundError, OSError) as e:
         raise FileFormatError(path, f"cannot read the bag: {e}") from e
+    except MemoryError as e:
+        raise FileFormatError(path, BAG_MEMORY) from e
     except (ValueError, KeyError, IndexError, TypeError) as e:  # a message that does not decode
         raise FileFormatError(path, f"a {MAP_MSGTYPE} message does not decode: {e}") from e
     if best is None:

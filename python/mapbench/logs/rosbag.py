@@ -51,6 +51,14 @@ _RANGE = "sensor_msgs/msg/Range"
 _ODOM = "nav_msgs/msg/Odometry"
 _TF = "tf2_msgs/msg/TFMessage"
 _TF_STATIC = "/tf_static"
+#: The error of a bag whose reading asks for more memory than the process can have. rosbags
+#: reads each record with ``file.read(length)`` of the length the record claims, and Python
+#: allocates that length before reading: a corrupt length of 2^40 bytes in a bag of a few
+#: bytes is a MemoryError.
+BAG_MEMORY = (
+    "cannot read the bag: a record asks for more memory than this process can have (a "
+    "corrupt length field, or a bag too large for this machine)"
+)
 
 
 def read_rosbag(
@@ -148,6 +156,8 @@ def read_rosbag(
             bag_format = "rosbag2" if reader.is2 else "rosbag1"
     except (AnyReaderError, FileNotFoundError, OSError) as e:
         raise FileFormatError(path, f"cannot read the bag: {e}") from e
+    except MemoryError as e:
+        raise FileFormatError(path, BAG_MEMORY) from e
     odom_t, odom_poses = _odometry(path, messages[odom], odom)
     static = _static_transforms(messages[_TF_STATIC])
     if kind == "laser":
