@@ -4,7 +4,7 @@ The property (that of ``tests/test_logs_hostile.py``): for any bytes, the reader
 :class:`~mapbench.logs.SensorLog` whose arrays agree in shape and hold finite numbers within
 the documented limits (:mod:`mapbench.logs.core`), on which ``findings`` (what ``mapbench log
 info`` prints) runs, or it raises a :class:`~mapbench.errors.FileFormatError` of bounded
-length. Anything else escaping is a finding. Reads run with ``max_bytes`` of 64 MiB
+length on one line. Anything else escaping is a finding. Reads run with ``max_bytes`` of 64 MiB
 (:data:`harness.MAX_BYTES`), decompressed.
 """
 
@@ -32,6 +32,8 @@ def check_log(read: Callable[[], SensorLog]) -> None:
         except FileFormatError as e:
             if len(str(e)) > 2000:
                 raise AssertionError(f"unbounded message of {len(str(e))} characters") from e
+            if "\n" in str(e):
+                raise AssertionError("a message of several lines (the CLI prints one)") from e
             return
         findings(log)
     steps, n = log.ranges_m.shape

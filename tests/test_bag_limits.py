@@ -200,3 +200,13 @@ def test_a_record_claiming_terabytes_is_one_error(tmp_path: Path, name: str) -> 
     assert len(lines) == 2, done.stdout
     for line in lines:
         assert line.startswith(f"FileFormatError {path}: cannot read the bag: a record asks"), line
+
+
+def test_a_message_definition_rosbags_cannot_parse_is_quoted_short(tmp_path: Path) -> None:
+    # rosbags quoted the whole definition (2.7 kB here) in its error (found by fuzz_bag.py).
+    path = compressed_bag(tmp_path / "run.bag", None, scans)
+    # A separator line between the definitions of an Odometry connection's types, broken.
+    path.write_bytes(path.read_bytes().replace(b"=" * 80, b"=" * 40 + b"q" + b"=" * 39))
+    with pytest.raises(FileFormatError, match=r"cannot read the bag: .*\.\.\.\(\d+ chars\)") as e:
+        read_rosbag(path)
+    assert len(str(e.value)) < 500 and "\n" not in str(e.value)

@@ -27,7 +27,14 @@ import numpy as np
 
 from mapbench.errors import FileFormatError, InvalidInputError
 from mapbench.grid import GridSpec, OccupancyGrid
-from mapbench.logs.core import MAX_LOG_BYTES, POSE_LIMIT, TIME_LIMIT_S, check_limit, shown
+from mapbench.logs.core import (
+    MAX_LOG_BYTES,
+    POSE_LIMIT,
+    TIME_LIMIT_S,
+    check_limit,
+    cut,
+    shown,
+)
 from mapbench.logs.rosbag import BAG_MEMORY, cap_chunks, check_bag_path, topic_list
 
 __all__ = ["MAP_MSGTYPE", "read_bag_map"]
@@ -123,11 +130,12 @@ def read_bag_map(
                 if (at_s is None or t <= at_s) and (best is None or t >= best[0]):
                     best = (t, msg)
     except (AnyReaderError, FileNotFoundError, OSError) as e:
-        raise FileFormatError(path, f"cannot read the bag: {e}") from e
+        raise FileFormatError(path, f"cannot read the bag: {cut(str(e))}") from e
     except MemoryError as e:
         raise FileFormatError(path, BAG_MEMORY) from e
     except (ValueError, KeyError, IndexError, TypeError) as e:  # a message that does not decode
-        raise FileFormatError(path, f"a {MAP_MSGTYPE} message does not decode: {e}") from e
+        reason = cut(str(e))
+        raise FileFormatError(path, f"a {MAP_MSGTYPE} message does not decode: {reason}") from e
     if best is None:
         if not count:
             raise FileFormatError(path, f"no messages on {shown(chosen)}")

@@ -58,6 +58,7 @@ __all__ = [
     "check_limit",
     "compose",
     "count_token",
+    "cut",
     "decompress_within",
     "finite_in",
     "interpolate",
@@ -128,6 +129,20 @@ def shown(value: Any, limit: int = _SHOWN_CHARS) -> str:
     else:
         return f"a {type(value).__name__}"
     return text if len(text) <= limit else text[:limit] + "..."
+
+
+def cut(text: str, limit: int = 300) -> str:
+    """``text`` on one line (each run of whitespace one space) and cut to ``limit``
+    characters, saying how long it was: for another library's error message in one of ours
+    (rosbags quotes, over many lines, a whole message definition it cannot parse).
+
+    Examples
+    --------
+    >>> cut("abc\\ndef", 3)
+    'abc...(7 chars)'
+    """
+    text = " ".join(text.split())
+    return text if len(text) <= limit else f"{text[:limit]}...({len(text)} chars)"
 
 
 # --------------------------------------------------------------------------------------------

@@ -36,6 +36,7 @@ from mapbench.logs.core import (
     MAX_LOG_BYTES,
     TIME_LIMIT_S,
     check_limit,
+    cut,
     decompress_within,
     finite_in,
     interpolate,
@@ -155,7 +156,7 @@ def read_rosbag(
             messages = _read(reader, [*sensors, odom, _TF_STATIC])
             bag_format = "rosbag2" if reader.is2 else "rosbag1"
     except (AnyReaderError, FileNotFoundError, OSError) as e:
-        raise FileFormatError(path, f"cannot read the bag: {e}") from e
+        raise FileFormatError(path, f"cannot read the bag: {cut(str(e))}") from e
     except MemoryError as e:
         raise FileFormatError(path, BAG_MEMORY) from e
     odom_t, odom_poses = _odometry(path, messages[odom], odom)
@@ -309,7 +310,7 @@ def _decode_chunk(
     try:
         out = decompress_within(data, codec, left[0])
     except ValueError as e:
-        raise FileFormatError(path, f"{where} does not decompress: {e}") from e
+        raise FileFormatError(path, f"{where} does not decompress: {cut(str(e))}") from e
     if out is None:
         raise FileFormatError(
             path,
