@@ -210,3 +210,21 @@ def test_a_message_definition_rosbags_cannot_parse_is_quoted_short(tmp_path: Pat
     with pytest.raises(FileFormatError, match=r"cannot read the bag: .*\.\.\.\(\d+ chars\)") as e:
         read_rosbag(path)
     assert len(str(e.value)) < 500 and "\n" not in str(e.value)
+
+
+def test_a_type_definition_rosbags_cannot_resolve_is_one_error(tmp_path: Path) -> None:
+    # An MCAP whose schema names a type it does not define: rosbags' KeyError escaped
+    # read_rosbag (found by fuzz_bag.py).
+    from rosbags.rosbag2 import StoragePlugin
+    from rosbags.rosbag2 import Writer as Writer2
+
+    bag = BagWriter(tmp_path / "run", ros1=False)
+    bag.writer = Writer2(tmp_path / "run", version=9, storage_plugin=StoragePlugin.MCAP)
+    with bag:
+        scans(bag)
+    (mcap,) = (tmp_path / "run").glob("*.mcap")
+    assert read_rosbag(mcap).steps == 2
+    data = mcap.read_bytes()
+    mcap.write_bytes(data.replace(b"TwistWithCovariance twist", b"TwistWithCowariance twist"))
+    with pytest.raises(FileFormatError, match=r"run\.mcap: (a message does not decode|cannot)"):
+        read_rosbag(mcap)

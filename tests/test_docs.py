@@ -12,6 +12,10 @@ what the page shows (``...`` stands for any text).
   ``dask scheduler``) go in ``sh`` blocks, which are shown and not run.
 - ``.. literalinclude:: FILE`` shows a file beside the page; it is copied into the folder
   first, as a reader saves it.
+- A comment ``.. shared data: PATH`` names a file of the shared data folder (``PATH`` under
+  it, e.g. ``logs/intel-corrected.log.gz``) that the page reads from its working folder, as
+  a reader who downloaded it would: it is linked into the folder first, and the page is
+  skipped, saying so, when the shared data is absent.
 
 The API pages are checked too: ``docs/api.rst`` lists every module of the package.
 """
@@ -133,8 +137,21 @@ def run_console(block: str, where: str, folder: Path) -> list[str]:
     return problems
 
 
+def link_shared_data(text: str, folder: Path) -> None:
+    """Links each file a ``.. shared data: PATH`` comment names into ``folder``; skips the
+    page when one is absent."""
+    from conftest import SHARED_DATA
+
+    for name in re.findall(r"^\.\. shared data: (\S+)$", text, re.MULTILINE):
+        source = SHARED_DATA / name
+        if not source.is_file():
+            pytest.skip(f"needs {name} of the shared data folder {SHARED_DATA} (absent)")
+        (folder / source.name).symlink_to(source)
+
+
 def run_page(path: Path) -> list[str]:
     text = path.read_text(encoding="utf-8")
+    link_shared_data(text, Path.cwd())
     for name in re.findall(r"^\.\. literalinclude:: (\S+)", text, re.MULTILINE):
         shutil.copy(path.parent / name, Path.cwd() / Path(name).name)
     parser = doctest.DocTestParser()

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from mapbench.errors import FileFormatError, InvalidInputError
+from mapbench.errors import FileFormatError, InvalidInputError, MapbenchError
 from mapbench.grid import GridSpec, OccupancyGrid
 from mapbench.logs.core import (
     MAX_LOG_BYTES,
@@ -35,7 +35,13 @@ from mapbench.logs.core import (
     cut,
     shown,
 )
-from mapbench.logs.rosbag import BAG_MEMORY, cap_chunks, check_bag_path, topic_list
+from mapbench.logs.rosbag import (
+    BAG_MEMORY,
+    DECODE_ERRORS,
+    cap_chunks,
+    check_bag_path,
+    topic_list,
+)
 
 __all__ = ["MAP_MSGTYPE", "read_bag_map"]
 
@@ -133,7 +139,9 @@ def read_bag_map(
         raise FileFormatError(path, f"cannot read the bag: {cut(str(e))}") from e
     except MemoryError as e:
         raise FileFormatError(path, BAG_MEMORY) from e
-    except (ValueError, KeyError, IndexError, TypeError) as e:  # a message that does not decode
+    except MapbenchError:
+        raise
+    except DECODE_ERRORS as e:
         reason = cut(str(e))
         raise FileFormatError(path, f"a {MAP_MSGTYPE} message does not decode: {reason}") from e
     if best is None:

@@ -25,13 +25,14 @@ import functools
 import math
 import os
 import stat
+import struct
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from mapbench.errors import FileFormatError, InvalidInputError
+from mapbench.errors import FileFormatError, InvalidInputError, MapbenchError
 from mapbench.logs.core import (
     MAX_LOG_BYTES,
     TIME_LIMIT_S,
@@ -52,6 +53,8 @@ _RANGE = "sensor_msgs/msg/Range"
 _ODOM = "nav_msgs/msg/Odometry"
 _TF = "tf2_msgs/msg/TFMessage"
 _TF_STATIC = "/tf_static"
+#: What rosbags raises for a message (or a type definition in the bag) it cannot decode.
+DECODE_ERRORS = (ValueError, KeyError, IndexError, TypeError, AttributeError, struct.error)
 #: The error of a bag whose reading asks for more memory than the process can have. rosbags
 #: reads each record with ``file.read(length)`` of the length the record claims, and Python
 #: allocates that length before reading: a corrupt length of 2^40 bytes in a bag of a few
@@ -155,10 +158,14 @@ def read_rosbag(
             _check_type(path, topics, odom, _ODOM)
             messages = _read(reader, [*sensors, odom, _TF_STATIC])
             bag_format = "rosbag2" if reader.is2 else "rosbag1"
+    except MapbenchError:
+        raise
     except (AnyReaderError, FileNotFoundError, OSError) as e:
         raise FileFormatError(path, f"cannot read the bag: {cut(str(e))}") from e
     except MemoryError as e:
         raise FileFormatError(path, BAG_MEMORY) from e
+    except DECODE_ERRORS as e:
+        raise FileFormatError(path, f"a message does not decode: {cut(str(e))}") from e
     odom_t, odom_poses = _odometry(path, messages[odom], odom)
     static = _static_transforms(messages[_TF_STATIC])
     if kind == "laser":
