@@ -228,3 +228,27 @@ def test_a_type_definition_rosbags_cannot_resolve_is_one_error(tmp_path: Path) -
     mcap.write_bytes(data.replace(b"TwistWithCovariance twist", b"TwistWithCowariance twist"))
     with pytest.raises(FileFormatError, match=r"run\.mcap: (a message does not decode|cannot)"):
         read_rosbag(mcap)
+
+
+@pytest.mark.parametrize("codec", [None, "lz4"])
+def test_a_chunk_whose_records_do_not_parse_is_one_error(
+    tmp_path: Path, codec: str | None, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # The index points 8 bytes short of each record: rosbags' ReaderError, raised while the
+    # messages are read (not on opening, as AnyReaderError is), escaped (found by fuzz_bag.py).
+    if codec is None:
+
+        def shifted(data: bytes) -> bytes:
+            return bytes(8) + data
+    else:
+
+        def shifted(data: bytes) -> bytes:
+            return lz4.frame.compress(bytes(8) + data)
+
+    path = compressed_bag(tmp_path / "run.bag", codec, scans, compressor=shifted)
+    with pytest.raises(FileFormatError, match=r"run\.bag: cannot read the bag: "):
+        read_rosbag(path)
+    capsys.readouterr()
+    assert main(["log", "info", str(path)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "cannot read the bag: Header could not be read" in err[0], err

@@ -40,6 +40,7 @@ from mapbench.logs.rosbag import (
     DECODE_ERRORS,
     cap_chunks,
     check_bag_path,
+    read_errors,
     topic_list,
 )
 
@@ -102,7 +103,7 @@ def read_bag_map(
     ``read_bag_map("slam.bag", topic="/map")``; on the command line, ``mapbench score
     ideal.yaml slam.bag --topic /map --at 120``.
     """
-    from rosbags.highlevel import AnyReader, AnyReaderError
+    from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
     from mapbench.mapfiles import DEFAULT_MAX_CELLS
@@ -135,7 +136,7 @@ def read_bag_map(
                 first_s = t if first_s is None else min(first_s, t)
                 if (at_s is None or t <= at_s) and (best is None or t >= best[0]):
                     best = (t, msg)
-    except (AnyReaderError, FileNotFoundError, OSError) as e:
+    except read_errors() as e:
         raise FileFormatError(path, f"cannot read the bag: {cut(str(e))}") from e
     except MemoryError as e:
         raise FileFormatError(path, BAG_MEMORY) from e

@@ -74,6 +74,8 @@ __all__ = [
     "wrap",
 ]
 
+#: Most bytes :func:`decompress_within` asks its decoder for at a time.
+_PIECE = 16 << 20
 #: Default limit of a log's text [bytes], decompressed (``max_bytes=`` raises it).
 MAX_LOG_BYTES = 256 * 2**20
 #: Limit of a log's lines (each costs about 150 bytes of bookkeeping besides its text).
@@ -254,16 +256,23 @@ def decompress_within(data: bytes, codec: str, limit: int) -> bytes | None:
     rest = bytes(data)
     while rest:
         decoder = make()
-        try:
-            part = decoder.decompress(rest, max_length=limit + 1 - size)
-        except (OSError, RuntimeError, EOFError) as e:  # how bz2 and lz4 report bad data
-            raise ValueError(f"not {codec} data: {e}") from e
-        parts.append(part)
-        size += len(part)
-        if size > limit:
-            return None
-        if not decoder.eof:
-            raise ValueError(f"the {codec} data ends before its end-of-stream marker")
+        pending = rest
+        # A piece at a time, so that the decoder's own buffer never holds more than a piece
+        # beyond what is kept: a bomb costs the limit, not twice it.
+        while True:
+            try:
+                part = decoder.decompress(pending, max_length=min(_PIECE, limit + 1 - size))
+            except (OSError, RuntimeError, EOFError) as e:  # how bz2 and lz4 report bad data
+                raise ValueError(f"not {codec} data: {e}") from e
+            pending = b""
+            parts.append(part)
+            size += len(part)
+            if size > limit:
+                return None
+            if decoder.eof:
+                break
+            if decoder.needs_input:
+                raise ValueError(f"the {codec} data ends before its end-of-stream marker")
         rest = decoder.unused_data
     return parts[0] if len(parts) == 1 else b"".join(parts)
 

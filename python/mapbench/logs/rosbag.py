@@ -46,7 +46,7 @@ from mapbench.logs.core import (
 )
 from mapbench.logs.sensorlog import SensorLog, SensorRig, Transducer
 
-__all__ = ["cap_chunks", "check_bag_path", "read_rosbag", "topic_list"]
+__all__ = ["cap_chunks", "check_bag_path", "read_errors", "read_rosbag", "topic_list"]
 
 _SCAN = "sensor_msgs/msg/LaserScan"
 _RANGE = "sensor_msgs/msg/Range"
@@ -139,7 +139,7 @@ def read_rosbag(
     ``read_rosbag("run.bag", scan_topic="/scan", odom_topic="/odom")``
     """
     # Imported here: rosbags takes about 0.1 s to import, which only bag readers should pay.
-    from rosbags.highlevel import AnyReader, AnyReaderError
+    from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
     if scan_topic is not None and range_topics is not None:
@@ -160,7 +160,7 @@ def read_rosbag(
             bag_format = "rosbag2" if reader.is2 else "rosbag1"
     except MapbenchError:
         raise
-    except (AnyReaderError, FileNotFoundError, OSError) as e:
+    except read_errors() as e:
         raise FileFormatError(path, f"cannot read the bag: {cut(str(e))}") from e
     except MemoryError as e:
         raise FileFormatError(path, BAG_MEMORY) from e
@@ -273,6 +273,18 @@ def check_bag_path(path: Path) -> None:
         raise FileFormatError(path, f"cannot read the bag: {e.strerror or e}") from e
     if not (stat.S_ISREG(mode) or stat.S_ISDIR(mode)):
         raise FileFormatError(path, "is not a regular file or a folder")
+
+
+def read_errors() -> tuple[type[Exception], ...]:
+    """What rosbags raises for a bag it cannot read: its readers' errors (on opening, and on
+    reading a chunk or record later), its type system's and deserialiser's, and the OS's."""
+    from rosbags.highlevel import AnyReaderError
+    from rosbags.rosbag1 import ReaderError as Reader1Error
+    from rosbags.rosbag2 import ReaderError as Reader2Error
+    from rosbags.serde import SerdeError
+    from rosbags.typesys import TypesysError
+
+    return (AnyReaderError, Reader1Error, Reader2Error, SerdeError, TypesysError, OSError)
 
 
 def cap_chunks(reader: Any, path: Path, max_bytes: int) -> None:
