@@ -226,7 +226,8 @@ def test_a_type_definition_rosbags_cannot_resolve_is_one_error(tmp_path: Path) -
     assert read_rosbag(mcap).steps == 2
     data = mcap.read_bytes()
     mcap.write_bytes(data.replace(b"TwistWithCovariance twist", b"TwistWithCowariance twist"))
-    with pytest.raises(FileFormatError, match=r"run\.mcap: (a message does not decode|cannot)"):
+    message = r"run\.mcap: cannot read the bag: rosbags failed with KeyError"
+    with pytest.raises(FileFormatError, match=message):
         read_rosbag(mcap)
 
 
@@ -252,3 +253,18 @@ def test_a_chunk_whose_records_do_not_parse_is_one_error(
     assert main(["log", "info", str(path)]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "cannot read the bag: Header could not be read" in err[0], err
+
+
+def test_whatever_else_rosbags_raises_is_one_error(tmp_path: Path) -> None:
+    # An index position past 2^63 in the bag header: a ValueError from rosbags' seek, none of
+    # its own error types (found by fuzz_bag.py, an OverflowError at another offset).
+    path = compressed_bag(tmp_path / "run.bag", None, scans)
+    data = bytearray(path.read_bytes())
+    at = data.index(b"index_pos=") + len(b"index_pos=")
+    data[at : at + 8] = b"\xff" * 8
+    path.write_bytes(bytes(data))
+    message = r"run\.bag: cannot read the bag: rosbags failed with ValueError: cannot fit"
+    with pytest.raises(FileFormatError, match=message):
+        read_rosbag(path)
+    with pytest.raises(FileFormatError, match=message):
+        read_bag_map(path)

@@ -37,11 +37,11 @@ from mapbench.logs.core import (
 )
 from mapbench.logs.rosbag import (
     BAG_MEMORY,
-    DECODE_ERRORS,
     cap_chunks,
     check_bag_path,
     read_errors,
     topic_list,
+    untyped,
 )
 
 __all__ = ["MAP_MSGTYPE", "read_bag_map"]
@@ -136,15 +136,14 @@ def read_bag_map(
                 first_s = t if first_s is None else min(first_s, t)
                 if (at_s is None or t <= at_s) and (best is None or t >= best[0]):
                     best = (t, msg)
+    except MapbenchError:
+        raise
     except read_errors() as e:
         raise FileFormatError(path, f"cannot read the bag: {cut(str(e))}") from e
     except MemoryError as e:
         raise FileFormatError(path, BAG_MEMORY) from e
-    except MapbenchError:
-        raise
-    except DECODE_ERRORS as e:
-        reason = cut(str(e))
-        raise FileFormatError(path, f"a {MAP_MSGTYPE} message does not decode: {reason}") from e
+    except Exception as e:  # see mapbench.logs.rosbag.UNTYPED
+        raise FileFormatError(path, untyped(e)) from e
     if best is None:
         if not count:
             raise FileFormatError(path, f"no messages on {shown(chosen)}")

@@ -25,7 +25,6 @@ import functools
 import math
 import os
 import stat
-import struct
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -46,15 +45,25 @@ from mapbench.logs.core import (
 )
 from mapbench.logs.sensorlog import SensorLog, SensorRig, Transducer
 
-__all__ = ["cap_chunks", "check_bag_path", "read_errors", "read_rosbag", "topic_list"]
+__all__ = [
+    "cap_chunks",
+    "check_bag_path",
+    "read_errors",
+    "read_rosbag",
+    "topic_list",
+    "untyped",
+]
 
 _SCAN = "sensor_msgs/msg/LaserScan"
 _RANGE = "sensor_msgs/msg/Range"
 _ODOM = "nav_msgs/msg/Odometry"
 _TF = "tf2_msgs/msg/TFMessage"
 _TF_STATIC = "/tf_static"
-#: What rosbags raises for a message (or a type definition in the bag) it cannot decode.
-DECODE_ERRORS = (ValueError, KeyError, IndexError, TypeError, AttributeError, struct.error)
+#: rosbags parses untrusted files, and not all its failures are its own error types: fuzzing
+#: found KeyError, IndexError, OverflowError and struct.error escaping it. Whatever else it
+#: raises while a bag is read is one FileFormatError too (mapbench's own errors pass as they
+#: are).
+UNTYPED = "cannot read the bag: rosbags failed with"
 #: The error of a bag whose reading asks for more memory than the process can have. rosbags
 #: reads each record with ``file.read(length)`` of the length the record claims, and Python
 #: allocates that length before reading: a corrupt length of 2^40 bytes in a bag of a few
@@ -164,8 +173,8 @@ def read_rosbag(
         raise FileFormatError(path, f"cannot read the bag: {cut(str(e))}") from e
     except MemoryError as e:
         raise FileFormatError(path, BAG_MEMORY) from e
-    except DECODE_ERRORS as e:
-        raise FileFormatError(path, f"a message does not decode: {cut(str(e))}") from e
+    except Exception as e:  # see UNTYPED
+        raise FileFormatError(path, untyped(e)) from e
     odom_t, odom_poses = _odometry(path, messages[odom], odom)
     static = _static_transforms(messages[_TF_STATIC])
     if kind == "laser":
@@ -273,6 +282,11 @@ def check_bag_path(path: Path) -> None:
         raise FileFormatError(path, f"cannot read the bag: {e.strerror or e}") from e
     if not (stat.S_ISREG(mode) or stat.S_ISDIR(mode)):
         raise FileFormatError(path, "is not a regular file or a folder")
+
+
+def untyped(e: Exception) -> str:
+    """The message of an error rosbags raised that is none of :func:`read_errors`."""
+    return f"{UNTYPED} {type(e).__name__}: {cut(str(e))}"
 
 
 def read_errors() -> tuple[type[Exception], ...]:
