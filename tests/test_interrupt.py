@@ -14,7 +14,24 @@ from pathlib import Path
 import pytest
 
 from mapbench.bench import Store, load, run_suite
-from test_bench import TINY_RUNS, stable
+from test_bench import TINY, TINY_RUNS, stable
+
+TESTS = Path(__file__).resolve().parent
+
+
+class Stuck:
+    """A map builder that never finishes its first reading: the suite is still running when
+    it is interrupted, however fast the machine runs the other runs."""
+
+    def __init__(self, grid, rig, **params):  # type: ignore[no-untyped-def]
+        pass
+
+    def integrate(self, pose, ranges_m):  # type: ignore[no-untyped-def]
+        time.sleep(3600)
+
+    def occupancy(self):  # type: ignore[no-untyped-def]
+        raise AssertionError("never reached")
+
 
 # The CLI as the console script runs it.
 CLI = "import sys; from mapbench.cli import main; sys.exit(main())"
@@ -38,14 +55,20 @@ def test_ctrl_c_is_one_line_exit_130_and_resumable(
 ) -> None:
     # SIGINT to the runner alone, and to its whole process group as a terminal's Ctrl-C
     # sends it (the runs' child processes ignore it; the runner stops them).
+    # The tiny suite with a paradigm that hangs, so it cannot end before it is interrupted.
+    names = 'names = ["konolige", "moravec-elfes+lfp"]'
+    assert names in TINY
+    suite = tmp_path / "stuck.toml"
+    suite.write_text(TINY.replace(names, names[:-1] + ', "test_interrupt:Stuck"]'))
     out = tmp_path / "out"
     db = out / "results.sqlite"
     proc = subprocess.Popen(
-        [sys.executable, "-c", CLI, "run", str(tiny_file), "-o", str(out), "--jobs", "1"],
+        [sys.executable, "-c", CLI, "run", str(suite), "-o", str(out), "--jobs", "1"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,
+        env={**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS), *sys.path])},
     )
     try:
         deadline = time.monotonic() + 120.0
@@ -66,8 +89,9 @@ def test_ctrl_c_is_one_line_exit_130_and_resumable(
     assert stderr.strip().splitlines()[-1] == "mapbench: interrupted", stderr
     assert stderr.count("mapbench:") == 1, stderr
     interrupted = _ok_rows(db)
-    assert 2 <= interrupted < TINY_RUNS
-    # The folder is not left locked, and a second run does only the runs left.
+    assert 2 <= interrupted < TINY_RUNS  # the stuck runs are not recorded
+    # The folder is not left locked, and a second run (of the tiny suite: the same runs, less
+    # the stuck ones) does only the runs left.
     calls: list[tuple[int, int, int]] = []
     run_suite(load(tiny_file), jobs=1, output=out, progress=lambda *a: calls.append(a))
     assert calls[-1][2] == TINY_RUNS - interrupted
