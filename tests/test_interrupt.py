@@ -62,14 +62,17 @@ def test_ctrl_c_is_one_line_exit_130_and_resumable(
     suite.write_text(TINY.replace(names, names[:-1] + ', "test_interrupt:Stuck"]'))
     out = tmp_path / "out"
     db = out / "results.sqlite"
-    proc = subprocess.Popen(
-        [sys.executable, "-c", CLI, "run", str(suite), "-o", str(out), "--jobs", "1"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-        env={**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS), *sys.path])},
-    )
+    # Output to files, not pipes: nothing reads a pipe before the signal, and a runner blocked
+    # writing its progress to a full pipe would not get to handle it.
+    out_file, err_file = tmp_path / "stdout.txt", tmp_path / "stderr.txt"
+    with out_file.open("w") as out_f, err_file.open("w") as err_f:
+        proc = subprocess.Popen(
+            [sys.executable, "-c", CLI, "run", str(suite), "-o", str(out), "--jobs", "1"],
+            stdout=out_f,
+            stderr=err_f,
+            start_new_session=True,
+            env={**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS), *sys.path])},
+        )
     try:
         deadline = time.monotonic() + 120.0
         while _ok_rows(db) < 2 and proc.poll() is None and time.monotonic() < deadline:
@@ -79,11 +82,12 @@ def test_ctrl_c_is_one_line_exit_130_and_resumable(
             os.killpg(proc.pid, signal.SIGINT)
         else:
             os.kill(proc.pid, signal.SIGINT)
-        stdout, stderr = proc.communicate(timeout=60)
+        proc.wait(timeout=60)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
+    stdout, stderr = out_file.read_text(), err_file.read_text()
     assert proc.returncode == 130, stderr
     assert "Traceback" not in stderr and stdout == "", (stdout, stderr)
     assert stderr.strip().splitlines()[-1] == "mapbench: interrupted", stderr
