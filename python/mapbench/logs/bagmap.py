@@ -25,10 +25,24 @@ from typing import Any
 
 import numpy as np
 
-from mapbench.errors import FileFormatError, InvalidInputError
+from mapbench.errors import FileFormatError, InvalidInputError, MapbenchError
 from mapbench.grid import GridSpec, OccupancyGrid
-from mapbench.logs.core import POSE_LIMIT, TIME_LIMIT_S, shown
-from mapbench.logs.rosbag import check_bag_path, topic_list
+from mapbench.logs.core import (
+    MAX_LOG_BYTES,
+    POSE_LIMIT,
+    TIME_LIMIT_S,
+    check_limit,
+    cut,
+    shown,
+)
+from mapbench.logs.rosbag import (
+    BAG_MEMORY,
+    cap_chunks,
+    check_bag_path,
+    read_errors,
+    topic_list,
+    untyped,
+)
 
 __all__ = ["MAP_MSGTYPE", "read_bag_map"]
 
@@ -46,6 +60,7 @@ def read_bag_map(
     topic: str | None = None,
     at_s: float | None = None,
     max_cells: int | None = None,
+    max_bytes: int = MAX_LOG_BYTES,
 ) -> OccupancyGrid:
     """The map of a bag: the last ``nav_msgs/msg/OccupancyGrid`` on a topic, or the last at
     or before a time.
@@ -63,6 +78,9 @@ def read_bag_map(
     max_cells : int, optional
         Refuse maps of more cells (checked from ``info`` before the cells are converted);
         default :data:`mapbench.mapfiles.DEFAULT_MAX_CELLS`.
+    max_bytes : int
+        Most bytes decompressed from a ROS 1 bag's compressed chunks, in total [bytes]
+        (:func:`mapbench.logs.rosbag.cap_chunks`).
 
     Returns
     -------
@@ -72,7 +90,8 @@ def read_bag_map(
     Raises
     ------
     FileFormatError
-        For an unreadable bag; a missing topic or one of another type, naming the topics
+        For an unreadable bag (a chunk that does not decompress or passes ``max_bytes``); a
+        missing topic or one of another type, naming the topics
         the bag has; no map at or before ``at_s``; a message whose cells are not ``width x
         height`` values in {-1, 0..100}, that has no cells or more than ``max_cells``,
         whose resolution or origin is not finite or out of range, or whose origin is tilted.
@@ -84,7 +103,7 @@ def read_bag_map(
     ``read_bag_map("slam.bag", topic="/map")``; on the command line, ``mapbench score
     ideal.yaml slam.bag --topic /map --at 120``.
     """
-    from rosbags.highlevel import AnyReader, AnyReaderError
+    from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
     from mapbench.mapfiles import DEFAULT_MAX_CELLS
@@ -98,10 +117,12 @@ def read_bag_map(
         raise InvalidInputError(f"at_s must be a finite time [s], got {shown(at_s)}")
     if topic is not None and not isinstance(topic, str):
         raise InvalidInputError(f"topic must be a string, got {shown(topic)}")
+    check_limit(max_bytes, "max_bytes")
     path = Path(path)
     check_bag_path(path)
     try:
         with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+            cap_chunks(reader, path, max_bytes)
             topics = {name: info.msgtype for name, info in reader.topics.items()}
             chosen = _choose_topic(path, topics, topic)
             connections = [c for c in reader.connections if c.topic == chosen]
@@ -115,10 +136,14 @@ def read_bag_map(
                 first_s = t if first_s is None else min(first_s, t)
                 if (at_s is None or t <= at_s) and (best is None or t >= best[0]):
                     best = (t, msg)
-    except (AnyReaderError, FileNotFoundError, OSError) as e:
-        raise FileFormatError(path, f"cannot read the bag: {e}") from e
-    except (ValueError, KeyError, IndexError, TypeError) as e:  # a message that does not decode
-        raise FileFormatError(path, f"a {MAP_MSGTYPE} message does not decode: {e}") from e
+    except MapbenchError:
+        raise
+    except read_errors() as e:
+        raise FileFormatError(path, f"cannot read the bag: {cut(str(e))}") from e
+    except MemoryError as e:
+        raise FileFormatError(path, BAG_MEMORY) from e
+    except Exception as e:  # see mapbench.logs.rosbag.UNTYPED
+        raise FileFormatError(path, untyped(e)) from e
     if best is None:
         if not count:
             raise FileFormatError(path, f"no messages on {shown(chosen)}")

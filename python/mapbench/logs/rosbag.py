@@ -21,6 +21,7 @@ References
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import stat
@@ -30,17 +31,47 @@ from typing import Any
 
 import numpy as np
 
-from mapbench.errors import FileFormatError, InvalidInputError
-from mapbench.logs.core import TIME_LIMIT_S, finite_in, interpolate, poses_ok, shown
+from mapbench.errors import FileFormatError, InvalidInputError, MapbenchError
+from mapbench.logs.core import (
+    MAX_LOG_BYTES,
+    TIME_LIMIT_S,
+    check_limit,
+    cut,
+    decompress_within,
+    finite_in,
+    interpolate,
+    poses_ok,
+    shown,
+)
 from mapbench.logs.sensorlog import SensorLog, SensorRig, Transducer
 
-__all__ = ["check_bag_path", "read_rosbag", "topic_list"]
+__all__ = [
+    "cap_chunks",
+    "check_bag_path",
+    "read_errors",
+    "read_rosbag",
+    "topic_list",
+    "untyped",
+]
 
 _SCAN = "sensor_msgs/msg/LaserScan"
 _RANGE = "sensor_msgs/msg/Range"
 _ODOM = "nav_msgs/msg/Odometry"
 _TF = "tf2_msgs/msg/TFMessage"
 _TF_STATIC = "/tf_static"
+#: rosbags parses untrusted files, and not all its failures are its own error types: fuzzing
+#: found KeyError, IndexError, OverflowError and struct.error escaping it. Whatever else it
+#: raises while a bag is read is one FileFormatError too (mapbench's own errors pass as they
+#: are).
+UNTYPED = "cannot read the bag: rosbags failed with"
+#: The error of a bag whose reading asks for more memory than the process can have. rosbags
+#: reads each record with ``file.read(length)`` of the length the record claims, and Python
+#: allocates that length before reading: a corrupt length of 2^40 bytes in a bag of a few
+#: bytes is a MemoryError.
+BAG_MEMORY = (
+    "cannot read the bag: a record asks for more memory than this process can have (a "
+    "corrupt length field, or a bag too large for this machine)"
+)
 
 
 def read_rosbag(
@@ -52,6 +83,7 @@ def read_rosbag(
     base_frame: str = "base_link",
     transducers: Sequence[Transducer] | None = None,
     robot_radius_m: float = 0.26,
+    max_bytes: int = MAX_LOG_BYTES,
 ) -> SensorLog:
     """Read the range sensor and odometry topics of a ROS 1 or ROS 2 bag.
 
@@ -74,6 +106,9 @@ def read_rosbag(
         one for the laser scanner (its ``yaw_rad`` is the scanner's mounting yaw).
     robot_radius_m : float
         Radius of the robot [m], which a bag does not record.
+    max_bytes : int
+        Most bytes decompressed from a ROS 1 bag's compressed chunks, in total [bytes]
+        (:func:`cap_chunks`).
 
     Returns
     -------
@@ -96,7 +131,8 @@ def read_rosbag(
     ------
     FileFormatError
         For an unreadable bag, missing or ambiguous topics, a sensor frame with no static
-        transform from ``base_frame`` (pass ``transducers=``), or no odometry.
+        transform from ``base_frame`` (pass ``transducers=``), no odometry, or a chunk that
+        does not decompress or passes ``max_bytes`` (naming the chunk).
     InvalidInputError
         For bad arguments.
 
@@ -112,25 +148,33 @@ def read_rosbag(
     ``read_rosbag("run.bag", scan_topic="/scan", odom_topic="/odom")``
     """
     # Imported here: rosbags takes about 0.1 s to import, which only bag readers should pay.
-    from rosbags.highlevel import AnyReader, AnyReaderError
+    from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
     if scan_topic is not None and range_topics is not None:
         raise InvalidInputError("pass scan_topic or range_topics, not both")
     if not (math.isfinite(robot_radius_m) and robot_radius_m >= 0):
         raise InvalidInputError(f"robot_radius_m must be finite and >= 0, got {robot_radius_m}")
+    check_limit(max_bytes, "max_bytes")
     path = Path(path)
     check_bag_path(path)
     try:
         with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+            cap_chunks(reader, path, max_bytes)
             topics = {name: info.msgtype for name, info in reader.topics.items()}
             sensors, kind = _pick_sensors(path, topics, scan_topic, range_topics)
             odom = odom_topic or _only(path, topics, _ODOM, "odom_topic")
             _check_type(path, topics, odom, _ODOM)
             messages = _read(reader, [*sensors, odom, _TF_STATIC])
             bag_format = "rosbag2" if reader.is2 else "rosbag1"
-    except (AnyReaderError, FileNotFoundError, OSError) as e:
-        raise FileFormatError(path, f"cannot read the bag: {e}") from e
+    except MapbenchError:
+        raise
+    except read_errors() as e:
+        raise FileFormatError(path, f"cannot read the bag: {cut(str(e))}") from e
+    except MemoryError as e:
+        raise FileFormatError(path, BAG_MEMORY) from e
+    except Exception as e:  # see UNTYPED
+        raise FileFormatError(path, untyped(e)) from e
     odom_t, odom_poses = _odometry(path, messages[odom], odom)
     static = _static_transforms(messages[_TF_STATIC])
     if kind == "laser":
@@ -238,6 +282,76 @@ def check_bag_path(path: Path) -> None:
         raise FileFormatError(path, f"cannot read the bag: {e.strerror or e}") from e
     if not (stat.S_ISREG(mode) or stat.S_ISDIR(mode)):
         raise FileFormatError(path, "is not a regular file or a folder")
+
+
+def untyped(e: Exception) -> str:
+    """The message of an error rosbags raised that is none of :func:`read_errors`."""
+    return f"{UNTYPED} {type(e).__name__}: {cut(str(e))}"
+
+
+def read_errors() -> tuple[type[Exception], ...]:
+    """What rosbags raises for a bag it cannot read: its readers' errors (on opening, and on
+    reading a chunk or record later), its type system's and deserialiser's, and the OS's."""
+    from rosbags.highlevel import AnyReaderError
+    from rosbags.rosbag1 import ReaderError as Reader1Error
+    from rosbags.rosbag2 import ReaderError as Reader2Error
+    from rosbags.serde import SerdeError
+    from rosbags.typesys import TypesysError
+
+    return (AnyReaderError, Reader1Error, Reader2Error, SerdeError, TypesysError, OSError)
+
+
+def cap_chunks(reader: Any, path: Path, max_bytes: int) -> None:
+    """Makes the compressed chunks of the ROS 1 bags of ``reader`` (an open rosbags
+    ``AnyReader``) decompress within ``max_bytes`` in total.
+
+    A ROS 1 bag stores its messages in chunks, each compressed whole with bz2 or LZ4 [1]_,
+    and rosbags decompresses a chunk in one call when it first reads a message from it: a
+    chunk of a few kilobytes can expand to gigabytes. Here each chunk is decoded with
+    :func:`~mapbench.logs.core.decompress_within`, asked for no more than what is left of
+    ``max_bytes`` (a chunk read twice counts twice), and one past the limit, or one that does
+    not decode, is a :class:`~mapbench.errors.FileFormatError` naming the bag and the chunk
+    (its number in the file and byte offset). Uncompressed chunks are read as stored (their
+    size is bounded by the file's); ROS 2 bags are left as they are.
+
+    References
+    ----------
+    .. [1] ROS bag format 2.0, http://wiki.ros.org/Bags/Format/2.0 (the chunk record)
+    """
+    from rosbags.rosbag1 import Reader as Reader1
+    from rosbags.rosbag1.reader import decompressors
+
+    # rosbags keeps, per chunk, the function that decompresses it: one of these.
+    codecs = {id(function): name for name, function in decompressors.items()}
+    left = [max_bytes]
+    for sub in getattr(reader, "readers", ()):
+        if not isinstance(sub, Reader1):
+            continue
+        for number, pos in enumerate(sorted(sub.chunks)):
+            chunk = sub.chunks[pos]
+            codec = codecs[id(chunk.decompressor)]
+            if codec == "none":
+                continue
+            where = f"chunk {number} ({codec}, at byte {pos})"
+            decode = functools.partial(_decode_chunk, path, where, codec, max_bytes, left)
+            sub.chunks[pos] = chunk._replace(decompressor=decode)
+
+
+def _decode_chunk(
+    path: Path, where: str, codec: str, max_bytes: int, left: list[int], data: bytes
+) -> bytes:
+    try:
+        out = decompress_within(data, codec, left[0])
+    except ValueError as e:
+        raise FileFormatError(path, f"{where} does not decompress: {cut(str(e))}") from e
+    if out is None:
+        raise FileFormatError(
+            path,
+            f"{where} decompresses past the limit of {max_bytes} bytes decompressed from the "
+            "bag's chunks; pass max_bytes= to read it",
+        )
+    left[0] -= len(out)
+    return out
 
 
 def _read(reader: Any, wanted: list[str]) -> dict[str, list[tuple[int, Any]]]:
