@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +25,60 @@ def _fmt(v: Any, digits: int = 3) -> str:
     if isinstance(v, float):
         return "nan" if v != v else f"{v:.{digits}f}"
     return str(v)
+
+
+def _surface(text: str) -> str | float:
+    """A ``--surface`` or ``--material`` value: a number when it reads as one, else a name
+    (both checked by the sonar model or the world)."""
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def _materials_text(materials: Any) -> str:
+    if not materials:
+        return "none (every wall has the sonar's surface)"
+    return ", ".join(f"{k}={v}" for k, v in sorted(materials.items()))
+
+
+def _fresh_sonar(log: Any, args: argparse.Namespace) -> tuple[Any, dict[str, Any], dict[str, Any]]:
+    """The sonar model and world materials the fresh run is simulated with: those ``log``
+    records (:func:`~mapbench.localise.stage.recorded_sonar`), with the options' values over
+    them, and where they came from (for the output)."""
+    from mapbench.localise.stage import recorded_materials, recorded_sonar
+    from mapbench.sim import SonarModel
+
+    recorded = recorded_sonar(log)
+    sonar = recorded or SonarModel()
+    changes: dict[str, Any] = {}
+    if args.surface is not None:
+        changes["surface"] = _surface(args.surface)
+    if args.critical_angle_deg is not None:
+        changes["critical_angle_rad"] = math.radians(args.critical_angle_deg)
+    if changes:
+        sonar = dataclasses.replace(sonar, **changes)
+    opts = " and ".join(
+        o for o, k in (("--surface", "surface"), ("--critical-angle-deg", "critical_angle_rad"))
+        if k in changes
+    )  # fmt: skip
+    base = "as the log records" if recorded is not None else "the model's defaults"
+    if recorded is None and not changes:
+        base += ": the log records no sonar settings"
+    sonar_from = f"{opts} over {base}" if opts else base
+    materials: dict[str, Any] = {}
+    for item in args.material or ():
+        obj, sep, value = item.partition("=")
+        if not sep or not obj:
+            raise MapbenchError(f"--material {item!r}: expected OBJECT=MATERIAL")
+        materials[obj] = _surface(value)
+    rec_m = recorded_materials(log)
+    if materials:
+        materials_from = "--material over " + ("the log's" if rec_m else "none recorded")
+    else:
+        materials_from = "as the log records" if rec_m else "the log records none"
+    used = {"sonar_from": sonar_from, "materials_from": materials_from}
+    return sonar, materials, used
 
 
 def cmd_localise(args: argparse.Namespace) -> int:
@@ -50,7 +105,14 @@ def cmd_localise(args: argparse.Namespace) -> int:
             raise MapbenchError(f"--plot {args.plot}: unknown figure format {suffix!r}")
     grid = read_map(args.map)
     log = read_carmen(args.log)
-    run_log = log if args.same_log else fresh_log(log, seed=args.log_seed, world=args.world)
+    sonar_used = None
+    if args.same_log:
+        run_log = log
+    else:
+        sonar, materials, sonar_used = _fresh_sonar(log, args)
+        run_log = fresh_log(
+            log, seed=args.log_seed, world=args.world, sonar=sonar, materials=materials
+        )
     if run_log.true_poses is None:
         raise MapbenchError(f"{args.log}: the log has no true poses to score against")
     settings = MclSettings(
@@ -85,6 +147,11 @@ def cmd_localise(args: argparse.Namespace) -> int:
         "steps": run_log.steps,
         "duration_s": run_log.duration_s,
     }
+    if sonar_used is not None:
+        # What the fresh run was simulated with (its meta records it) and where that came from.
+        out["log"].update(sonar_used)
+        out["log"]["sonar"] = run_log.meta.get("sonar")
+        out["log"]["materials"] = run_log.meta.get("materials", {})
     if args.tum is not None:
         write_tum(f"{args.tum}-truth.txt", run_log.times_s, run_log.true_poses)
         write_tum(f"{args.tum}-map.txt", run.times_s, run.estimates)
@@ -110,6 +177,12 @@ def cmd_localise(args: argparse.Namespace) -> int:
     print(f"{args.mode} localisation, {settings.particles} particles, seed {args.seed}, "
           f"{src['localised_with']} ({src['world']} seed {src['seed']}, "
           f"{src['steps']} steps, {src['duration_s']:.0f} s)")  # fmt: skip
+    if sonar_used is not None:
+        sonar = run_log.meta["sonar"]
+        print(f"sonar: surface {sonar['surface']}, critical angle "
+              f"{math.degrees(sonar['critical_angle_rad']):g} deg ({sonar_used['sonar_from']}); "
+              f"materials: {_materials_text(run_log.meta.get('materials'))} "
+              f"({sonar_used['materials_from']})")  # fmt: skip
     width = max(len(t) for _, t in labels)
     head = f"{'':<{width}}  {'map':>8}"
     if "ideal" in out:
@@ -167,6 +240,23 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         help="localise with LOG itself instead of a fresh run (needs its true poses)",
     )
     p.add_argument("--world", metavar="NAME|FILE", help="the world, when the log does not name it")
+    p.add_argument(
+        "--surface",
+        metavar="NAME|P0",
+        help="sonar surface of the fresh run (default the one the log records, else mirror)",
+    )
+    p.add_argument(
+        "--critical-angle-deg",
+        type=float,
+        metavar="DEG",
+        help="sonar critical angle of the fresh run (default the log's, else 22.5)",
+    )
+    p.add_argument(
+        "--material",
+        action="append",
+        metavar="OBJECT=MATERIAL",
+        help="a world object's sonar material in the fresh run, over the log's (repeatable)",
+    )
     p.add_argument("--no-ideal", action="store_true", help="skip the run on the ideal map")
     p.add_argument("--tum", metavar="PREFIX", help="write PREFIX-truth.txt, -map.txt, -ideal.txt")
     p.add_argument("--json", action="store_true", help="print one JSON object")

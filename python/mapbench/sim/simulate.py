@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -101,6 +101,11 @@ class SonarModel:
         elif not (0.0 <= self.surface <= 1.0):
             raise InvalidInputError(f"surface must lie in [0, 1], got {self.surface}")
 
+    def to_dict(self) -> dict[str, Any]:
+        """The settings as plain values (angles in radians), as a simulated log's
+        ``meta["sonar"]`` records them; ``SonarModel(**model.to_dict()) == model``."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
 
 def transducer_poses(poses: np.ndarray, rig: SensorRig) -> np.ndarray:
     """World poses ``(T, n, 3)`` of every transducer at every robot pose ``(T, 3)``
@@ -131,13 +136,32 @@ def _prepare(world: Any, resolution_m: float | None, rig: SensorRig) -> _Run:
     w = load(world) if isinstance(world, str) else world
     ideal = w.rasterise() if resolution_m is None else w.rasterise(resolution_m)
     materials = w.material_map() if resolution_m is None else w.material_map(resolution_m)
+    meta: dict[str, Any] = {"world": w.name}
+    given = _world_materials(w)
+    if given:
+        meta["materials"] = given
     return _Run(
         ideal,
         traversable(ideal, robot_radius_m=rig.robot_radius_m),
         tuple(float(v) for v in w.start),
-        {"world": w.name},
+        meta,
         materials,
     )
+
+
+def _world_materials(world: Any) -> dict[str, Any]:
+    """The sonar materials a vector world gives its walls and surfaces, as
+    :meth:`~mapbench.worlds.World.with_materials` takes them (``{"walls": m, "obstacle 0":
+    m, ...}``, only those that are set); empty for a world without any, and for a map file's
+    world (its walls have the sonar's surface)."""
+    out: dict[str, Any] = {}
+    wall = getattr(world, "wall_material", None)
+    if wall is not None:
+        out["walls"] = wall
+    for s in getattr(world, "surfaces", ()):
+        if s.material is not None:
+            out[s.name] = s.material
+    return out
 
 
 def turn_clearance(rig: SensorRig) -> float:
@@ -280,6 +304,9 @@ def simulate(
         "speed_mps": speed_mps,
         "rate_hz": rate_hz,
         "odometry_noise": ",".join(f"{v:g}" for v in odo.as_tuple()),
+        # The sonar model and (from _prepare) the world's materials: a fresh run of the world
+        # (mapbench.localise.fresh_log) is simulated with the same.
+        "sonar": model.to_dict(),
         "simulator": "mapbench",
     }
     return SensorLog(
