@@ -128,14 +128,25 @@ def execute(spec: RunSpec, folder: str | os.PathLike[str]) -> dict[str, Any]:
         metrics = scalar_metrics(result.to_dict())
         from mapbench.bench.stages import STAGES, StageContext
 
-        def fresh_log(seed: int) -> Any:
+        def fresh_spec(seed: int) -> RunSpec:
             fresh = {**cfg, "seed": seed}
-            return _log(out, replace(spec, seed=seed, config_json=json.dumps(fresh)))
+            return replace(spec, seed=seed, config_json=json.dumps(fresh))
+
+        def fresh_log(seed: int) -> Any:
+            return _log(out, fresh_spec(seed))
 
         def publish(name: str, write: Callable[[Path], None]) -> None:
             _publish(out / "runs" / spec.run_id / name, write)
 
-        ctx = StageContext(grid, ideal, cfg, fresh_log, publish)
+        ctx = StageContext(
+            grid,
+            ideal,
+            cfg,
+            fresh_log,
+            publish,
+            fresh_log_id=lambda seed: log_path(out, fresh_spec(seed)).name,
+            cache_folder=out / "worlds",
+        )
         for stage in STAGES:
             if cfg.get(stage.name) is not None:
                 t0 = perf_counter()

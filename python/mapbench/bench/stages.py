@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 __all__ = ["STAGES", "Stage", "StageContext"]
@@ -32,6 +33,11 @@ class StageContext:
     #: ``publish(name, write)`` writes an artifact of the run into its folder
     #: (``runs/RUN_ID/name``) atomically: ``write(path)`` writes a temporary file first.
     publish: Callable[[str, Callable[[Any], None]], None] = lambda name, write: None
+    #: ``fresh_log_id(seed)``: the name of that log's cache file (one name, one log), and
+    #: ``cache_folder``, where a stage may cache what the runs sharing a log share (the output
+    #: folder's ``worlds/``); without them a stage computes everything itself.
+    fresh_log_id: Callable[[int], str] | None = None
+    cache_folder: Path | None = None
 
 
 @dataclass(frozen=True)
@@ -61,10 +67,23 @@ def _localise_resolve(table: dict[str, Any], fail: Any, defaults: dict[str, Any]
 
 def _localise_run(ctx: StageContext) -> dict[str, Any]:
     from mapbench.localise.bench import fresh_seed, stage_run, write_series
+    from mapbench.localise.ideal_cache import cached_ideal, ideal_key
 
     cfg = ctx.config
-    log = ctx.fresh_log(fresh_seed(cfg["seed"]))
-    metrics, series = stage_run(ctx.grid, ctx.ideal, log, cfg["localise"], cfg["seed"])
+    seed = fresh_seed(cfg["seed"])
+    log = ctx.fresh_log(seed)
+    cache = None
+    if ctx.fresh_log_id is not None and ctx.cache_folder is not None:
+        # The ideal's run is the same for every paradigm of this world, seed and log settings.
+        key = ideal_key(ctx.fresh_log_id(seed), cfg["localise"], cfg["seed"])
+        folder = ctx.cache_folder
+
+        def cache(compute: Any) -> Any:
+            return cached_ideal(folder, key, log.steps, compute)[0]
+
+    metrics, series = stage_run(
+        ctx.grid, ctx.ideal, log, cfg["localise"], cfg["seed"], ideal_cache=cache
+    )
     # The error over time, for the report's figure of each world.
     ctx.publish("localise.npz", lambda path: write_series(path, series))
     return metrics

@@ -32,10 +32,19 @@ from typing import Any
 
 import numpy as np
 
-from mapbench.errors import FileFormatError, MapbenchError
+from mapbench.errors import FileFormatError, InvalidInputError, MapbenchError
 from mapbench.grid import OccupancyGrid
-from mapbench.localise.mcl import MODES, BeamModel, LikelihoodField, MclSettings
-from mapbench.localise.stage import FRESH_SEED_OFFSET, MapLocalisation, evaluate_map
+from mapbench.localise.ideal_cache import IdealRun
+from mapbench.localise.mcl import (
+    MODES,
+    BeamModel,
+    LikelihoodField,
+    Localisation,
+    MclSettings,
+    localise,
+)
+from mapbench.localise.metrics import TrajectoryErrors, localisation_gap, trajectory_errors
+from mapbench.localise.stage import FRESH_SEED_OFFSET, MapLocalisation
 from mapbench.logs.sensorlog import SensorLog
 from mapbench.mapfiles import _npz_header
 
@@ -101,9 +110,22 @@ def stage_metrics(
 
 
 def stage_run(
-    grid: OccupancyGrid, ideal: OccupancyGrid, log: SensorLog, table: dict[str, Any], seed: int
+    grid: OccupancyGrid,
+    ideal: OccupancyGrid,
+    log: SensorLog,
+    table: dict[str, Any],
+    seed: int,
+    *,
+    ideal_cache: Callable[[Callable[[], IdealRun]], IdealRun] | None = None,
 ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    """As :func:`stage_metrics`, and the run's :func:`error_series` beside the metrics."""
+    """As :func:`stage_metrics`, and the run's :func:`error_series` beside the metrics.
+
+    ``ideal_cache(compute)``, when given, returns the ideal's run (its errors and error
+    series, :class:`~mapbench.localise.ideal_cache.IdealRun`), calling ``compute()`` only when
+    it does not hold it (the runner's, :func:`~mapbench.localise.ideal_cache.cached_ideal`):
+    the same metrics and series as without it, as the ideal's run depends only on the ideal
+    map, ``log``, ``table`` and ``seed``.
+    """
     try:
         settings = MclSettings(
             mode=table["mode"], particles=table["particles"], min_particles=table["min_particles"]
@@ -112,28 +134,48 @@ def stage_run(
         model = cls(sigma_hit_m=table["sigma_hit_m"])
     except KeyError as e:
         raise MapbenchError(f"the localise settings lack {e}") from None
-    r = evaluate_map(grid, ideal, log, settings=settings, model=model, seed=seed)
-    out: dict[str, Any] = dict(r.built_errors.to_dict())
-    out.update({f"ideal_{k}": v for k, v in r.ideal_errors.to_dict().items()})
-    out.update({f"gap_{k}": v for k, v in r.gap.items()})
-    return out, error_series(r)
+    if log.true_poses is None:
+        raise InvalidInputError("the log to localise with has no true poses to score against")
+    truth = log.true_poses
+
+    def run_on(g: OccupancyGrid) -> tuple[Localisation, TrajectoryErrors]:
+        # As evaluate_map does, one map at a time.
+        r = localise(g, log, settings=settings, model=model, seed=seed)
+        return r, trajectory_errors(r.times_s, r.estimates, truth)
+
+    built, built_errors = run_on(grid)
+
+    def compute_ideal() -> IdealRun:
+        r, errors = run_on(ideal)
+        return IdealRun(errors, _position_error(r))
+
+    ideal_run = compute_ideal() if ideal_cache is None else ideal_cache(compute_ideal)
+    out: dict[str, Any] = dict(built_errors.to_dict())
+    out.update({f"ideal_{k}": v for k, v in ideal_run.errors.to_dict().items()})
+    out.update({f"gap_{k}": v for k, v in localisation_gap(built_errors, ideal_run.errors).items()})
+    series = {
+        "times_s": (built.times_s - built.times_s[0]).astype(np.float32),
+        "map_error_m": _position_error(built),
+        "ideal_error_m": np.asarray(ideal_run.error_m, np.float32),
+    }
+    return out, series
+
+
+def _position_error(run: Localisation) -> np.ndarray:
+    """The distance between estimate and true position after each step (float32)."""
+    if run.true_poses is None:
+        raise MapbenchError("the localisation has no true poses to measure the error against")
+    return np.hypot(*(run.estimates[:, :2] - run.true_poses[:, :2]).T).astype(np.float32)
 
 
 def error_series(result: MapLocalisation) -> dict[str, np.ndarray]:
     """The position error over time of a map's localisation stage: :data:`SERIES_KEYS`, the
     time since the first step and the distance between estimate and true position after each
     step, on the map and on the ideal map (float32)."""
-    built, ideal = result.built, result.ideal
-    if built.true_poses is None or ideal.true_poses is None:
-        raise MapbenchError("the localisation has no true poses to measure the error against")
-
-    def error(run: Any) -> np.ndarray:
-        return np.hypot(*(run.estimates[:, :2] - run.true_poses[:, :2]).T).astype(np.float32)
-
     return {
-        "times_s": (built.times_s - built.times_s[0]).astype(np.float32),
-        "map_error_m": error(built),
-        "ideal_error_m": error(ideal),
+        "times_s": (result.built.times_s - result.built.times_s[0]).astype(np.float32),
+        "map_error_m": _position_error(result.built),
+        "ideal_error_m": _position_error(result.ideal),
     }
 
 
