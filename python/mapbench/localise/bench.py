@@ -15,7 +15,10 @@ Each run then simulates a fresh run of its world (the run's seed plus
 the building log), localises on the built map and on the ideal map with it (filter seed: the
 run's seed), and records under ``localise`` in its metrics the errors on the map
 (``ate_position_m``, ...), on the ideal (``ideal_ate_position_m``, ...) and the gap
-(``gap_ate_position_m``, ...). Suites without the table are unchanged (and keep their run ids).
+(``gap_ate_position_m``, ...). The ideal's run is the same for every paradigm and
+localisation source of one world, seed and log settings, and is computed once: the runner
+caches it (:mod:`mapbench.localise.ideal_cache`). Suites without the table are unchanged (and
+keep their run ids).
 The runner also saves each run's position error over time, on the map and on the ideal map
 (:func:`error_series`, ``runs/RUN_ID/localise.npz``, read by :func:`read_series`), which the
 report draws per world (:func:`mapbench.localise.figures.world_error_figure`).
