@@ -13,15 +13,11 @@ computes it, the others wait on a lock file beside it (``flock``) and then read 
 
 from __future__ import annotations
 
-import os
-import uuid
 from collections import OrderedDict
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from mapbench.errors import FileFormatError
+from mapbench.filecache import read_or_compute
 from mapbench.grid import OccupancyGrid
 from mapbench.metrics.prepared import (
     IDEAL_SETTINGS,
@@ -69,18 +65,15 @@ def cached_analysis(
     if held is not None and held.ideal is ideal:
         _memory.move_to_end(key)
         return held, "memory"
-    try:
-        analysis, source = read_analysis(path, ideal, settings), "file"
-    except FileFormatError:
-        # One process computes, the others wait for its file (the first runs of a world
-        # start together in every child).
-        with _locked(path):
-            try:
-                analysis, source = read_analysis(path, ideal, settings), "file"
-            except FileFormatError:
-                given = {k: v for k, v in settings.items() if v is not None}
-                analysis, source = prepare(ideal, **given), "computed"
-                _write(analysis, path)
+    given = {k: v for k, v in settings.items() if v is not None}
+    # One process computes, the others wait for its file (the first runs of a world start
+    # together in every child).
+    analysis, source = read_or_compute(
+        path,
+        lambda p: read_analysis(p, ideal, settings),
+        lambda: prepare(ideal, **given),
+        write_analysis,
+    )
     _memory[key] = analysis
     while len(_memory) > _KEEP:
         _memory.popitem(last=False)
@@ -91,36 +84,3 @@ def _tag(ideal: OccupancyGrid) -> str:
     # The same object for the runs of one world in a process (the runner keeps the ideal maps);
     # another object (another world built at this path) is looked up on disk and checked.
     return str(id(ideal))
-
-
-@contextmanager
-def _locked(path: Path) -> Iterator[None]:
-    """An exclusive ``flock`` on ``path`` + ``.lock`` while the block runs (released when the
-    process ends, however it ends); no lock where ``fcntl`` is missing or the file system
-    refuses it: then two processes may both compute, and the last rename wins."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        import fcntl
-    except ImportError:  # not POSIX
-        yield
-        return
-    with open(path.with_name(path.name + ".lock"), "a") as f:
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX)
-        except OSError:
-            yield
-            return
-        try:
-            yield
-        finally:
-            fcntl.flock(f, fcntl.LOCK_UN)
-
-
-def _write(analysis: IdealAnalysis, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}-{path.name}")
-    try:
-        write_analysis(analysis, tmp)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)

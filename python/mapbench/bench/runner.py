@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import json
 import os
-import uuid
 import warnings
 from collections.abc import Callable
 from dataclasses import replace
@@ -36,6 +35,7 @@ from typing import Any
 from mapbench.bench.store import Store, folder_lock, make_row, scalar_metrics
 from mapbench.bench.suite import RunSpec, Suite, expand, simulation_arguments, world_key
 from mapbench.errors import InvalidInputError
+from mapbench.filecache import write_atomically
 
 __all__ = ["execute", "run_suite"]
 
@@ -43,20 +43,9 @@ __all__ = ["execute", "run_suite"]
 Progress = Callable[[int, int, int], None]
 
 
-def _tmp_beside(path: Path) -> Path:
-    # Same folder (os.replace must not cross file systems) and the same ending (the writers
-    # pick the format from it); a unique name per writer.
-    return path.with_name(f".tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}-{path.name}")
-
-
-def _publish(path: Path, write: Callable[[Path], None]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _tmp_beside(path)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+# Same folder (os.replace must not cross file systems) and the same ending (the writers pick
+# the format from it); a unique name per writer.
+_publish = write_atomically
 
 
 def log_path(folder: Path, spec: RunSpec) -> Path:

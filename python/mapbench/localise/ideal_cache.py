@@ -20,11 +20,9 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import uuid
 import zipfile
 from collections import OrderedDict
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -32,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from mapbench.errors import FileFormatError
+from mapbench.filecache import read_or_compute
 from mapbench.localise.metrics import TrajectoryErrors
 
 __all__ = [
@@ -182,17 +181,14 @@ def cached_ideal(
     if held is not None:
         _memory.move_to_end(str(path))
         return held, "memory"
-    try:
-        run, source = read_ideal(path, key, steps), "file"
-    except FileFormatError:
-        # One process computes, the others wait for its file (the runs of one world and
-        # seed start together in every child).
-        with _locked(path):
-            try:
-                run, source = read_ideal(path, key, steps), "file"
-            except FileFormatError:
-                run, source = compute(), "computed"
-                _write(path, key, run)
+    # One process computes, the others wait for its file (the runs of one world and seed
+    # start together in every child).
+    run, source = read_or_compute(
+        path,
+        lambda p: read_ideal(p, key, steps),
+        compute,
+        lambda value, tmp: write_ideal(tmp, key, value),
+    )
     _memory[str(path)] = run
     while len(_memory) > _KEEP:
         _memory.popitem(last=False)
@@ -202,35 +198,3 @@ def cached_ideal(
 def clear_memory() -> None:
     """Forgets the results held in this process's memory (the files stay)."""
     _memory.clear()
-
-
-@contextmanager
-def _locked(path: Path) -> Iterator[None]:
-    """An exclusive ``flock`` on ``path`` + ``.lock`` while the block runs (released when the
-    process ends, however it ends); no lock where ``fcntl`` is missing or the file system
-    refuses it: then two processes may both compute, and the last rename wins."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        import fcntl
-    except ImportError:  # not POSIX
-        yield
-        return
-    with open(path.with_name(path.name + ".lock"), "a") as f:
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX)
-        except OSError:
-            yield
-            return
-        try:
-            yield
-        finally:
-            fcntl.flock(f, fcntl.LOCK_UN)
-
-
-def _write(path: Path, key: str, run: IdealRun) -> None:
-    tmp = path.with_name(f".tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}-{path.name}")
-    try:
-        write_ideal(tmp, key, run)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
