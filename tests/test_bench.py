@@ -122,12 +122,13 @@ if __name__ == "__main__":
 """
 
 
-def _count(db: Path) -> int:
+def _count(db: Path, where: str = "") -> int:
+    """The rows of a results file that may not exist yet (``where``: an SQL condition)."""
     if not db.exists():
         return 0
     conn = sqlite3.connect(db, timeout=5.0)
     try:
-        return conn.execute("SELECT count(*) FROM runs").fetchone()[0]
+        return conn.execute(f"SELECT count(*) FROM runs {where}").fetchone()[0]
     except sqlite3.OperationalError:  # the table is not created yet
         return 0
     finally:

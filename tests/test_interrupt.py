@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import os
 import signal
-import sqlite3
 import subprocess
 import sys
 import time
@@ -14,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from mapbench.bench import Store, load, run_suite
-from test_bench import TINY, TINY_RUNS, stable
+from test_bench import TINY, TINY_RUNS, _count, stable
 
 TESTS = Path(__file__).resolve().parent
 
@@ -38,15 +37,7 @@ CLI = "import sys; from mapbench.cli import main; sys.exit(main())"
 
 
 def _ok_rows(db: Path) -> int:
-    if not db.exists():
-        return 0
-    conn = sqlite3.connect(db, timeout=5.0)
-    try:
-        return conn.execute("SELECT count(*) FROM runs WHERE status = 'ok'").fetchone()[0]
-    except sqlite3.OperationalError:  # the table is not created yet
-        return 0
-    finally:
-        conn.close()
+    return _count(db, "WHERE status = 'ok'")
 
 
 @pytest.mark.parametrize("group", [False, True], ids=["runner", "terminal-group"])
