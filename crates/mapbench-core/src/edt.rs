@@ -6,6 +6,12 @@
 //! rows give the exact squared distance in time linear in the number of cells. Squared
 //! distances are whole numbers of cells, held exactly in `f64`, so `sqrt` of them equals what
 //! `scipy.ndimage.distance_transform_edt` computes.
+//!
+//! The grid-sized buffers are asked for through [`crate::alloc`], so a grid whose working
+//! memory cannot be had is [`crate::Error::TooLarge`] naming the buffer, not an abort.
+
+use crate::alloc::filled;
+use crate::error::Result;
 
 /// Squared distances and nearest features of a mask; see [`squared_edt`].
 pub struct Edt {
@@ -214,7 +220,11 @@ impl RowPass {
 
 /// Exact squared Euclidean distance, in cells², from every cell of a `rows x cols` row-major
 /// grid to the nearest cell where `features` is non-zero.
-pub fn squared_edt(features: &[u8], rows: usize, cols: usize, want_nearest: bool) -> Edt {
+///
+/// # Errors
+/// [`crate::Error::TooLarge`] when the squared distances (8 bytes a cell) or the nearest
+/// features (8 more) cannot be allocated.
+pub fn squared_edt(features: &[u8], rows: usize, cols: usize, want_nearest: bool) -> Result<Edt> {
     assert_eq!(
         features.len(),
         rows * cols,
@@ -222,16 +232,20 @@ pub fn squared_edt(features: &[u8], rows: usize, cols: usize, want_nearest: bool
     );
     let n = rows * cols;
     if !want_nearest {
-        return Edt {
-            squared: squared_only(features, rows, cols),
+        return Ok(Edt {
+            squared: squared_only(features, rows, cols)?,
             nearest: None,
-        };
+        });
     }
     // The column pass keeps its rows in the output buffer, which row r of pass 2 reads (through
     // a copy of the row) before overwriting it.
-    let mut squared = vec![f64::INFINITY; n];
+    let mut squared = filled(
+        n,
+        f64::INFINITY,
+        "the distance transform's squared distances",
+    )?;
     column_pass(features, rows, cols, |f| f != 0, squared.as_mut_slice());
-    let mut nearest = vec![-1i64; n];
+    let mut nearest = filled(n, -1i64, "the distance transform's nearest features")?;
     let mut pass = RowPass::new(cols);
     let mut line = vec![f64::INFINITY; cols];
     for r in 0..rows {
@@ -240,10 +254,10 @@ pub fn squared_edt(features: &[u8], rows: usize, cols: usize, want_nearest: bool
         let nn = &mut nearest[r * cols..(r + 1) * cols];
         pass.run(r, |c| RowStore::get(line.as_slice(), c), out, Some(nn));
     }
-    Edt {
+    Ok(Edt {
         squared,
         nearest: Some(nearest),
-    }
+    })
 }
 
 /// Vertical distances of pass 1 at or above this mean no feature in the column (a distance is
@@ -253,8 +267,12 @@ const FAR: u32 = u32::MAX / 2;
 /// [`squared_edt`] without nearest features: pass 1 as two branch-free sweeps of vertical
 /// distances (one row at a time, the compiler's vector code), the first kept in the output
 /// buffer as raw bits, the second feeding pass 2 row by row as it completes.
-fn squared_only(features: &[u8], rows: usize, cols: usize) -> Vec<f64> {
-    let mut out = vec![0.0f64; rows * cols];
+fn squared_only(features: &[u8], rows: usize, cols: usize) -> Result<Vec<f64>> {
+    let mut out = filled(
+        rows * cols,
+        0.0f64,
+        "the distance transform's squared distances",
+    )?;
     let mut run = vec![FAR; cols];
     for r in 0..rows {
         let line = &features[r * cols..(r + 1) * cols];
@@ -285,7 +303,7 @@ fn squared_only(features: &[u8], rows: usize, cols: usize) -> Vec<f64> {
             None => dst.fill(f64::INFINITY),
         }
     }
-    out
+    Ok(out)
 }
 
 /// Whether each cell's distance to the nearest non-free cell is at least `min_m`, for square
@@ -295,21 +313,24 @@ fn squared_only(features: &[u8], rows: usize, cols: usize) -> Vec<f64> {
 /// [`distance`] of the non-free cells) and the squared distance to the nearest cell outside,
 /// `min(r + 1, rows - r, c + 1, cols - c)²`; 0 elsewhere. Needs 4 bytes a cell besides its
 /// output, not the 8 of a distance map.
+///
+/// # Errors
+/// [`crate::Error::TooLarge`] when those 4 bytes a cell or the output cannot be allocated.
 pub fn clear_of_nonfree(
     free: &[u8],
     rows: usize,
     cols: usize,
     resolution_m: f64,
     min_m: f64,
-) -> Vec<u8> {
+) -> Result<Vec<u8>> {
     assert_eq!(
         free.len(),
         rows * cols,
         "mask size does not match rows x cols"
     );
-    let mut best_row = vec![u32::MAX; rows * cols];
+    let mut best_row = filled(rows * cols, u32::MAX, "clear_of_nonfree's nearest rows")?;
     column_pass(free, rows, cols, |f| f == 0, best_row.as_mut_slice());
-    let mut out = vec![0u8; rows * cols];
+    let mut out = filled(rows * cols, 0u8, "clear_of_nonfree's output")?;
     let mut pass = RowPass::new(cols);
     let mut line = vec![0.0f64; cols];
     for r in 0..rows {
@@ -325,17 +346,20 @@ pub fn clear_of_nonfree(
             *o = (d.min(border * border).sqrt() * resolution_m >= min_m) as u8;
         }
     }
-    out
+    Ok(out)
 }
 
 /// Exact Euclidean distance [m] from every cell to the nearest feature cell, for square cells of
 /// `resolution_m`; `f64::INFINITY` everywhere when there is no feature.
-pub fn distance(features: &[u8], rows: usize, cols: usize, resolution_m: f64) -> Vec<f64> {
-    let mut d = squared_edt(features, rows, cols, false).squared;
+///
+/// # Errors
+/// [`crate::Error::TooLarge`] when the distances (8 bytes a cell) cannot be allocated.
+pub fn distance(features: &[u8], rows: usize, cols: usize, resolution_m: f64) -> Result<Vec<f64>> {
+    let mut d = squared_edt(features, rows, cols, false)?.squared;
     for x in d.iter_mut() {
         *x = x.sqrt() * resolution_m;
     }
-    d
+    Ok(d)
 }
 
 #[cfg(test)]
@@ -365,7 +389,7 @@ mod tests {
         // One feature at [1, 2] on a 3 x 4 grid: squared distances are (r-1)² + (c-2)².
         let mut m = vec![0u8; 12];
         m[6] = 1;
-        let e = squared_edt(&m, 3, 4, true);
+        let e = squared_edt(&m, 3, 4, true).unwrap();
         #[rustfmt::skip]
         let want = [5.0, 2.0, 1.0, 2.0,
                     4.0, 1.0, 0.0, 1.0,
@@ -376,7 +400,7 @@ mod tests {
 
     #[test]
     fn empty_mask_is_infinite() {
-        let e = squared_edt(&[0; 6], 2, 3, true);
+        let e = squared_edt(&[0; 6], 2, 3, true).unwrap();
         assert!(e.squared.iter().all(|x| x.is_infinite()));
         assert!(e.nearest.unwrap().iter().all(|&i| i == -1));
     }
@@ -397,12 +421,12 @@ mod tests {
                     ((state >> 33) % 100 < density) as u8
                 })
                 .collect();
-            let e = squared_edt(&m, rows, cols, true);
+            let e = squared_edt(&m, rows, cols, true).unwrap();
             let want = brute(&m, rows, cols);
             assert_eq!(e.squared, want, "trial {trial}");
             // The path without nearest features (its own pass 1) gives the same distances.
             assert_eq!(
-                squared_edt(&m, rows, cols, false).squared,
+                squared_edt(&m, rows, cols, false).unwrap().squared,
                 want,
                 "trial {trial}"
             );
@@ -432,18 +456,18 @@ mod tests {
         // so at 0.1 m a cell, a clearance of 0.25 m leaves the 5 cells of value 3 (the middle row,
         // columns 2 to 4), and 0.15 m the 15 cells of value 2 or 3.
         let free = [1u8; 35];
-        let clear = clear_of_nonfree(&free, 5, 7, 0.1, 0.25);
+        let clear = clear_of_nonfree(&free, 5, 7, 0.1, 0.25).unwrap();
         let want: Vec<u8> = (0..35)
             .map(|i| (i / 7 == 2 && (2..=4).contains(&(i % 7))) as u8)
             .collect();
         assert_eq!(clear, want);
-        let clear = clear_of_nonfree(&free, 5, 7, 0.1, 0.15);
+        let clear = clear_of_nonfree(&free, 5, 7, 0.1, 0.15).unwrap();
         assert_eq!(clear.iter().map(|&v| v as usize).sum::<usize>(), 15);
         // An interior obstacle nearer than the border still counts: a non-free cell at [2, 3]
         // takes its 3 x 3 block (distances 0, 1 and 1.41 cells, below 1.5) out of those 15.
         let mut free = free;
         free[2 * 7 + 3] = 0;
-        let clear = clear_of_nonfree(&free, 5, 7, 0.1, 0.15);
+        let clear = clear_of_nonfree(&free, 5, 7, 0.1, 0.15).unwrap();
         assert_eq!(clear.iter().map(|&v| v as usize).sum::<usize>(), 6);
     }
 }

@@ -16,6 +16,12 @@
 //! components 1..=n in raster order of their first cells: the numbering of
 //! `scipy.ndimage.label` (structure `generate_binary_structure(2, 1)` for 4-connectivity, `(2, 2)`
 //! for 8-connectivity).
+//!
+//! The labels and the forest are asked for through [`crate::alloc`]: a grid whose labels cannot
+//! be allocated is [`crate::Error::TooLarge`], not an abort.
+
+use crate::alloc::{filled, push};
+use crate::error::Result;
 
 /// Labels the connected components of the non-zero cells of a `rows x cols` row-major mask.
 ///
@@ -27,10 +33,20 @@
 /// Time linear in cells (up to the inverse-Ackermann-like factor of path compression); memory
 /// one `u32` per cell and one per provisional label.
 ///
+/// # Errors
+///
+/// [`crate::Error::TooLarge`] when the labels or the forest of provisional labels cannot be
+/// allocated.
+///
 /// # Panics
 ///
 /// When `mask.len() != rows * cols`, or the grid has `u32::MAX` cells or more.
-pub fn label(mask: &[u8], rows: usize, cols: usize, eight_connected: bool) -> (Vec<u32>, u32) {
+pub fn label(
+    mask: &[u8],
+    rows: usize,
+    cols: usize,
+    eight_connected: bool,
+) -> Result<(Vec<u32>, u32)> {
     assert_eq!(
         mask.len(),
         rows * cols,
@@ -40,9 +56,10 @@ pub fn label(mask: &[u8], rows: usize, cols: usize, eight_connected: bool) -> (V
         (rows * cols) < u32::MAX as usize,
         "{rows} x {cols} cells do not fit u32 labels"
     );
-    let mut labels = vec![0u32; rows * cols];
-    // parent[l] of provisional label l; parent[0] is the background and stays 0.
-    let mut parent: Vec<u32> = vec![0];
+    let mut labels = filled(rows * cols, 0u32, "label's labels")?;
+    // parent[l] of provisional label l; parent[0] is the background and stays 0. It grows by
+    // push (up to half the cells), each growth fallible.
+    let mut parent: Vec<u32> = filled(1, 0u32, "label's provisional labels")?;
     for r in 0..rows {
         let row = r * cols;
         for c in 0..cols {
@@ -90,7 +107,7 @@ pub fn label(mask: &[u8], rows: usize, cols: usize, eight_connected: bool) -> (V
                 up_left
             } else {
                 let fresh = parent.len() as u32;
-                parent.push(fresh);
+                push(&mut parent, fresh, "label's provisional labels")?;
                 fresh
             };
         }
@@ -110,7 +127,7 @@ pub fn label(mask: &[u8], rows: usize, cols: usize, eight_connected: bool) -> (V
     for x in labels.iter_mut() {
         *x = parent[*x as usize];
     }
-    (labels, n)
+    Ok((labels, n))
 }
 
 /// Root of `l`, compressing the path to it.
@@ -195,8 +212,8 @@ mod tests {
                      0, 0, 0, 1, 0, 0,
                      2, 2, 0, 0, 1, 0,
                      0, 0, 0, 1, 0, 0];
-        assert_eq!(label(&a, 4, 6, false), (four.to_vec(), 4));
-        assert_eq!(label(&a, 4, 6, true), (eight.to_vec(), 2));
+        assert_eq!(label(&a, 4, 6, false).unwrap(), (four.to_vec(), 4));
+        assert_eq!(label(&a, 4, 6, true).unwrap(), (eight.to_vec(), 2));
     }
 
     #[test]
@@ -215,8 +232,8 @@ mod tests {
                     1, 0, 0, 0, 1,
                     1, 0, 1, 0, 1,
                     1, 1, 1, 1, 1];
-        assert_eq!(label(&a, 4, 5, false), (want.to_vec(), 2));
-        assert_eq!(label(&a, 4, 5, true), (want.to_vec(), 2));
+        assert_eq!(label(&a, 4, 5, false).unwrap(), (want.to_vec(), 2));
+        assert_eq!(label(&a, 4, 5, true).unwrap(), (want.to_vec(), 2));
     }
 
     #[test]
@@ -224,16 +241,28 @@ mod tests {
         // An anti-diagonal line: 3 components with 4-neighbours, 1 with 8 (the up-right branch of
         // the decision tree).
         let a = [0, 0, 1, 0, 1, 0, 1, 0, 0];
-        assert_eq!(label(&a, 3, 3, false), (vec![0, 0, 1, 0, 2, 0, 3, 0, 0], 3));
-        assert_eq!(label(&a, 3, 3, true), (vec![0, 0, 1, 0, 1, 0, 1, 0, 0], 1));
+        assert_eq!(
+            label(&a, 3, 3, false).unwrap(),
+            (vec![0, 0, 1, 0, 2, 0, 3, 0, 0], 3)
+        );
+        assert_eq!(
+            label(&a, 3, 3, true).unwrap(),
+            (vec![0, 0, 1, 0, 1, 0, 1, 0, 0], 1)
+        );
     }
 
     #[test]
     fn empty_and_degenerate_grids() {
-        assert_eq!(label(&[], 0, 5, true), (vec![], 0));
-        assert_eq!(label(&[0; 4], 2, 2, true), (vec![0; 4], 0));
-        assert_eq!(label(&[1, 1, 0, 1], 1, 4, false), (vec![1, 1, 0, 2], 2));
-        assert_eq!(label(&[1, 1, 0, 1], 4, 1, true), (vec![1, 1, 0, 2], 2));
+        assert_eq!(label(&[], 0, 5, true).unwrap(), (vec![], 0));
+        assert_eq!(label(&[0; 4], 2, 2, true).unwrap(), (vec![0; 4], 0));
+        assert_eq!(
+            label(&[1, 1, 0, 1], 1, 4, false).unwrap(),
+            (vec![1, 1, 0, 2], 2)
+        );
+        assert_eq!(
+            label(&[1, 1, 0, 1], 4, 1, true).unwrap(),
+            (vec![1, 1, 0, 2], 2)
+        );
     }
 
     #[test]
@@ -241,8 +270,8 @@ mod tests {
         // [0, 1] and [1, 0] only touch diagonally.
         let a = vec![0u8, 7, 255, 0];
         let before = a.clone();
-        assert_eq!(label(&a, 2, 2, false), (vec![0, 1, 2, 0], 2));
-        assert_eq!(label(&a, 2, 2, true), (vec![0, 1, 1, 0], 1));
+        assert_eq!(label(&a, 2, 2, false).unwrap(), (vec![0, 1, 2, 0], 2));
+        assert_eq!(label(&a, 2, 2, true).unwrap(), (vec![0, 1, 1, 0], 1));
         assert_eq!(a, before);
     }
 
@@ -264,7 +293,7 @@ mod tests {
                 .collect();
             for eight in [false, true] {
                 assert_eq!(
-                    label(&m, rows, cols, eight),
+                    label(&m, rows, cols, eight).unwrap(),
                     flood(&m, rows, cols, eight),
                     "trial {trial}, eight {eight}"
                 );

@@ -1021,7 +1021,7 @@ mod tests {
                 (r == 0 || c == 0 || r == 39 || c == 39) as u8
             })
             .collect();
-        let dist = crate::edt::distance(&occ, 40, 40, 0.1);
+        let dist = crate::edt::distance(&occ, 40, 40, 0.1).unwrap();
         (spec, occ, dist)
     }
 

@@ -132,6 +132,7 @@
 
 pub mod models;
 
+use crate::alloc::{mapped, zeroed};
 use crate::error::{Error, Result};
 use models::{logistic, logit, smoothstep};
 use std::f64::consts::{FRAC_PI_2, PI, TAU};
@@ -784,8 +785,10 @@ impl GridBuilder {
             .ok_or_else(|| Error::TooLarge(format!("a {rows} x {cols} grid is too large")))?;
         let state = match kind {
             Paradigm::MoravecElfes => State::MoravecElfes {
-                emp: vec![0.0; n],
-                occ: vec![0.0; n],
+                // Zeroed memory, as vec![0.0; n] is: the pages of cells no reading reaches are
+                // never written.
+                emp: zeroed(n, "the Moravec-Elfes map's empty evidence")?,
+                occ: zeroed(n, "the Moravec-Elfes map's occupied evidence")?,
                 front: Vec::new(),
             },
             Paradigm::Konolige => {
@@ -798,12 +801,14 @@ impl GridBuilder {
                     Error::TooLarge(format!("{bins} pose buckets on {rows} x {cols} cells"))
                 })?;
                 State::Konolige {
-                    l: vec![0.0; n],
-                    buckets: vec![0.0; len],
+                    l: zeroed(n, "the map's log-odds")?,
+                    buckets: zeroed(len, "Konolige's pose buckets")?,
                     cone: Vec::new(),
                 }
             }
-            _ => State::LogOdds { l: vec![0.0; n] },
+            _ => State::LogOdds {
+                l: zeroed(n, "the map's log-odds")?,
+            },
         };
         Ok(GridBuilder {
             kind,
@@ -979,19 +984,23 @@ impl GridBuilder {
 
     /// The map, `rows x cols` probabilities of occupancy in `[0, 1]` in row-major order, 0.5
     /// for unknown (untouched) cells; see the module documentation.
-    pub fn occupancy(&self) -> Vec<f32> {
+    ///
+    /// # Errors
+    /// [`Error::TooLarge`] when the map (4 bytes a cell) cannot be allocated.
+    pub fn occupancy(&self) -> Result<Vec<f32>> {
+        const WHAT: &str = "the occupancy map";
         match &self.state {
-            State::MoravecElfes { emp, occ, .. } => emp
-                .iter()
-                .zip(occ)
-                .map(|(&e, &o)| {
-                    let value = if o >= e { o } else { -e };
-                    (0.5 + value / 2.0) as f32
-                })
-                .collect(),
+            State::MoravecElfes { emp, occ, .. } => {
+                let mut out = mapped(emp, WHAT, |&e| e as f32)?;
+                for ((o, &e), &oc) in out.iter_mut().zip(emp).zip(occ) {
+                    let value = if oc >= e { oc } else { -e };
+                    *o = (0.5 + value / 2.0) as f32;
+                }
+                Ok(out)
+            }
             State::LogOdds { l } | State::Konolige { l, .. } => {
                 let m = self.params.l_max;
-                l.iter().map(|&x| logistic(x.clamp(-m, m)) as f32).collect()
+                mapped(l, WHAT, |&x| logistic(x.clamp(-m, m)) as f32)
             }
         }
     }

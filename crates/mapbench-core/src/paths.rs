@@ -16,6 +16,7 @@
 
 use std::f64::consts::SQRT_2;
 
+use crate::alloc::{filled, push, zeroed};
 use crate::error::{Error, Result};
 
 /// The legal steps out of cell `i` as `(neighbour, cost)`, edge steps first, then diagonal ones;
@@ -143,7 +144,7 @@ fn search(
     );
     check_resolution(resolution_m)?;
     let n = rows * cols;
-    let mut dist = Distances::new(n, targets.is_some());
+    let mut dist = Distances::new(n, targets.is_some())?;
     let mut queue = Buckets::new(resolution_m);
     for &s in sources {
         if s >= n {
@@ -160,7 +161,7 @@ fn search(
         }
         if dist.get(s) != 0.0 {
             dist.set(s, 0.0);
-            queue.push(0.0, s);
+            queue.push(0.0, s)?;
         }
     }
     let (edge, diagonal) = (resolution_m, resolution_m * SQRT_2);
@@ -174,7 +175,7 @@ fn search(
         return Ok(dist);
     }
     // Zeroed, so untouched pages are never written (as the distances).
-    let mut done = vec![false; n];
+    let mut done: Vec<bool> = zeroed(n, "the path search's settled cells")?;
     let mut bucket = Vec::new();
     'search: while queue.next_bucket(&mut bucket) {
         for &i in &bucket {
@@ -198,7 +199,7 @@ fn search(
                 let nd = d + cost;
                 if nd < dist.get(j) {
                     dist.set(j, nd);
-                    queue.push(nd, j);
+                    queue.push(nd, j)?;
                 }
             }
         }
@@ -233,12 +234,18 @@ impl Buckets {
         }
     }
 
+    /// Errors: [`Error::TooLarge`] when the bucket cannot grow.
     #[inline]
-    fn push(&mut self, d: f64, cell: usize) {
+    fn push(&mut self, d: f64, cell: usize) -> Result<()> {
         let k = (d / self.width) as u64;
         debug_assert!(k >= self.current && k < self.current + 4);
-        self.ring[(k % 4) as usize].push(cell);
+        push(
+            &mut self.ring[(k % 4) as usize],
+            cell,
+            "the path search's queue",
+        )?;
         self.pending += 1;
+        Ok(())
     }
 
     /// Moves the entries of the next non-empty bucket into `out` (emptied first); false when
@@ -271,16 +278,15 @@ struct Distances(Vec<u64>);
 const INF_BITS: u64 = 0x7ff0_0000_0000_0000;
 
 impl Distances {
-    // The resize is the point: it writes the pages once, where vec![0; n] would map zero pages.
-    #[allow(clippy::slow_vector_initialization)]
-    fn new(n: usize, sparse: bool) -> Self {
-        if sparse {
-            Distances(vec![0; n])
+    /// Errors: [`Error::TooLarge`] when the `n` distances cannot be allocated.
+    fn new(n: usize, sparse: bool) -> Result<Self> {
+        const WHAT: &str = "the path search's distances";
+        Ok(Distances(if sparse {
+            zeroed(n, WHAT)?
         } else {
-            let mut v = Vec::with_capacity(n);
-            v.resize(n, 0);
-            Distances(v)
-        }
+            // Written at once (`filled` writes the pages), where `zeroed` would map zero pages.
+            filled(n, 0, WHAT)?
+        }))
     }
 
     #[inline]
@@ -347,7 +353,7 @@ pub fn path_to(
         return Ok(Vec::new());
     }
     let (edge, diagonal) = (resolution_m, resolution_m * SQRT_2);
-    let mut path = vec![target];
+    let mut path = filled(1, target, "the shortest path")?;
     let mut cur = target;
     while distances[cur] != 0.0 {
         let d = distances[cur];
@@ -360,7 +366,7 @@ pub fn path_to(
                      from grid_distances on this mask and resolution"
                 ))
             })?;
-        path.push(prev);
+        push(&mut path, prev, "the shortest path")?;
         cur = prev;
     }
     path.reverse();
@@ -704,7 +710,7 @@ mod tests {
                 );
             }
             // Reachable cells are the 4-connected components of the sources.
-            let (labels, _) = label(&t, rows, cols, false);
+            let (labels, _) = label(&t, rows, cols, false).unwrap();
             for i in 0..rows * cols {
                 let reached = sources.iter().any(|&s| labels[s] == labels[i]) && t[i] != 0;
                 assert_eq!(d[i].is_finite(), reached, "trial {trial} cell {i}");

@@ -1542,7 +1542,7 @@ mod tests {
     }
 
     fn dist_field(occ: &[u8], rows: usize, cols: usize) -> Vec<f64> {
-        crate::edt::distance(occ, rows, cols, 1.0)
+        crate::edt::distance(occ, rows, cols, 1.0).unwrap()
     }
 
     #[test]

@@ -594,7 +594,7 @@ mod tests {
     fn read(occ: &[u8], rows: usize, cols: usize, pose: (f64, f64, f64)) -> Echo {
         let e = sonar_reading(occ, None, rows, cols, pose, &params());
         // The distance field changes nothing.
-        let d = crate::edt::distance(occ, rows, cols, 1.0);
+        let d = crate::edt::distance(occ, rows, cols, 1.0).unwrap();
         assert_eq!(sonar_reading(occ, Some(&d), rows, cols, pose, &params()), e);
         e
     }
@@ -1113,7 +1113,7 @@ mod tests {
         let side = 180;
         let occ = rooms(side);
         let snapshot = occ.clone();
-        let d = crate::edt::distance(&occ, side, side, 1.0);
+        let d = crate::edt::distance(&occ, side, side, 1.0).unwrap();
         let mut state = 1u64;
         let mut next = || {
             state = state
@@ -1165,7 +1165,7 @@ mod tests {
         // 1200 x 1200 floor plan (0.05 m cells).
         let side = 1200;
         let occ = rooms(side);
-        let d = crate::edt::distance(&occ, side, side, 1.0);
+        let d = crate::edt::distance(&occ, side, side, 1.0).unwrap();
         let p = params();
         let ring: [(f64, f64, f64); 16] = [
             (0.069, 0.136, 90.0),

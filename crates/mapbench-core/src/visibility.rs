@@ -674,7 +674,9 @@ mod tests {
                     }
                 }
             }
-            let clearance = crate::edt::squared_edt(&occ, rows, cols, false).squared;
+            let clearance = crate::edt::squared_edt(&occ, rows, cols, false)
+                .unwrap()
+                .squared;
             let region: Vec<u8> = clearance.iter().map(|&d2| (d2 >= 4.0) as u8).collect();
             let range = [4.0, 6.0, 9.0][trial % 3];
             let got = seen_from(&region, &occ, rows, cols, range).unwrap();
@@ -728,7 +730,9 @@ mod tests {
                 occ[(r + k / 4) * cols + c + k % 4] = 1;
             }
         }
-        let clearance = crate::edt::squared_edt(&occ, rows, cols, false).squared;
+        let clearance = crate::edt::squared_edt(&occ, rows, cols, false)
+            .unwrap()
+            .squared;
         let region: Vec<u8> = clearance.iter().map(|&d2| (d2 >= 25.0) as u8).collect();
         let t = std::time::Instant::now();
         let seen = seen_from(&region, &occ, rows, cols, 100.0).unwrap();

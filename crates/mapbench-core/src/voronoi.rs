@@ -27,7 +27,9 @@
 //! skeleton neighbours: junctions and dead ends) and edges (the chains of cells between them),
 //! then prunes spurs shorter than a given length.
 
+use crate::alloc::{filled, push};
 use crate::edt::{column_pass, RowPass, RowStore};
+use crate::error::{Error, Result};
 
 /// Offsets of the 8 neighbours, clockwise from north: N, NE, E, SE, S, SW, W, NW as (drow, dcol).
 const N8: [(i64, i64); 8] = [
@@ -191,7 +193,16 @@ pub struct Skeleton {
 
 /// The Voronoi skeleton of the traversable space: free cells (`free != 0`) whose clearance, the
 /// distance to the nearest non-free cell, is at least `min_clearance_cells`.
-pub fn skeleton(free: &[u8], rows: usize, cols: usize, min_clearance_cells: f64) -> Skeleton {
+///
+/// # Errors
+/// [`Error::TooLarge`] when the clearance (4 or 8 bytes a cell), the state (1) or the thinning's
+/// queue cannot be allocated.
+pub fn skeleton(
+    free: &[u8],
+    rows: usize,
+    cols: usize,
+    min_clearance_cells: f64,
+) -> Result<Skeleton> {
     let n = rows * cols;
     assert_eq!(free.len(), n, "mask size does not match rows x cols");
     // The squared clearance, with the anchors found row by row as the distance transform's
@@ -201,16 +212,16 @@ pub fn skeleton(free: &[u8], rows: usize, cols: usize, min_clearance_cells: f64)
     // reads (through a copy of the row) before overwriting it.
     let diag_sq = (rows.saturating_sub(1) as u128).pow(2) + (cols.saturating_sub(1) as u128).pow(2);
     let mut sq = if diag_sq < u32::MAX as u128 {
-        let mut v = vec![u32::MAX; n];
+        let mut v = filled(n, u32::MAX, "the Voronoi skeleton's clearance")?;
         column_pass(free, rows, cols, |f| f == 0, v.as_mut_slice());
         SquaredClearance::Small(v)
     } else {
-        let mut v = vec![f64::INFINITY; n];
+        let mut v = filled(n, f64::INFINITY, "the Voronoi skeleton's clearance")?;
         column_pass(free, rows, cols, |f| f == 0, v.as_mut_slice());
         SquaredClearance::Large(v)
     };
     let min_sq = min_clearance_cells * min_clearance_cells;
-    let mut state = vec![0u8; n];
+    let mut state = filled(n, 0u8, "the Voronoi skeleton's state")?;
     let mut pass = RowPass::new(cols);
     let mut line_u32 = vec![u32::MAX; cols];
     let mut line = vec![f64::INFINITY; cols];
@@ -293,13 +304,14 @@ pub fn skeleton(free: &[u8], rows: usize, cols: usize, min_clearance_cells: f64)
             (k as u128 * (MAX_BUCKETS - 1) as u128 / (max_sq + 1) as u128) as usize
         }
     };
-    let mut buckets: Vec<Vec<u32>> = vec![Vec::new(); levels];
+    const QUEUE: &str = "the Voronoi skeleton's thinning queue";
+    let mut buckets: Vec<Vec<u32>> = filled(levels, Vec::new(), QUEUE)?;
     for r in 0..rows {
         for c in 0..cols {
             let p = r * cols + c;
             if state[p] & (FG | ANCHOR) == FG && neighbour_config(&state, rows, cols, r, c) != 255 {
                 state[p] |= QUEUED;
-                buckets[key(p)].push(p as u32);
+                push(&mut buckets[key(p)], p as u32, QUEUE)?;
             }
         }
     }
@@ -322,7 +334,7 @@ pub fn skeleton(free: &[u8], rows: usize, cols: usize, min_clearance_cells: f64)
                 let q = rr as usize * cols + cc as usize;
                 if state[q] & (FG | ANCHOR | QUEUED) == FG {
                     state[q] |= QUEUED;
-                    buckets[key(q).max(level)].push(q as u32);
+                    push(&mut buckets[key(q).max(level)], q as u32, QUEUE)?;
                 }
             }
         }
@@ -331,10 +343,10 @@ pub fn skeleton(free: &[u8], rows: usize, cols: usize, min_clearance_cells: f64)
     for s in state.iter_mut() {
         *s &= FG;
     }
-    Skeleton {
+    Ok(Skeleton {
         mask: state,
         clearance_sq: sq,
-    }
+    })
 }
 
 /// What a graph node is.
@@ -419,8 +431,19 @@ impl Clusters {
         self.0.get(&p).copied().unwrap_or(NONE)
     }
 
-    fn set(&mut self, p: usize, id: usize) {
+    /// Errors: [`Error::TooLarge`] when the map cannot grow.
+    fn set(&mut self, p: usize, id: usize) -> Result<()> {
+        if self.0.len() == self.0.capacity() {
+            // HashMap::try_reserve(1) at full capacity grows geometrically, as insert would.
+            self.0.try_reserve(1).map_err(|_| {
+                Error::TooLarge(format!(
+                    "the Voronoi graph's node clusters cannot grow beyond {} cells",
+                    self.0.len()
+                ))
+            })?;
+        }
         self.0.insert(p, id as u32);
+        Ok(())
     }
 }
 
@@ -454,12 +477,14 @@ impl Walker<'_> {
         cluster: &Clusters,
         nodes: &[Node],
         visited: &mut [bool],
-    ) -> Edge {
-        let mut cells = vec![nodes[start_node].cell, from];
+    ) -> Result<Edge> {
+        const CELLS: &str = "a Voronoi graph edge's cells";
+        let mut cells = filled(2, nodes[start_node].cell, CELLS)?;
+        cells[1] = from;
         let (mut prev, mut cur) = (from, first);
         let end_node;
         loop {
-            cells.push(cur);
+            push(&mut cells, cur, CELLS)?;
             if cluster.get(cur) != NONE {
                 end_node = cluster.get(cur) as usize;
                 break;
@@ -482,7 +507,7 @@ impl Walker<'_> {
                         .find(|&q| cluster.get(q) != NONE && q != prev)
                     {
                         Some(q) => {
-                            cells.push(q);
+                            push(&mut cells, q, CELLS)?;
                             end_node = cluster.get(q) as usize;
                         }
                         None => end_node = start_node,
@@ -500,14 +525,14 @@ impl Walker<'_> {
         } else {
             0.0
         };
-        cells.push(nodes[end_node].cell);
+        push(&mut cells, nodes[end_node].cell, CELLS)?;
         cells.dedup();
         let min_sq = cells
             .iter()
             .map(|&i| self.clearance_sq.get(i))
             .fold(f64::INFINITY, f64::min);
         let length_cells = polyline_length(&cells, self.cols);
-        Edge {
+        Ok(Edge {
             a: start_node,
             b: end_node,
             length_cells,
@@ -518,14 +543,18 @@ impl Walker<'_> {
                 length_cells
             },
             cells,
-        }
+        })
     }
 }
 
 /// Turns a skeleton into a graph and prunes spurs: an edge from a dead end to a junction shorter
 /// than `min_branch_cells` is removed (the longest branches of a junction are kept so that it
 /// keeps at least two), then nodes left with two edges are merged away.
-pub fn graph(skel: &Skeleton, rows: usize, cols: usize, min_branch_cells: f64) -> Graph {
+///
+/// # Errors
+/// [`Error::TooLarge`] when the degrees or the visited marks (1 byte a cell each), the node
+/// clusters or an edge's cells cannot be allocated.
+pub fn graph(skel: &Skeleton, rows: usize, cols: usize, min_branch_cells: f64) -> Result<Graph> {
     let n = rows * cols;
     let mask = &skel.mask;
     let walker0 = Walker {
@@ -534,15 +563,12 @@ pub fn graph(skel: &Skeleton, rows: usize, cols: usize, min_branch_cells: f64) -
         cols,
         clearance_sq: &skel.clearance_sq,
     };
-    let degree: Vec<u8> = (0..n)
-        .map(|p| {
-            if mask[p] != 0 {
-                walker0.neighbours(p).count() as u8
-            } else {
-                0
-            }
-        })
-        .collect();
+    let mut degree = filled(n, 0u8, "the Voronoi graph's degrees")?;
+    for (p, d) in degree.iter_mut().enumerate() {
+        if mask[p] != 0 {
+            *d = walker0.neighbours(p).count() as u8;
+        }
+    }
     // Node clusters: 8-connected groups of skeleton cells with a degree other than 2.
     let mut cluster = Clusters::default();
     let mut nodes: Vec<Node> = Vec::new();
@@ -552,7 +578,7 @@ pub fn graph(skel: &Skeleton, rows: usize, cols: usize, min_branch_cells: f64) -
         }
         let id = nodes.len();
         let mut stack = vec![p];
-        cluster.set(p, id);
+        cluster.set(p, id)?;
         let mut best = p;
         while let Some(a) = stack.pop() {
             let (ca, cb) = (skel.clearance_sq.get(a), skel.clearance_sq.get(best));
@@ -561,8 +587,8 @@ pub fn graph(skel: &Skeleton, rows: usize, cols: usize, min_branch_cells: f64) -
             }
             for b in walker0.neighbours(a) {
                 if degree[b] != 2 && cluster.get(b) == NONE {
-                    cluster.set(b, id);
-                    stack.push(b);
+                    cluster.set(b, id)?;
+                    push(&mut stack, b, "the Voronoi graph's cluster search")?;
                 }
             }
         }
@@ -574,17 +600,21 @@ pub fn graph(skel: &Skeleton, rows: usize, cols: usize, min_branch_cells: f64) -
         nodes.push(Node { cell: best, kind });
     }
     drop(degree);
-    let mut visited = vec![false; n];
+    let mut visited = filled(n, false, "the Voronoi graph's visited cells")?;
     let mut edges: Vec<Edge> = Vec::new();
     let walker = walker0;
     // Edges leaving each cluster, in raster order of the cluster cells.
-    let mut cluster_cells: Vec<usize> = cluster.0.keys().copied().collect();
+    let mut cluster_cells = filled(cluster.0.len(), 0usize, "the Voronoi graph's node clusters")?;
+    for (o, &k) in cluster_cells.iter_mut().zip(cluster.0.keys()) {
+        *o = k;
+    }
     cluster_cells.sort_unstable();
     for p in cluster_cells {
         let id = cluster.get(p) as usize;
         for q in walker.neighbours(p) {
             if cluster.get(q) == NONE && !visited[q] {
-                edges.push(walker.trace(id, q, p, &cluster, &nodes, &mut visited));
+                let e = walker.trace(id, q, p, &cluster, &nodes, &mut visited)?;
+                push(&mut edges, e, "the Voronoi graph's edges")?;
             }
         }
     }
@@ -596,20 +626,20 @@ pub fn graph(skel: &Skeleton, rows: usize, cols: usize, min_branch_cells: f64) -
                 cell: p,
                 kind: NodeKind::Loop,
             });
-            cluster.set(p, id);
+            cluster.set(p, id)?;
             visited[p] = true;
             let first = walker
                 .neighbours(p)
                 .next()
                 .expect("a chain cell has two neighbours");
-            let mut e = walker.trace(id, first, p, &cluster, &nodes, &mut visited);
+            let mut e = walker.trace(id, first, p, &cluster, &nodes, &mut visited)?;
             e.b = id;
-            edges.push(e);
+            push(&mut edges, e, "the Voronoi graph's edges")?;
         }
     }
     let mut g = Graph { nodes, edges };
     prune(&mut g, cols, min_branch_cells);
-    g
+    Ok(g)
 }
 
 fn node_degrees(g: &Graph) -> Vec<usize> {
@@ -873,14 +903,14 @@ mod tests {
             #....................#
             ######################",
         );
-        let s = skeleton(&free, rows, cols, 0.0);
+        let s = skeleton(&free, rows, cols, 0.0).unwrap();
         let picture = draw(&s.mask, &free, rows, cols);
         assert_eq!(components(&s.mask, rows, cols), 1, "{picture}");
         // The middle row (row 3) is on the skeleton from column 4 to 17 at least.
         for c in 4..18 {
             assert_eq!(s.mask[3 * cols + c], 1, "{picture}");
         }
-        let g = graph(&s, rows, cols, 6.0);
+        let g = graph(&s, rows, cols, 6.0).unwrap();
         assert_eq!(g.edges.len(), 1, "{picture}{g:?}");
         assert_eq!(g.nodes.len(), 2);
         assert!(g.nodes.iter().all(|n| n.kind == NodeKind::DeadEnd));
@@ -909,10 +939,10 @@ mod tests {
             #............#
             ##############",
         );
-        let s = skeleton(&free, rows, cols, 0.0);
+        let s = skeleton(&free, rows, cols, 0.0).unwrap();
         let picture = draw(&s.mask, &free, rows, cols);
         assert_eq!(components(&s.mask, rows, cols), 1, "{picture}");
-        let g = graph(&s, rows, cols, 4.0);
+        let g = graph(&s, rows, cols, 4.0).unwrap();
         let cycles = g.edges.len() as i64 - g.nodes.len() as i64 + 1;
         assert_eq!(cycles, 1, "{picture}{g:?}");
     }
@@ -935,9 +965,9 @@ mod tests {
             #########...###########
             #######################",
         );
-        let s = skeleton(&free, rows, cols, 0.0);
+        let s = skeleton(&free, rows, cols, 0.0).unwrap();
         let picture = draw(&s.mask, &free, rows, cols);
-        let g = graph(&s, rows, cols, 3.0);
+        let g = graph(&s, rows, cols, 3.0).unwrap();
         let kinds: Vec<NodeKind> = g.nodes.iter().map(|n| n.kind).collect();
         assert_eq!(
             kinds.iter().filter(|&&k| k == NodeKind::Junction).count(),
@@ -966,9 +996,9 @@ mod tests {
             #.....#.......#
             ###############",
         );
-        let open = skeleton(&free, rows, cols, 0.0);
+        let open = skeleton(&free, rows, cols, 0.0).unwrap();
         assert_eq!(components(&open.mask, rows, cols), 1);
-        let narrow = skeleton(&free, rows, cols, 1.5);
+        let narrow = skeleton(&free, rows, cols, 1.5).unwrap();
         assert_eq!(
             components(&narrow.mask, rows, cols),
             2,

@@ -112,10 +112,10 @@ impl PyGridBuilder {
     }
 
     /// The map: (rows, cols) float32 probabilities of occupancy, 0.5 for unknown cells.
-    fn occupancy<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f32>> {
+    fn occupancy<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
         let inner = &self.inner;
-        let m = py.detach(|| inner.occupancy());
-        to_2d(py, m, self.rows, self.cols)
+        let m = py.detach(|| inner.occupancy()).map_err(to_py_err)?;
+        Ok(to_2d(py, m, self.rows, self.cols))
     }
 
     /// The resolved parameters (defaults filled in), name -> value.

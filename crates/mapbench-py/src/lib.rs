@@ -200,24 +200,24 @@ fn distance_transform<'py>(
     return_indices: bool,
 ) -> PyResult<(Bound<'py, PyArray2<f64>>, Option<Bound<'py, PyArray2<i64>>>)> {
     let (rows, cols) = (features.shape()[0], features.shape()[1]);
-    let per_cell = if return_indices { 24 } else { 16 };
-    guard_cells(rows * cols, per_cell, "distance_transform")?;
     let m = slice(&features, "features")?;
-    let e = py.detach(|| {
-        if !return_indices {
-            // The square root is taken as each row of the second pass completes.
-            let squared = edt::distance(m, rows, cols, resolution_m);
-            return edt::Edt {
-                squared,
-                nearest: None,
-            };
-        }
-        let mut e = edt::squared_edt(m, rows, cols, return_indices);
-        for x in e.squared.iter_mut() {
-            *x = x.sqrt() * resolution_m;
-        }
-        e
-    });
+    let e = py
+        .detach(|| -> Result<edt::Edt, Error> {
+            if !return_indices {
+                // The square root is taken as each row of the second pass completes.
+                let squared = edt::distance(m, rows, cols, resolution_m)?;
+                return Ok(edt::Edt {
+                    squared,
+                    nearest: None,
+                });
+            }
+            let mut e = edt::squared_edt(m, rows, cols, return_indices)?;
+            for x in e.squared.iter_mut() {
+                *x = x.sqrt() * resolution_m;
+            }
+            Ok(e)
+        })
+        .map_err(to_py_err)?;
     let idx = e.nearest.map(|v| to_2d(py, v, rows, cols));
     Ok((to_2d(py, e.squared, rows, cols), idx))
 }
@@ -233,14 +233,15 @@ fn clear_of_nonfree<'py>(
     min_m: f64,
 ) -> PyResult<Bound<'py, PyArray2<u8>>> {
     let (rows, cols) = (free.shape()[0], free.shape()[1]);
-    guard_cells(rows * cols, 8, "clear_of_nonfree")?;
     let m = slice(&free, "free")?;
-    let out = py.detach(|| {
-        release_scratch();
-        let out = edt::clear_of_nonfree(m, rows, cols, resolution_m, min_m);
-        release_scratch();
-        out
-    });
+    let out = py
+        .detach(|| {
+            release_scratch();
+            let out = edt::clear_of_nonfree(m, rows, cols, resolution_m, min_m);
+            release_scratch();
+            out
+        })
+        .map_err(to_py_err)?;
     Ok(to_2d(py, out, rows, cols))
 }
 
@@ -253,14 +254,15 @@ fn label<'py>(
     eight_connected: bool,
 ) -> PyResult<(Bound<'py, PyArray2<u32>>, u32)> {
     let (rows, cols) = (mask.shape()[0], mask.shape()[1]);
-    guard_cells(rows * cols, 8, "label")?;
     let m = slice(&mask, "mask")?;
-    let (labels, n) = py.detach(|| {
-        release_scratch();
-        let out = cc::label(m, rows, cols, eight_connected);
-        release_scratch();
-        out
-    });
+    let (labels, n) = py
+        .detach(|| {
+            release_scratch();
+            let out = cc::label(m, rows, cols, eight_connected);
+            release_scratch();
+            out
+        })
+        .map_err(to_py_err)?;
     Ok((to_2d(py, labels, rows, cols), n))
 }
 
@@ -274,7 +276,6 @@ fn grid_distances<'py>(
     resolution_m: f64,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let (rows, cols) = (traversable.shape()[0], traversable.shape()[1]);
-    guard_cells(rows * cols, 16, "the path search")?;
     let t = slice(&traversable, "traversable")?;
     let mut src = Vec::new();
     for &s in slice(&sources, "sources")? {
@@ -305,7 +306,6 @@ fn grid_distances_to<'py>(
     resolution_m: f64,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let (rows, cols) = (traversable.shape()[0], traversable.shape()[1]);
-    guard_cells(rows * cols, 16, "the path search")?;
     let t = slice(&traversable, "traversable")?;
     let index = |s: i64, what: &str| {
         usize::try_from(s).map_err(|_| PyValueError::new_err(format!("negative {what} index {s}")))
@@ -339,7 +339,6 @@ fn shortest_path<'py>(
     target: usize,
 ) -> PyResult<Bound<'py, PyArray1<i64>>> {
     let (rows, cols) = (traversable.shape()[0], traversable.shape()[1]);
-    guard_cells(rows * cols, 16, "the path search")?;
     let t = slice(&traversable, "traversable")?;
     let path = py
         .detach(|| {
@@ -597,19 +596,20 @@ fn voronoi_graph<'py>(
     min_branch_cells: f64,
 ) -> PyResult<GraphArrays<'py>> {
     let (rows, cols) = (free.shape()[0], free.shape()[1]);
-    guard_cells(rows * cols, 32, "voronoi_graph")?;
     let m = slice(&free, "free")?;
     // The clearance is not returned (callers recompute it when they need it): dropping it here
     // keeps 8 bytes a cell out of the peak of every caller that does not.
-    let (skeleton, g) = py.detach(|| {
-        release_scratch();
-        let skel = voronoi::skeleton(m, rows, cols, min_clearance_cells);
-        let g = voronoi::graph(&skel, rows, cols, min_branch_cells);
-        let mask = skel.mask;
-        drop(skel.clearance_sq);
-        release_scratch();
-        (mask, g)
-    });
+    let (skeleton, g) = py
+        .detach(|| -> Result<_, Error> {
+            release_scratch();
+            let built = voronoi::skeleton(m, rows, cols, min_clearance_cells).and_then(|skel| {
+                let g = voronoi::graph(&skel, rows, cols, min_branch_cells)?;
+                Ok((skel.mask, g))
+            });
+            release_scratch();
+            built
+        })
+        .map_err(to_py_err)?;
     let node_cells: Vec<i64> = g.nodes.iter().map(|n| n.cell as i64).collect();
     let kinds: Vec<u8> = g.nodes.iter().map(|n| n.kind as u8).collect();
     let mut pairs = Vec::with_capacity(2 * g.edges.len());

@@ -44,7 +44,7 @@ fn moravec_elfes_one_narrow_reading_by_hand() {
     ];
     let mut b = builder(Paradigm::MoravecElfes, 11, 12, &p);
     one(&mut b, (0.5, 5.5, 0.0), 6.0, false);
-    let m = b.occupancy();
+    let m = b.occupancy().unwrap();
     #[rustfmt::skip]
     let expected_row5 = [0.5, 0.0, 0.031_25, 0.125, 0.281_25, 0.5, 1.0, 0.5, 0.5, 0.5, 0.5, 0.5];
     for (i, &v) in m.iter().enumerate() {
@@ -58,12 +58,12 @@ fn moravec_elfes_one_narrow_reading_by_hand() {
     // A second identical reading: Emp <- 0.75 + 0.75 - 0.75^2 = 0.9375 at d = 3; the front
     // still has pO' = 1 (Emp = 0 there), so Occ <- 1 + 1 - 1 = 1.
     one(&mut b, (0.5, 5.5, 0.0), 6.0, false);
-    let m = b.occupancy();
+    let m = b.occupancy().unwrap();
     assert_eq!(m[5 * 12 + 3], 0.5 - 0.9375 / 2.0);
     assert_eq!(m[5 * 12 + 6], 1.0);
     // A no-echo reading changes no Occ: the cell at d = 6 stays at 1.
     one(&mut b, (0.5, 5.5, 0.0), 0.0, true);
-    assert_eq!(b.occupancy()[5 * 12 + 6], 1.0);
+    assert_eq!(b.occupancy().unwrap()[5 * 12 + 6], 1.0);
 }
 
 #[test]
@@ -99,7 +99,7 @@ fn matthies_elfes_updates_in_log_odds_and_clamps() {
     let mut b = builder(Paradigm::MatthiesElfes, 40, 60, &[]);
     let pose = (0.5, 20.5, 0.0);
     one(&mut b, pose, 30.0, false);
-    let m = b.occupancy();
+    let m = b.occupancy().unwrap();
     // On the axis, d = col: at d = R + 1 the model gives 0.762017 (see the model's tests),
     // well before it p_min, far beyond it nothing.
     assert!((m[20 * 60 + 31] - 0.762_017).abs() < 1e-6);
@@ -108,7 +108,7 @@ fn matthies_elfes_updates_in_log_odds_and_clamps() {
     for _ in 0..100 {
         one(&mut b, pose, 30.0, false);
     }
-    let m = b.occupancy();
+    let m = b.occupancy().unwrap();
     assert_eq!(m[20 * 60 + 31], logistic(4.6) as f32);
     assert_eq!(m[20 * 60 + 10], logistic(-4.6) as f32);
 }
@@ -128,7 +128,7 @@ fn matthies_elfes_no_echo_from_inside_the_blind_zone() {
             }
         }
         one(&mut b, (9.0, 10.5, heading), 0.0, true);
-        b.occupancy()
+        b.occupancy().unwrap()
     };
     let kept = run(1.0, 0.0);
     let cleared = run(0.0, 0.0);
@@ -149,7 +149,7 @@ fn log_odds_laser_one_ray_by_hand() {
     let mut b = builder(Paradigm::LogOddsLaser, 5, 8, &[]);
     one(&mut b, (0.5, 2.5, 0.0), 5.0, false);
     let (free, occ) = (logistic(-0.4) as f32, logistic(0.85) as f32);
-    let m = b.occupancy();
+    let m = b.occupancy().unwrap();
     for (i, &v) in m.iter().enumerate() {
         let want = match (i / 8, i % 8) {
             (2, 0..=4) => free,
@@ -161,7 +161,7 @@ fn log_odds_laser_one_ray_by_hand() {
     // A diagonal ray leaves no gaps: it touches a cell in every column it crosses.
     let mut b = builder(Paradigm::LogOddsLaser, 8, 8, &[]);
     one(&mut b, (0.5, 0.5, deg(30.0)), 7.0, false);
-    let m = b.occupancy();
+    let m = b.occupancy().unwrap();
     for c in 0..6 {
         assert!((0..8).any(|r| m[r * 8 + c] != 0.5), "column {c}");
     }
@@ -172,7 +172,7 @@ fn log_odds_sonar_cone_by_hand() {
     let mut b = builder(Paradigm::LogOddsSonar, 40, 60, &[]);
     one(&mut b, (0.5, 20.5, 0.0), 30.0, false);
     let (free, occ) = (logistic(-0.4) as f32, logistic(0.85) as f32);
-    let m = b.occupancy();
+    let m = b.occupancy().unwrap();
     let at = |r: usize, c: usize| m[r * 60 + c];
     assert_eq!(at(20, 10), free);
     assert_eq!(at(20, 30), occ);
@@ -183,7 +183,7 @@ fn log_odds_sonar_cone_by_hand() {
                                  // No echo: free out to the max range, no occupied cells.
     let mut b = builder(Paradigm::LogOddsSonar, 40, 120, &[]);
     one(&mut b, (0.5, 20.5, 0.0), 17.0, true);
-    let m = b.occupancy();
+    let m = b.occupancy().unwrap();
     assert_eq!(m[20 * 120 + 100], free);
     assert_eq!(m[20 * 120 + 101], 0.5);
     assert!(m.iter().all(|&v| v == free || v == 0.5));
@@ -237,12 +237,12 @@ fn konolige_pose_buckets_cap_one_pose() {
             (l - n_bearings as f64 * inc).abs() < 1e-5,
             "{n_bearings}: {l}"
         );
-        let p = b.occupancy()[target];
+        let p = b.occupancy().unwrap()[target];
         println!("{n_bearings} bearings: L = {l:.4}, p = {p:.4}");
     }
     let mut b = builder(Paradigm::Konolige, 60, 60, &[("mixture", 0.0)]);
     one(&mut b, pose, 0.0, true);
-    let p_one = b.occupancy()[target];
+    let p_one = b.occupancy().unwrap()[target];
     assert!((p_one as f64 - logistic(inc)).abs() < 1e-6);
 }
 
@@ -347,7 +347,7 @@ fn wall_after(mixture: f64, readings: &[((f64, f64, f64), f64, bool)]) -> (f64, 
     for &(pose, r, none) in readings {
         one(&mut b, pose, r, none);
     }
-    let m = b.occupancy();
+    let m = b.occupancy().unwrap();
     let mean = |row: usize| (30..55).map(|c| m[row * 100 + c] as f64).sum::<f64>() / 25.0;
     (mean(50), mean(45))
 }
@@ -426,7 +426,7 @@ fn every_paradigm_stays_in_range() {
         let ranges: Vec<f64> = (0..200).map(|i| 5.0 + (i % 30) as f64).collect();
         let none: Vec<bool> = (0..200).map(|i| i % 9 == 0).collect();
         b.integrate(&poses, &ranges, &none);
-        let m = b.occupancy();
+        let m = b.occupancy().unwrap();
         assert_eq!(m.len(), 50 * 70);
         assert!(m.iter().all(|v| (0.0..=1.0).contains(v)), "{kind:?}");
         assert!(m.iter().any(|&v| v != 0.5), "{kind:?}");
@@ -442,7 +442,7 @@ fn kinds_and_params_are_checked() {
         let b = builder(kind, 3, 3, &[]);
         let named = b.params().named(kind);
         assert_eq!(named.len(), param_table(kind).len());
-        assert!(b.occupancy().iter().all(|&v| v == 0.5));
+        assert!(b.occupancy().unwrap().iter().all(|&v| v == 0.5));
     }
     let e = GridBuilder::new(
         Paradigm::MoravecElfes,
