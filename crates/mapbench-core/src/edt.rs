@@ -10,7 +10,7 @@
 //! The grid-sized buffers are asked for through [`crate::alloc`], so a grid whose working
 //! memory cannot be had is [`crate::Error::TooLarge`] naming the buffer, not an abort.
 
-use crate::alloc::filled;
+use crate::alloc::{filled, zeroed};
 use crate::error::Result;
 
 /// Squared distances and nearest features of a mask; see [`squared_edt`].
@@ -268,11 +268,7 @@ const FAR: u32 = u32::MAX / 2;
 /// distances (one row at a time, the compiler's vector code), the first kept in the output
 /// buffer as raw bits, the second feeding pass 2 row by row as it completes.
 fn squared_only(features: &[u8], rows: usize, cols: usize) -> Result<Vec<f64>> {
-    let mut out = filled(
-        rows * cols,
-        0.0f64,
-        "the distance transform's squared distances",
-    )?;
+    let mut out = zeroed(rows * cols, "the distance transform's squared distances")?;
     let mut run = vec![FAR; cols];
     for r in 0..rows {
         let line = &features[r * cols..(r + 1) * cols];
@@ -330,7 +326,7 @@ pub fn clear_of_nonfree(
     );
     let mut best_row = filled(rows * cols, u32::MAX, "clear_of_nonfree's nearest rows")?;
     column_pass(free, rows, cols, |f| f == 0, best_row.as_mut_slice());
-    let mut out = filled(rows * cols, 0u8, "clear_of_nonfree's output")?;
+    let mut out = zeroed(rows * cols, "clear_of_nonfree's output")?;
     let mut pass = RowPass::new(cols);
     let mut line = vec![0.0f64; cols];
     for r in 0..rows {

@@ -20,8 +20,8 @@
 //! The labels and the forest are asked for through [`crate::alloc`]: a grid whose labels cannot
 //! be allocated is [`crate::Error::TooLarge`], not an abort.
 
-use crate::alloc::{filled, push};
-use crate::error::Result;
+use crate::alloc::{filled, push, zeroed};
+use crate::error::{Error, Result};
 
 /// Labels the connected components of the non-zero cells of a `rows x cols` row-major mask.
 ///
@@ -36,27 +36,58 @@ use crate::error::Result;
 /// # Errors
 ///
 /// [`crate::Error::TooLarge`] when the labels or the forest of provisional labels cannot be
-/// allocated.
+/// allocated, or the grid has `u32::MAX` cells or more.
 ///
 /// # Panics
 ///
-/// When `mask.len() != rows * cols`, or the grid has `u32::MAX` cells or more.
+/// When `mask.len() != rows * cols`.
 pub fn label(
     mask: &[u8],
     rows: usize,
     cols: usize,
     eight_connected: bool,
 ) -> Result<(Vec<u32>, u32)> {
+    let mut labels = zeroed(rows * cols, LABELS)?;
+    let n = label_into(mask, rows, cols, eight_connected, &mut labels)?;
+    Ok((labels, n))
+}
+
+/// What [`label`] calls its labels in an error.
+pub const LABELS: &str = "label's labels";
+
+/// [`label`] into `labels` (`rows * cols` of them, overwritten whatever they hold), for a caller
+/// that allocates them first; returns the number of components.
+///
+/// # Errors
+///
+/// [`crate::Error::TooLarge`] when the forest of provisional labels cannot be allocated, or
+/// the grid has `u32::MAX` cells or more.
+///
+/// # Panics
+///
+/// When `mask.len()` or `labels.len()` differs from `rows * cols`.
+pub fn label_into(
+    mask: &[u8],
+    rows: usize,
+    cols: usize,
+    eight_connected: bool,
+    labels: &mut [u32],
+) -> Result<u32> {
     assert_eq!(
         mask.len(),
         rows * cols,
         "mask size does not match rows x cols"
     );
-    assert!(
-        (rows * cols) < u32::MAX as usize,
-        "{rows} x {cols} cells do not fit u32 labels"
+    assert_eq!(
+        labels.len(),
+        rows * cols,
+        "labels size does not match rows x cols"
     );
-    let mut labels = filled(rows * cols, 0u32, "label's labels")?;
+    if rows * cols >= u32::MAX as usize {
+        return Err(Error::TooLarge(format!(
+            "{rows} x {cols} cells do not fit u32 labels"
+        )));
+    }
     // parent[l] of provisional label l; parent[0] is the background and stays 0. It grows by
     // push (up to half the cells), each growth fallible.
     let mut parent: Vec<u32> = filled(1, 0u32, "label's provisional labels")?;
@@ -65,6 +96,7 @@ pub fn label(
         for c in 0..cols {
             let i = row + c;
             if mask[i] == 0 {
+                labels[i] = 0;
                 continue;
             }
             let left = if c > 0 { labels[i - 1] } else { 0 };
@@ -127,7 +159,7 @@ pub fn label(
     for x in labels.iter_mut() {
         *x = parent[*x as usize];
     }
-    Ok((labels, n))
+    Ok(n)
 }
 
 /// Root of `l`, compressing the path to it.
@@ -249,6 +281,17 @@ mod tests {
             label(&a, 3, 3, true).unwrap(),
             (vec![0, 0, 1, 0, 1, 0, 1, 0, 0], 1)
         );
+    }
+
+    #[test]
+    fn label_into_overwrites_what_the_labels_held() {
+        // 1 0 1    a U: the arms get provisional labels 1 and 2, the bottom row joins them
+        // 1 1 1    under 1; into labels full of 7s, the same numbers as label gives.
+        let a = [1u8, 0, 1, 1, 1, 1];
+        let mut labels = vec![7u32; 6];
+        assert_eq!(label_into(&a, 2, 3, false, &mut labels).unwrap(), 1);
+        assert_eq!(labels, label(&a, 2, 3, false).unwrap().0);
+        assert_eq!(labels, [1, 0, 1, 1, 1, 1]);
     }
 
     #[test]

@@ -27,7 +27,7 @@
 //! skeleton neighbours: junctions and dead ends) and edges (the chains of cells between them),
 //! then prunes spurs shorter than a given length.
 
-use crate::alloc::{filled, push};
+use crate::alloc::{filled, push, zeroed};
 use crate::edt::{column_pass, RowPass, RowStore};
 use crate::error::{Error, Result};
 
@@ -221,7 +221,7 @@ pub fn skeleton(
         SquaredClearance::Large(v)
     };
     let min_sq = min_clearance_cells * min_clearance_cells;
-    let mut state = filled(n, 0u8, "the Voronoi skeleton's state")?;
+    let mut state = zeroed(n, "the Voronoi skeleton's state")?;
     let mut pass = RowPass::new(cols);
     let mut line_u32 = vec![u32::MAX; cols];
     let mut line = vec![f64::INFINITY; cols];
@@ -563,7 +563,7 @@ pub fn graph(skel: &Skeleton, rows: usize, cols: usize, min_branch_cells: f64) -
         cols,
         clearance_sq: &skel.clearance_sq,
     };
-    let mut degree = filled(n, 0u8, "the Voronoi graph's degrees")?;
+    let mut degree: Vec<u8> = zeroed(n, "the Voronoi graph's degrees")?;
     for (p, d) in degree.iter_mut().enumerate() {
         if mask[p] != 0 {
             *d = walker0.neighbours(p).count() as u8;
@@ -600,7 +600,7 @@ pub fn graph(skel: &Skeleton, rows: usize, cols: usize, min_branch_cells: f64) -
         nodes.push(Node { cell: best, kind });
     }
     drop(degree);
-    let mut visited = filled(n, false, "the Voronoi graph's visited cells")?;
+    let mut visited: Vec<bool> = zeroed(n, "the Voronoi graph's visited cells")?;
     let mut edges: Vec<Edge> = Vec::new();
     let walker = walker0;
     // Edges leaving each cluster, in raster order of the cluster cells.

@@ -44,6 +44,16 @@ fn guard_cells(cells: usize, per_cell: usize, what: &str) -> PyResult<()> {
     mapbench_core::alloc::probe(bytes, what).map_err(to_py_err)
 }
 
+/// Refuses, from its shape alone, a grid whose first buffer (`per_cell` bytes for each of
+/// `cells`) overflows the address space. The kernels' own allocations are fallible, so this
+/// spends and probes no memory: it only orders the errors, so that a view too large is refused
+/// by its size before it is refused by its memory order (which `slice` checks).
+fn check_cells(cells: usize, per_cell: usize, what: &str) -> PyResult<()> {
+    mapbench_core::alloc::bytes_for(cells, per_cell, what)
+        .map(drop)
+        .map_err(to_py_err)
+}
+
 type SpecTuple = (f64, f64, f64, f64, usize, usize);
 
 fn spec_from(t: SpecTuple) -> PyResult<GridSpec> {
@@ -200,6 +210,7 @@ fn distance_transform<'py>(
     return_indices: bool,
 ) -> PyResult<(Bound<'py, PyArray2<f64>>, Option<Bound<'py, PyArray2<i64>>>)> {
     let (rows, cols) = (features.shape()[0], features.shape()[1]);
+    check_cells(rows * cols, 8, "the distance transform's squared distances")?;
     let m = slice(&features, "features")?;
     let e = py
         .detach(|| -> Result<edt::Edt, Error> {
@@ -233,6 +244,7 @@ fn clear_of_nonfree<'py>(
     min_m: f64,
 ) -> PyResult<Bound<'py, PyArray2<u8>>> {
     let (rows, cols) = (free.shape()[0], free.shape()[1]);
+    check_cells(rows * cols, 4, "clear_of_nonfree's nearest rows")?;
     let m = slice(&free, "free")?;
     let out = py
         .detach(|| {
@@ -254,11 +266,13 @@ fn label<'py>(
     eight_connected: bool,
 ) -> PyResult<(Bound<'py, PyArray2<u32>>, u32)> {
     let (rows, cols) = (mask.shape()[0], mask.shape()[1]);
+    // The labels first: a view too large for them is refused by its size, before its order.
+    let mut labels = mapbench_core::alloc::zeroed(rows * cols, cc::LABELS).map_err(to_py_err)?;
     let m = slice(&mask, "mask")?;
-    let (labels, n) = py
+    let n = py
         .detach(|| {
             release_scratch();
-            let out = cc::label(m, rows, cols, eight_connected);
+            let out = cc::label_into(m, rows, cols, eight_connected, &mut labels);
             release_scratch();
             out
         })
@@ -276,6 +290,7 @@ fn grid_distances<'py>(
     resolution_m: f64,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let (rows, cols) = (traversable.shape()[0], traversable.shape()[1]);
+    check_cells(rows * cols, 8, "the path search's distances")?;
     let t = slice(&traversable, "traversable")?;
     let mut src = Vec::new();
     for &s in slice(&sources, "sources")? {
@@ -306,6 +321,7 @@ fn grid_distances_to<'py>(
     resolution_m: f64,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let (rows, cols) = (traversable.shape()[0], traversable.shape()[1]);
+    check_cells(rows * cols, 8, "the path search's distances")?;
     let t = slice(&traversable, "traversable")?;
     let index = |s: i64, what: &str| {
         usize::try_from(s).map_err(|_| PyValueError::new_err(format!("negative {what} index {s}")))
@@ -339,6 +355,7 @@ fn shortest_path<'py>(
     target: usize,
 ) -> PyResult<Bound<'py, PyArray1<i64>>> {
     let (rows, cols) = (traversable.shape()[0], traversable.shape()[1]);
+    check_cells(rows * cols, 8, "the path search's distances")?;
     let t = slice(&traversable, "traversable")?;
     let path = py
         .detach(|| {
@@ -596,6 +613,7 @@ fn voronoi_graph<'py>(
     min_branch_cells: f64,
 ) -> PyResult<GraphArrays<'py>> {
     let (rows, cols) = (free.shape()[0], free.shape()[1]);
+    check_cells(rows * cols, 4, "the Voronoi skeleton's clearance")?;
     let m = slice(&free, "free")?;
     // The clearance is not returned (callers recompute it when they need it): dropping it here
     // keeps 8 bytes a cell out of the peak of every caller that does not.
