@@ -38,7 +38,8 @@ fn to_py_err(e: Error) -> PyErr {
 }
 
 /// Refuses, before a kernel runs, a grid whose working memory (`per_cell` bytes for each of
-/// `cells`) cannot be allocated: the kernels' own allocations abort on failure.
+/// `cells`) cannot be allocated: for a kernel whose own allocations still abort on failure
+/// (the pursuit's entropy traces); the grid kernels' allocations are fallible themselves.
 fn guard_cells(cells: usize, per_cell: usize, what: &str) -> PyResult<()> {
     let bytes = mapbench_core::alloc::bytes_for(cells, per_cell, what).map_err(to_py_err)?;
     mapbench_core::alloc::probe(bytes, what).map_err(to_py_err)
