@@ -5,8 +5,9 @@ ResourceLimitError naming the buffer they could not have, instead of aborting th
 
 As in ``test_kernel_alloc.py``, each call runs in a child whose address space is capped just
 above what it already uses plus room for the Python layer's own copies (a few 16 MiB masks),
-so the kernel's first grid-sized buffer (64 MiB or more on the 4096 x 4096 grid) cannot be had:
-without the fallible allocation the child dies with SIGABRT."""
+so the kernel's first grid-sized buffer (64 MiB or more on the 4096 x 4096 grid) cannot be had.
+Before, the bindings probed the memory first (a message naming the kernel, not the buffer), and
+``GridBuilder.occupancy`` had no probe: its child died with SIGABRT."""
 
 from __future__ import annotations
 
