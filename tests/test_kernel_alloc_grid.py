@@ -7,7 +7,7 @@ As in ``test_kernel_alloc.py``, each call runs in a child whose address space is
 above what it already uses plus room for the Python layer's own copies (a few 16 MiB masks),
 so the kernel's first grid-sized buffer (64 MiB or more on the 4096 x 4096 grid) cannot be had.
 Before, the bindings probed the memory first (a message naming the kernel, not the buffer), and
-``GridBuilder.occupancy`` had no probe: its child died with SIGABRT."""
+``GridBuilder`` and its ``occupancy`` had none: their child died with SIGABRT."""
 
 from __future__ import annotations
 
