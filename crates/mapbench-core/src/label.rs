@@ -16,6 +16,12 @@
 //! components 1..=n in raster order of their first cells: the numbering of
 //! `scipy.ndimage.label` (structure `generate_binary_structure(2, 1)` for 4-connectivity, `(2, 2)`
 //! for 8-connectivity).
+//!
+//! The labels and the forest are asked for through [`crate::alloc`]: a grid whose labels cannot
+//! be allocated is [`crate::Error::TooLarge`], not an abort.
+
+use crate::alloc::{filled, push, zeroed};
+use crate::error::{Error, Result};
 
 /// Labels the connected components of the non-zero cells of a `rows x cols` row-major mask.
 ///
@@ -27,27 +33,70 @@
 /// Time linear in cells (up to the inverse-Ackermann-like factor of path compression); memory
 /// one `u32` per cell and one per provisional label.
 ///
+/// # Errors
+///
+/// [`crate::Error::TooLarge`] when the labels or the forest of provisional labels cannot be
+/// allocated, or the grid has `u32::MAX` cells or more.
+///
 /// # Panics
 ///
-/// When `mask.len() != rows * cols`, or the grid has `u32::MAX` cells or more.
-pub fn label(mask: &[u8], rows: usize, cols: usize, eight_connected: bool) -> (Vec<u32>, u32) {
+/// When `mask.len() != rows * cols`.
+pub fn label(
+    mask: &[u8],
+    rows: usize,
+    cols: usize,
+    eight_connected: bool,
+) -> Result<(Vec<u32>, u32)> {
+    let mut labels = zeroed(rows * cols, LABELS)?;
+    let n = label_into(mask, rows, cols, eight_connected, &mut labels)?;
+    Ok((labels, n))
+}
+
+/// What [`label`] calls its labels in an error.
+pub const LABELS: &str = "label's labels";
+
+/// [`label`] into `labels` (`rows * cols` of them, overwritten whatever they hold), for a caller
+/// that allocates them first; returns the number of components.
+///
+/// # Errors
+///
+/// [`crate::Error::TooLarge`] when the forest of provisional labels cannot be allocated, or
+/// the grid has `u32::MAX` cells or more.
+///
+/// # Panics
+///
+/// When `mask.len()` or `labels.len()` differs from `rows * cols`.
+pub fn label_into(
+    mask: &[u8],
+    rows: usize,
+    cols: usize,
+    eight_connected: bool,
+    labels: &mut [u32],
+) -> Result<u32> {
     assert_eq!(
         mask.len(),
         rows * cols,
         "mask size does not match rows x cols"
     );
-    assert!(
-        (rows * cols) < u32::MAX as usize,
-        "{rows} x {cols} cells do not fit u32 labels"
+    assert_eq!(
+        labels.len(),
+        rows * cols,
+        "labels size does not match rows x cols"
     );
-    let mut labels = vec![0u32; rows * cols];
-    // parent[l] of provisional label l; parent[0] is the background and stays 0.
-    let mut parent: Vec<u32> = vec![0];
+    if rows * cols >= u32::MAX as usize {
+        return Err(Error::TooLarge(format!(
+            "{rows} x {cols} cells do not fit u32 labels"
+        )));
+    }
+    // parent[l] of provisional label l; parent[0] is the background and stays 0. It grows by
+    // push (up to half the cells), each growth fallible.
+    let mut parent: Vec<u32> = filled(1, 0u32, "label's provisional labels")?;
     for r in 0..rows {
         let row = r * cols;
         for c in 0..cols {
             let i = row + c;
             if mask[i] == 0 {
+                labels[i] = 0;
                 continue;
             }
             let left = if c > 0 { labels[i - 1] } else { 0 };
@@ -90,7 +139,7 @@ pub fn label(mask: &[u8], rows: usize, cols: usize, eight_connected: bool) -> (V
                 up_left
             } else {
                 let fresh = parent.len() as u32;
-                parent.push(fresh);
+                push(&mut parent, fresh, "label's provisional labels")?;
                 fresh
             };
         }
@@ -110,7 +159,7 @@ pub fn label(mask: &[u8], rows: usize, cols: usize, eight_connected: bool) -> (V
     for x in labels.iter_mut() {
         *x = parent[*x as usize];
     }
-    (labels, n)
+    Ok(n)
 }
 
 /// Root of `l`, compressing the path to it.
@@ -195,8 +244,8 @@ mod tests {
                      0, 0, 0, 1, 0, 0,
                      2, 2, 0, 0, 1, 0,
                      0, 0, 0, 1, 0, 0];
-        assert_eq!(label(&a, 4, 6, false), (four.to_vec(), 4));
-        assert_eq!(label(&a, 4, 6, true), (eight.to_vec(), 2));
+        assert_eq!(label(&a, 4, 6, false).unwrap(), (four.to_vec(), 4));
+        assert_eq!(label(&a, 4, 6, true).unwrap(), (eight.to_vec(), 2));
     }
 
     #[test]
@@ -215,8 +264,8 @@ mod tests {
                     1, 0, 0, 0, 1,
                     1, 0, 1, 0, 1,
                     1, 1, 1, 1, 1];
-        assert_eq!(label(&a, 4, 5, false), (want.to_vec(), 2));
-        assert_eq!(label(&a, 4, 5, true), (want.to_vec(), 2));
+        assert_eq!(label(&a, 4, 5, false).unwrap(), (want.to_vec(), 2));
+        assert_eq!(label(&a, 4, 5, true).unwrap(), (want.to_vec(), 2));
     }
 
     #[test]
@@ -224,16 +273,39 @@ mod tests {
         // An anti-diagonal line: 3 components with 4-neighbours, 1 with 8 (the up-right branch of
         // the decision tree).
         let a = [0, 0, 1, 0, 1, 0, 1, 0, 0];
-        assert_eq!(label(&a, 3, 3, false), (vec![0, 0, 1, 0, 2, 0, 3, 0, 0], 3));
-        assert_eq!(label(&a, 3, 3, true), (vec![0, 0, 1, 0, 1, 0, 1, 0, 0], 1));
+        assert_eq!(
+            label(&a, 3, 3, false).unwrap(),
+            (vec![0, 0, 1, 0, 2, 0, 3, 0, 0], 3)
+        );
+        assert_eq!(
+            label(&a, 3, 3, true).unwrap(),
+            (vec![0, 0, 1, 0, 1, 0, 1, 0, 0], 1)
+        );
+    }
+
+    #[test]
+    fn label_into_overwrites_what_the_labels_held() {
+        // 1 0 1    a U: the arms get provisional labels 1 and 2, the bottom row joins them
+        // 1 1 1    under 1; into labels full of 7s, the same numbers as label gives.
+        let a = [1u8, 0, 1, 1, 1, 1];
+        let mut labels = vec![7u32; 6];
+        assert_eq!(label_into(&a, 2, 3, false, &mut labels).unwrap(), 1);
+        assert_eq!(labels, label(&a, 2, 3, false).unwrap().0);
+        assert_eq!(labels, [1, 0, 1, 1, 1, 1]);
     }
 
     #[test]
     fn empty_and_degenerate_grids() {
-        assert_eq!(label(&[], 0, 5, true), (vec![], 0));
-        assert_eq!(label(&[0; 4], 2, 2, true), (vec![0; 4], 0));
-        assert_eq!(label(&[1, 1, 0, 1], 1, 4, false), (vec![1, 1, 0, 2], 2));
-        assert_eq!(label(&[1, 1, 0, 1], 4, 1, true), (vec![1, 1, 0, 2], 2));
+        assert_eq!(label(&[], 0, 5, true).unwrap(), (vec![], 0));
+        assert_eq!(label(&[0; 4], 2, 2, true).unwrap(), (vec![0; 4], 0));
+        assert_eq!(
+            label(&[1, 1, 0, 1], 1, 4, false).unwrap(),
+            (vec![1, 1, 0, 2], 2)
+        );
+        assert_eq!(
+            label(&[1, 1, 0, 1], 4, 1, true).unwrap(),
+            (vec![1, 1, 0, 2], 2)
+        );
     }
 
     #[test]
@@ -241,8 +313,8 @@ mod tests {
         // [0, 1] and [1, 0] only touch diagonally.
         let a = vec![0u8, 7, 255, 0];
         let before = a.clone();
-        assert_eq!(label(&a, 2, 2, false), (vec![0, 1, 2, 0], 2));
-        assert_eq!(label(&a, 2, 2, true), (vec![0, 1, 1, 0], 1));
+        assert_eq!(label(&a, 2, 2, false).unwrap(), (vec![0, 1, 2, 0], 2));
+        assert_eq!(label(&a, 2, 2, true).unwrap(), (vec![0, 1, 1, 0], 1));
         assert_eq!(a, before);
     }
 
@@ -264,7 +336,7 @@ mod tests {
                 .collect();
             for eight in [false, true] {
                 assert_eq!(
-                    label(&m, rows, cols, eight),
+                    label(&m, rows, cols, eight).unwrap(),
                     flood(&m, rows, cols, eight),
                     "trial {trial}, eight {eight}"
                 );

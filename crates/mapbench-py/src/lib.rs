@@ -38,10 +38,21 @@ fn to_py_err(e: Error) -> PyErr {
 }
 
 /// Refuses, before a kernel runs, a grid whose working memory (`per_cell` bytes for each of
-/// `cells`) cannot be allocated: the kernels' own allocations abort on failure.
+/// `cells`) cannot be allocated: for a kernel whose own allocations still abort on failure
+/// (the pursuit's entropy traces); the grid kernels' allocations are fallible themselves.
 fn guard_cells(cells: usize, per_cell: usize, what: &str) -> PyResult<()> {
     let bytes = mapbench_core::alloc::bytes_for(cells, per_cell, what).map_err(to_py_err)?;
     mapbench_core::alloc::probe(bytes, what).map_err(to_py_err)
+}
+
+/// Refuses, from its shape alone, a grid whose first buffer (`per_cell` bytes for each of
+/// `cells`) overflows the address space. The kernels' own allocations are fallible, so this
+/// spends and probes no memory: it only orders the errors, so that a view too large is refused
+/// by its size before it is refused by its memory order (which `slice` checks).
+fn check_cells(cells: usize, per_cell: usize, what: &str) -> PyResult<()> {
+    mapbench_core::alloc::bytes_for(cells, per_cell, what)
+        .map(drop)
+        .map_err(to_py_err)
 }
 
 type SpecTuple = (f64, f64, f64, f64, usize, usize);
@@ -200,24 +211,25 @@ fn distance_transform<'py>(
     return_indices: bool,
 ) -> PyResult<(Bound<'py, PyArray2<f64>>, Option<Bound<'py, PyArray2<i64>>>)> {
     let (rows, cols) = (features.shape()[0], features.shape()[1]);
-    let per_cell = if return_indices { 24 } else { 16 };
-    guard_cells(rows * cols, per_cell, "distance_transform")?;
+    check_cells(rows * cols, 8, "the distance transform's squared distances")?;
     let m = slice(&features, "features")?;
-    let e = py.detach(|| {
-        if !return_indices {
-            // The square root is taken as each row of the second pass completes.
-            let squared = edt::distance(m, rows, cols, resolution_m);
-            return edt::Edt {
-                squared,
-                nearest: None,
-            };
-        }
-        let mut e = edt::squared_edt(m, rows, cols, return_indices);
-        for x in e.squared.iter_mut() {
-            *x = x.sqrt() * resolution_m;
-        }
-        e
-    });
+    let e = py
+        .detach(|| -> Result<edt::Edt, Error> {
+            if !return_indices {
+                // The square root is taken as each row of the second pass completes.
+                let squared = edt::distance(m, rows, cols, resolution_m)?;
+                return Ok(edt::Edt {
+                    squared,
+                    nearest: None,
+                });
+            }
+            let mut e = edt::squared_edt(m, rows, cols, return_indices)?;
+            for x in e.squared.iter_mut() {
+                *x = x.sqrt() * resolution_m;
+            }
+            Ok(e)
+        })
+        .map_err(to_py_err)?;
     let idx = e.nearest.map(|v| to_2d(py, v, rows, cols));
     Ok((to_2d(py, e.squared, rows, cols), idx))
 }
@@ -233,14 +245,16 @@ fn clear_of_nonfree<'py>(
     min_m: f64,
 ) -> PyResult<Bound<'py, PyArray2<u8>>> {
     let (rows, cols) = (free.shape()[0], free.shape()[1]);
-    guard_cells(rows * cols, 8, "clear_of_nonfree")?;
+    check_cells(rows * cols, 4, "clear_of_nonfree's nearest rows")?;
     let m = slice(&free, "free")?;
-    let out = py.detach(|| {
-        release_scratch();
-        let out = edt::clear_of_nonfree(m, rows, cols, resolution_m, min_m);
-        release_scratch();
-        out
-    });
+    let out = py
+        .detach(|| {
+            release_scratch();
+            let out = edt::clear_of_nonfree(m, rows, cols, resolution_m, min_m);
+            release_scratch();
+            out
+        })
+        .map_err(to_py_err)?;
     Ok(to_2d(py, out, rows, cols))
 }
 
@@ -253,14 +267,17 @@ fn label<'py>(
     eight_connected: bool,
 ) -> PyResult<(Bound<'py, PyArray2<u32>>, u32)> {
     let (rows, cols) = (mask.shape()[0], mask.shape()[1]);
-    guard_cells(rows * cols, 8, "label")?;
+    // The labels first: a view too large for them is refused by its size, before its order.
+    let mut labels = mapbench_core::alloc::zeroed(rows * cols, cc::LABELS).map_err(to_py_err)?;
     let m = slice(&mask, "mask")?;
-    let (labels, n) = py.detach(|| {
-        release_scratch();
-        let out = cc::label(m, rows, cols, eight_connected);
-        release_scratch();
-        out
-    });
+    let n = py
+        .detach(|| {
+            release_scratch();
+            let out = cc::label_into(m, rows, cols, eight_connected, &mut labels);
+            release_scratch();
+            out
+        })
+        .map_err(to_py_err)?;
     Ok((to_2d(py, labels, rows, cols), n))
 }
 
@@ -274,7 +291,7 @@ fn grid_distances<'py>(
     resolution_m: f64,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let (rows, cols) = (traversable.shape()[0], traversable.shape()[1]);
-    guard_cells(rows * cols, 16, "the path search")?;
+    check_cells(rows * cols, 8, "the path search's distances")?;
     let t = slice(&traversable, "traversable")?;
     let mut src = Vec::new();
     for &s in slice(&sources, "sources")? {
@@ -305,7 +322,7 @@ fn grid_distances_to<'py>(
     resolution_m: f64,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let (rows, cols) = (traversable.shape()[0], traversable.shape()[1]);
-    guard_cells(rows * cols, 16, "the path search")?;
+    check_cells(rows * cols, 8, "the path search's distances")?;
     let t = slice(&traversable, "traversable")?;
     let index = |s: i64, what: &str| {
         usize::try_from(s).map_err(|_| PyValueError::new_err(format!("negative {what} index {s}")))
@@ -339,7 +356,7 @@ fn shortest_path<'py>(
     target: usize,
 ) -> PyResult<Bound<'py, PyArray1<i64>>> {
     let (rows, cols) = (traversable.shape()[0], traversable.shape()[1]);
-    guard_cells(rows * cols, 16, "the path search")?;
+    check_cells(rows * cols, 8, "the path search's distances")?;
     let t = slice(&traversable, "traversable")?;
     let path = py
         .detach(|| {
@@ -597,19 +614,21 @@ fn voronoi_graph<'py>(
     min_branch_cells: f64,
 ) -> PyResult<GraphArrays<'py>> {
     let (rows, cols) = (free.shape()[0], free.shape()[1]);
-    guard_cells(rows * cols, 32, "voronoi_graph")?;
+    check_cells(rows * cols, 4, "the Voronoi skeleton's clearance")?;
     let m = slice(&free, "free")?;
     // The clearance is not returned (callers recompute it when they need it): dropping it here
     // keeps 8 bytes a cell out of the peak of every caller that does not.
-    let (skeleton, g) = py.detach(|| {
-        release_scratch();
-        let skel = voronoi::skeleton(m, rows, cols, min_clearance_cells);
-        let g = voronoi::graph(&skel, rows, cols, min_branch_cells);
-        let mask = skel.mask;
-        drop(skel.clearance_sq);
-        release_scratch();
-        (mask, g)
-    });
+    let (skeleton, g) = py
+        .detach(|| -> Result<_, Error> {
+            release_scratch();
+            let built = voronoi::skeleton(m, rows, cols, min_clearance_cells).and_then(|skel| {
+                let g = voronoi::graph(&skel, rows, cols, min_branch_cells)?;
+                Ok((skel.mask, g))
+            });
+            release_scratch();
+            built
+        })
+        .map_err(to_py_err)?;
     let node_cells: Vec<i64> = g.nodes.iter().map(|n| n.cell as i64).collect();
     let kinds: Vec<u8> = g.nodes.iter().map(|n| n.kind as u8).collect();
     let mut pairs = Vec::with_capacity(2 * g.edges.len());
