@@ -268,3 +268,39 @@ def test_whatever_else_rosbags_raises_is_one_error(tmp_path: Path) -> None:
         read_rosbag(path)
     with pytest.raises(FileFormatError, match=message):
         read_bag_map(path)
+
+
+def small_map(bag: BagWriter) -> None:
+    write_map(bag, "/map", 1.0, np.zeros((4, 5), np.int8))
+
+
+@pytest.mark.parametrize(
+    ("fill", "field", "read"),
+    [
+        (small_map, b"Pose origin", read_bag_map),
+        (scans, b"Pose pose", read_rosbag),
+    ],
+    ids=["map without origin", "odometry without pose"],
+)
+def test_messages_that_lack_their_types_fields_are_one_error(
+    tmp_path: Path, fill: Callable[[BagWriter], None], field: bytes, read: Callable
+) -> None:
+    # A bag carries its own message definitions and rosbags builds the classes from them: a
+    # map whose MapMetaData has no `origin` raised AttributeError out of read_bag_map (found
+    # by fuzz_bag.py). The field is renamed in the MCAP's schema, at the same length (ROS 1
+    # bags carry the definitions' MD5 too, which rosbags checks).
+    from rosbags.rosbag2 import StoragePlugin
+    from rosbags.rosbag2 import Writer as Writer2
+
+    bag = BagWriter(tmp_path / "run", ros1=False)
+    bag.writer = Writer2(tmp_path / "run", version=9, storage_plugin=StoragePlugin.MCAP)
+    with bag:
+        fill(bag)
+    (path,) = (tmp_path / "run").glob("*.mcap")
+    read(path)  # the bag as written reads
+    data = path.read_bytes()
+    assert field in data
+    path.write_bytes(data.replace(field, field[:-1] + b"X"))
+    with pytest.raises(FileFormatError, match=r"\.mcap: its messages lack the fields") as e:
+        read(path)
+    assert "AttributeError" in str(e.value) and "\n" not in str(e.value)

@@ -39,6 +39,7 @@ from mapbench.logs.rosbag import (
     BAG_MEMORY,
     cap_chunks,
     check_bag_path,
+    message_fields,
     read_errors,
     topic_list,
     untyped,
@@ -151,7 +152,8 @@ def read_bag_map(
             path,
             f"no map on {shown(chosen)} at or before {at_s:g} s; the first is at {first_s:.9g} s",
         )
-    return _grid(path, chosen, best[0], best[1], cap)
+    with message_fields(path):
+        return _grid(path, chosen, best[0], best[1], cap)
 
 
 def _choose_topic(path: Path, topics: dict[str, str | None], topic: str | None) -> str:

@@ -25,7 +25,8 @@ import functools
 import math
 import os
 import stat
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -175,16 +176,17 @@ def read_rosbag(
         raise FileFormatError(path, BAG_MEMORY) from e
     except Exception as e:  # see UNTYPED
         raise FileFormatError(path, untyped(e)) from e
-    odom_t, odom_poses = _odometry(path, messages[odom], odom)
-    static = _static_transforms(messages[_TF_STATIC])
-    if kind == "laser":
-        times, ranges, no_echo, rig, meta = _laser(
-            path, messages[sensors[0]], sensors[0], static, base_frame, transducers
-        )
-    else:
-        times, ranges, no_echo, rig, meta = _sonar(
-            path, [messages[t] for t in sensors], sensors, static, base_frame, transducers
-        )
+    with message_fields(path):
+        odom_t, odom_poses = _odometry(path, messages[odom], odom)
+        static = _static_transforms(messages[_TF_STATIC])
+        if kind == "laser":
+            times, ranges, no_echo, rig, meta = _laser(
+                path, messages[sensors[0]], sensors[0], static, base_frame, transducers
+            )
+        else:
+            times, ranges, no_echo, rig, meta = _sonar(
+                path, [messages[t] for t in sensors], sensors, static, base_frame, transducers
+            )
     try:
         rig = SensorRig(**rig, robot_radius_m=float(robot_radius_m))
     except InvalidInputError as e:
@@ -282,6 +284,22 @@ def check_bag_path(path: Path) -> None:
         raise FileFormatError(path, f"cannot read the bag: {e.strerror or e}") from e
     if not (stat.S_ISREG(mode) or stat.S_ISDIR(mode)):
         raise FileFormatError(path, "is not a regular file or a folder")
+
+
+@contextmanager
+def message_fields(path: Path) -> Iterator[None]:
+    """Reading the fields of deserialised messages: a bag carries its own message definitions,
+    and rosbags builds the message classes from them, so a message of a known type may lack a
+    field or hold another type there (fuzzing found a map whose ``info`` had no ``origin``).
+    Such an ``AttributeError`` or ``TypeError`` is one FileFormatError naming the file."""
+    try:
+        yield
+    except (AttributeError, TypeError) as e:
+        raise FileFormatError(
+            path,
+            "its messages lack the fields of their type (the bag's own message definitions "
+            f"differ from the standard ones): {type(e).__name__}: {cut(str(e))}",
+        ) from e
 
 
 def untyped(e: Exception) -> str:
