@@ -31,6 +31,8 @@ argument's ``name`` and the ``reason`` alone, so a file reader can re-raise it a
 from __future__ import annotations
 
 import contextlib
+import importlib
+import inspect
 import math
 import os
 import reprlib
@@ -39,7 +41,12 @@ from typing import Any
 
 import numpy as np
 
-from mapbench.errors import FileFormatError, InvalidInputError, ResourceLimitError
+from mapbench.errors import (
+    FileFormatError,
+    InvalidInputError,
+    MapbenchError,
+    ResourceLimitError,
+)
 
 __all__ = [
     "MAX_MESSAGE_CHARS",
@@ -48,6 +55,7 @@ __all__ = [
     "check_allocation",
     "clip",
     "finite_result",
+    "import_class",
     "integer",
     "memory_limit_bytes",
     "real",
@@ -365,3 +373,34 @@ def regular_file(path: str | os.PathLike[str], *, max_bytes: int | None = None) 
             path, f"too large: {_bytes(st.st_size)}, over the limit of {_bytes(max_bytes)}"
         )
     return int(st.st_size)
+
+
+def import_class(spec: str, kind: str) -> type:
+    """The class named by ``"module:Class"`` (``module`` importable from ``sys.path``,
+    ``Class`` possibly dotted), for the user classes a suite or the CLI names: map builders
+    (:func:`mapbench.builders.load_class`) and pursuit policies
+    (:func:`mapbench.pursuit.policy`); ``kind`` names what is loaded in the messages. Checks
+    that it is a class; what it must provide is the caller's check.
+
+    Raises
+    ------
+    InvalidInputError
+        When the text is not ``module:Class``.
+    MapbenchError
+        When the module cannot be imported, it has no such attribute, or that is no class.
+    """
+    module_name, sep, attr = spec.partition(":")
+    if not sep or not module_name or not attr:
+        raise InvalidInputError(f"a user {kind} is named 'module:Class', got {spec!r}")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise MapbenchError(f"cannot import module {module_name!r} for {spec!r}: {exc}") from exc
+    obj: Any = module
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise MapbenchError(f"module {module_name!r} has no attribute {attr!r}")
+        obj = getattr(obj, part)
+    if not inspect.isclass(obj):
+        raise MapbenchError(f"{spec!r} is not a class (it is a {type(obj).__name__})")
+    return obj

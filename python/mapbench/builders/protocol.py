@@ -3,12 +3,11 @@ classes, with the loader of user classes and the check applied to every builder'
 
 from __future__ import annotations
 
-import importlib
-import inspect
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from mapbench.checks import import_class
 from mapbench.errors import InvalidInputError, MapbenchError
 
 if TYPE_CHECKING:
@@ -71,20 +70,7 @@ def load_class(spec: str) -> type:
     ...
     mapbench.errors.MapbenchError: 'mapbench.grid:GridSpec' does not follow the MapBuilder ...
     """
-    module_name, sep, attr = spec.partition(":")
-    if not sep or not module_name or not attr:
-        raise InvalidInputError(f"a user map builder is named 'module:Class', got {spec!r}")
-    try:
-        module = importlib.import_module(module_name)
-    except ImportError as exc:
-        raise MapbenchError(f"cannot import module {module_name!r} for {spec!r}: {exc}") from exc
-    obj: Any = module
-    for part in attr.split("."):
-        if not hasattr(obj, part):
-            raise MapbenchError(f"module {module_name!r} has no attribute {attr!r}")
-        obj = getattr(obj, part)
-    if not inspect.isclass(obj):
-        raise MapbenchError(f"{spec!r} is not a class (it is a {type(obj).__name__})")
+    obj = import_class(spec, "map builder")
     for method, signature in (
         ("integrate", "integrate(pose, ranges_m)"),
         ("occupancy", "occupancy()"),

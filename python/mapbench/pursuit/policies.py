@@ -26,13 +26,12 @@ user policy step from Python, so they are slower than the built-in ones.
 
 from __future__ import annotations
 
-import importlib
-import inspect
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
+from mapbench.checks import import_class
 from mapbench.errors import InvalidInputError, MapbenchError
 
 if TYPE_CHECKING:
@@ -54,8 +53,9 @@ __all__ = [
 
 
 class Policy:
-    """Base of the policies: ``kernel`` names a built-in Rust policy (None for a policy that
-    acts from Python)."""
+    """Base of the policies: ``kernel`` names a built-in Rust policy; a policy that acts from
+    Python (``kernel`` None) defines ``act(view) -> int``, the direction to step in (0..4) at
+    the time steps where it moves (checked when the policy is given)."""
 
     name: ClassVar[str] = "policy"
     role: ClassVar[str] = "pursuer"
@@ -63,10 +63,6 @@ class Policy:
 
     def reset(self, seed: int, episode: int) -> None:
         """Called before each episode."""
-
-    def act(self, view: View) -> int:
-        """The direction to step in (0..4), at the time steps where this agent moves."""
-        raise NotImplementedError
 
 
 class RandomWalkPursuer(Policy):
@@ -162,20 +158,7 @@ class View:
 
 
 def _load(spec: str) -> type:
-    module_name, sep, attr = spec.partition(":")
-    if not sep or not module_name or not attr:
-        raise InvalidInputError(f"a user policy is named 'module:Class', got {spec!r}")
-    try:
-        module = importlib.import_module(module_name)
-    except ImportError as exc:
-        raise MapbenchError(f"cannot import module {module_name!r} for {spec!r}: {exc}") from exc
-    obj: Any = module
-    for part in attr.split("."):
-        if not hasattr(obj, part):
-            raise MapbenchError(f"module {module_name!r} has no attribute {attr!r}")
-        obj = getattr(obj, part)
-    if not inspect.isclass(obj):
-        raise MapbenchError(f"{spec!r} is not a class (it is a {type(obj).__name__})")
+    obj = import_class(spec, "policy")
     if getattr(obj, "kernel", None) is None and not callable(getattr(obj, "act", None)):
         raise MapbenchError(f"{spec!r} is not a policy: it has no act(view) method")
     return obj
@@ -195,7 +178,7 @@ def policy(spec: str | Policy, role: str) -> Policy:
     if role not in ("pursuer", "evader"):
         raise InvalidInputError(f"role must be 'pursuer' or 'evader', got {role!r}")
     if not isinstance(spec, str):
-        if not callable(getattr(spec, "act", None)):
+        if getattr(spec, "kernel", None) is None and not callable(getattr(spec, "act", None)):
             raise InvalidInputError(f"the {role} policy {spec!r} has no act(view) method")
         return spec
     known = PURSUERS if role == "pursuer" else EVADERS
