@@ -881,20 +881,7 @@ mod tests {
         // the readings without a map, bit for bit, for a mirror and a rough default alike.
         let side = 180;
         let occ = rooms(side);
-        let mut state = 3u64;
-        let mut next = || {
-            state = state
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
-        let mut poses = Vec::new();
-        while poses.len() < 400 {
-            let (u, v) = (next() * side as f64, next() * side as f64);
-            if occ[v as usize * side + u as usize] == 0 {
-                poses.push((u, v, next() * 20.0 - 10.0));
-            }
-        }
+        let poses = free_poses(&occ, side, 3, 400);
         let salts: Vec<u64> = (0..poses.len() as u64).map(|i| i * 31 + 5).collect();
         let zeros = vec![0u8; side * side];
         let ones = vec![1u8; side * side];
@@ -1108,13 +1095,9 @@ mod tests {
         })
     }
 
-    #[test]
-    fn scans_are_deterministic_and_match_single_readings() {
-        let side = 180;
-        let occ = rooms(side);
-        let snapshot = occ.clone();
-        let d = crate::edt::distance(&occ, side, side, 1.0).unwrap();
-        let mut state = 1u64;
+    /// `n` poses (u, v, heading) on free cells of a `side` x `side` grid, drawn by a seeded LCG.
+    fn free_poses(occ: &[u8], side: usize, seed: u64, n: usize) -> Vec<(f64, f64, f64)> {
+        let mut state = seed;
         let mut next = || {
             state = state
                 .wrapping_mul(6364136223846793005)
@@ -1122,12 +1105,22 @@ mod tests {
             (state >> 11) as f64 / (1u64 << 53) as f64
         };
         let mut poses = Vec::new();
-        while poses.len() < 600 {
+        while poses.len() < n {
             let (u, v) = (next() * side as f64, next() * side as f64);
             if occ[v as usize * side + u as usize] == 0 {
                 poses.push((u, v, next() * 20.0 - 10.0));
             }
         }
+        poses
+    }
+
+    #[test]
+    fn scans_are_deterministic_and_match_single_readings() {
+        let side = 180;
+        let occ = rooms(side);
+        let snapshot = occ.clone();
+        let d = crate::edt::distance(&occ, side, side, 1.0).unwrap();
+        let poses = free_poses(&occ, side, 1, 600);
         let p = params();
         let a = sonar_scan(&occ, None, side, side, &poses, &p, None, None);
         let b = sonar_scan(&occ, Some(&d), side, side, &poses, &p, None, None);
