@@ -131,6 +131,7 @@
 //! | `l_max` | 4.6 (p = 0.990) | log-odds, > 0 | all but moravec-elfes |
 
 pub mod models;
+pub mod tables;
 
 use crate::alloc::{mapped, zeroed};
 use crate::error::{Error, Result};
@@ -518,11 +519,17 @@ impl Params {
 /// with the two half-planes of its edges), widened by a small slack; the cells of the span are
 /// then tested exactly, so the cells and their `(d, a)` do not depend on the span.
 ///
-/// With `ANGLE = false` the caller does not need the angle: `a` is passed as 0, and the
-/// membership test `|a| <= half` is decided without `atan2` wherever `|cross| / dot` is
+/// The membership test `|a| <= half` is decided without `atan2` wherever `|cross| / dot` is
 /// clearly (by a relative margin of 1e-9) on one side of `tan(half)`, with `atan2` only for
-/// the cells in between, so exactly the same cells are visited.
-fn cone_cells<const ANGLE: bool>(
+/// the cells in between, so exactly the same cells are visited whatever the mode.
+///
+/// With `ANGLE = false` the caller does not need the angle: `a` is passed as 0. With `ANGLE =
+/// true` and `FAST = true` (the builders' kernel) a cell clearly inside the cone takes `a =`
+/// [`atan_small`]`(cross / dot)` when `tan(half) <= 0.66` (every sonar narrower than 66
+/// degrees), within a few units in the last place of `atan2(cross, dot)` (tested); with
+/// `FAST = false` (the reference kernel, [`GridBuilder::reference`]) every cell takes `atan2`,
+/// as the kernel did before.
+fn cone_cells<const ANGLE: bool, const FAST: bool>(
     rows: usize,
     cols: usize,
     pose: (f64, f64, f64),
@@ -545,6 +552,8 @@ fn cone_cells<const ANGLE: bool>(
     let fast_test = half < FRAC_PI_2 - 1e-6;
     let tan_half = half.tan();
     let (tan_in, tan_out) = (tan_half * (1.0 - 1e-9), tan_half * (1.0 + 1e-9));
+    // The rational approximation holds for |t| <= 0.66; inside the cone |t| <= tan_in.
+    let poly = fast_test && tan_out <= ATAN_SMALL_MAX;
     for r in r0..=r1 {
         let dy = r as f64 + 0.5 - v;
         let reach2 = e2 - dy * dy;
@@ -591,10 +600,11 @@ fn cone_cells<const ANGLE: bool>(
                 continue;
             }
             let cross = c * dy - s * dx;
-            if !ANGLE && fast_test {
+            if (!ANGLE || (FAST && poly)) && fast_test {
                 let reach = cross.abs();
                 if dot > 0.0 && reach <= dot * tan_in {
-                    f(r * cols + col, d, 0.0, dx, dy);
+                    let a = if ANGLE { atan_small(cross / dot) } else { 0.0 };
+                    f(r * cols + col, d, a, dx, dy);
                     continue;
                 }
                 if dot <= 0.0 || reach >= dot * tan_out {
@@ -607,6 +617,33 @@ fn cone_cells<const ANGLE: bool>(
             }
         }
     }
+}
+
+/// The largest `|t|` for which [`atan_small`] holds.
+const ATAN_SMALL_MAX: f64 = 0.66;
+
+/// `atan(t)` for `|t| <= 0.66`, by the rational approximation of S. L. Moshier's Cephes Math
+/// Library (`atan.c`, 1984-2000): `atan(t) = t + t^3 P(t^2) / Q(t^2)` with `P` of degree 4 and
+/// `Q` of degree 5 (monic), peak relative error 2.6e-18 in exact arithmetic; in `f64` it is
+/// within a few units in the last place of `f64::atan` (test `atan_small_is_atan`) and costs a
+/// fraction of `atan2`. Not for `|t| > 0.66` (Cephes reduces those first; the cone never needs
+/// it).
+#[inline(always)]
+fn atan_small(t: f64) -> f64 {
+    let z = t * t;
+    let p = (((-8.750_608_600_031_904e-1 * z - 1.615_753_718_733_365e1) * z
+        - 7.500_855_792_314_705e1)
+        * z
+        - 1.228_866_684_490_136e2)
+        * z
+        - 6.485_021_904_942_025e1;
+    let q = ((((z + 2.485_846_490_142_306e1) * z + 1.650_270_098_316_988_5e2) * z
+        + 4.328_810_604_912_903e2)
+        * z
+        + 4.853_903_996_359_137e2)
+        * z
+        + 1.945_506_571_482_614e2;
+    t + t * z * (p / q)
 }
 
 /// The cells whose centres lie in `[lo, hi]` along an axis of `n` cells, or `None`.
@@ -772,6 +809,10 @@ pub struct GridBuilder {
     cols: usize,
     params: Params,
     state: State,
+    /// Whether the reference kernel runs ([`GridBuilder::reference`]).
+    reference: bool,
+    /// The fast kernel's tables of Matthies and Elfes's model.
+    matthies: Option<Box<tables::MatthiesTables>>,
 }
 
 impl GridBuilder {
@@ -816,7 +857,18 @@ impl GridBuilder {
             cols,
             params,
             state,
+            reference: false,
+            matthies: (kind == Paradigm::MatthiesElfes)
+                .then(|| Box::new(tables::MatthiesTables::new(&params))),
         })
+    }
+
+    /// This builder with the reference kernel: the closed-form models and libm's `atan2` for
+    /// every cell, as the kernels were before the fast path (issue 13). Slower; the fast
+    /// kernel is tested against it (within the tolerances the tests state).
+    pub fn reference(mut self) -> Self {
+        self.reference = true;
+        self
     }
 
     /// The paradigm.
@@ -886,21 +938,26 @@ impl GridBuilder {
                 r.min(self.params.max_range)
             };
             if c > 0.0 {
-                self.reading(pose, r, !none, c);
+                if self.reference {
+                    self.reading::<false>(pose, r, !none, c);
+                } else {
+                    self.reading::<true>(pose, r, !none, c);
+                }
             }
         }
     }
 
-    fn reading(&mut self, pose: (f64, f64, f64), r: f64, echo: bool, c: f64) {
+    fn reading<const FAST: bool>(&mut self, pose: (f64, f64, f64), r: f64, echo: bool, c: f64) {
         let (rows, cols, kind) = (self.rows, self.cols, self.kind);
         let p = self.params;
         let half = p.beam_width / 2.0;
+        let matthies = self.matthies.as_deref();
         match &mut self.state {
             State::MoravecElfes { emp, occ, front } => {
                 let extent = (r + p.range_error).min(p.max_range);
                 front.clear();
                 let mut sum = 0.0;
-                cone_cells::<true>(rows, cols, pose, half, extent, |i, d, a, _, _| {
+                cone_cells::<true, FAST>(rows, cols, pose, half, extent, |i, d, a, _, _| {
                     let pe = c * models::moravec_elfes_empty(d, a, r, &p);
                     if pe > 0.0 {
                         emp[i] += pe - emp[i] * pe;
@@ -940,29 +997,51 @@ impl GridBuilder {
                         // The model is clamped to [p_min, p_max] on much of the cone: the
                         // logits of the two ends are worked out once.
                         let (logit_lo, logit_hi) = (logit(p.p_min), logit(p.p_max));
-                        cone_cells::<true>(rows, cols, pose, half, extent, |i, d, a, _, _| {
-                            let pm = models::matthies_elfes(d, a, r, echo, &p);
-                            let inc = if pm == p.p_min {
-                                logit_lo
-                            } else if pm == p.p_max {
-                                logit_hi
-                            } else {
-                                logit(pm)
-                            };
-                            let inc = if blind > 0.0 {
-                                ((1.0 - blind) * inc.exp() + blind).ln()
-                            } else {
-                                inc
-                            };
-                            l[i] = clamp(l[i] + c * inc);
-                        });
+                        cone_cells::<true, FAST>(
+                            rows,
+                            cols,
+                            pose,
+                            half,
+                            extent,
+                            |i, d, a, _, _| {
+                                let inc = if let (true, Some(t)) = (FAST, matthies) {
+                                    if d < p.min_range {
+                                        0.0 // the model's 0.5: no evidence
+                                    } else {
+                                        t.increment(d, a, r, echo, &p, (logit_lo, logit_hi))
+                                    }
+                                } else {
+                                    let pm = models::matthies_elfes(d, a, r, echo, &p);
+                                    if pm == p.p_min {
+                                        logit_lo
+                                    } else if pm == p.p_max {
+                                        logit_hi
+                                    } else {
+                                        logit(pm)
+                                    }
+                                };
+                                let inc = if blind > 0.0 {
+                                    ((1.0 - blind) * inc.exp() + blind).ln()
+                                } else {
+                                    inc
+                                };
+                                l[i] = clamp(l[i] + c * inc);
+                            },
+                        );
                     }
                     Paradigm::LogOddsSonar => {
                         let extent = (r + p.thickness / 2.0).min(p.max_range);
-                        cone_cells::<false>(rows, cols, pose, half, extent, |i, d, a, _, _| {
-                            let inc = models::inverse_range_sensor_model(d, a, r, echo, &p);
-                            l[i] = clamp(l[i] + c * inc);
-                        });
+                        cone_cells::<false, FAST>(
+                            rows,
+                            cols,
+                            pose,
+                            half,
+                            extent,
+                            |i, d, a, _, _| {
+                                let inc = models::inverse_range_sensor_model(d, a, r, echo, &p);
+                                l[i] = clamp(l[i] + c * inc);
+                            },
+                        );
                     }
                     Paradigm::LogOddsLaser => {
                         let extent = (r + p.thickness / 2.0).min(p.max_range);
@@ -977,7 +1056,7 @@ impl GridBuilder {
                 }
             }
             State::Konolige { l, buckets, cone } => {
-                konolige_reading(l, buckets, cone, (rows, cols), pose, r, echo, c, &p);
+                konolige_reading::<FAST>(l, buckets, cone, (rows, cols), pose, r, echo, c, &p);
             }
         }
     }
@@ -1039,7 +1118,7 @@ fn blind_zone_occupancy(
 /// from the map, then two passes over the cone, the first-return terms and hazards of every
 /// cell under the map before the reading, then the updates.
 #[allow(clippy::too_many_arguments)]
-fn konolige_reading(
+fn konolige_reading<const FAST: bool>(
     l: &mut [f64],
     buckets: &mut [f32],
     cone: &mut Vec<ArcCell>,
@@ -1076,11 +1155,16 @@ fn konolige_reading(
     {
         let l = &*l;
         let mut visit = |index: usize, d: f64, a: f64, dx: f64, dy: f64| {
-            let (f, dens) = models::konolige_first_return(d, a, r, echo, p);
+            let (f, dens) = if FAST {
+                models::konolige_first_return_fast(d, a, r, echo, p)
+            } else {
+                models::konolige_first_return(d, a, r, echo, p)
+            };
             if f == 0.0 && dens == 0.0 {
                 return; // Lambda = 1: no evidence
             }
-            let hazard = if arc {
+            // Without a density the hazard is exactly 0 (the fast kernel skips its logistic).
+            let hazard = if arc && !(FAST && dens == 0.0) {
                 let occ = logistic(l[index].clamp(-p.l_max, p.l_max));
                 occ * dens / (1.0 - occ * f)
             } else {
@@ -1103,9 +1187,9 @@ fn konolige_reading(
             });
         };
         if p.angle_falloff > 0.0 {
-            cone_cells::<true>(rows, cols, pose, half, extent, &mut visit);
+            cone_cells::<true, FAST>(rows, cols, pose, half, extent, &mut visit);
         } else {
-            cone_cells::<false>(rows, cols, pose, half, extent, &mut visit);
+            cone_cells::<false, FAST>(rows, cols, pose, half, extent, &mut visit);
         }
     }
     for cell in cone.iter() {

@@ -42,11 +42,24 @@ pub struct PyGridBuilder {
 
 #[pymethods]
 impl PyGridBuilder {
+    /// `reference=True` runs the reference kernel (the closed-form models and libm's `atan2`
+    /// for every cell, as before the fast kernels of issue 13): slower, for the tests that
+    /// hold the fast kernel to it.
     #[new]
-    fn new(kind: &str, rows: usize, cols: usize, params: HashMap<String, f64>) -> PyResult<Self> {
+    #[pyo3(signature = (kind, rows, cols, params, reference=false))]
+    fn new(
+        kind: &str,
+        rows: usize,
+        cols: usize,
+        params: HashMap<String, f64>,
+        reference: bool,
+    ) -> PyResult<Self> {
         let kind: Paradigm = kind.parse().map_err(to_py_err)?;
         let given: Vec<(&str, f64)> = params.iter().map(|(k, &v)| (k.as_str(), v)).collect();
-        let inner = mapping::GridBuilder::new(kind, rows, cols, &given).map_err(to_py_err)?;
+        let mut inner = mapping::GridBuilder::new(kind, rows, cols, &given).map_err(to_py_err)?;
+        if reference {
+            inner = inner.reference();
+        }
         Ok(PyGridBuilder { inner, rows, cols })
     }
 

@@ -207,6 +207,43 @@ pub fn konolige_first_return(z: f64, a: f64, big_d: f64, echo: bool, p: &Params)
     (f, dens)
 }
 
+/// Where the fast kernel takes Konolige's range density as 0: `|D - z| > 9 delta(z)`.
+///
+/// There the density is below `alpha / (sqrt(2 pi) delta) exp(-40.5) <= 6.2e-19 / delta`
+/// (`alpha <= alpha0 < 1`), so it changes a cell's ratio `Lambda` by less
+/// than `p(D) / h <= 6.2e-19 / (h delta0)`, 3.1e-16 at the defaults (`h = 0.01`, `delta0 =
+/// 0.2`), against `Lambda >= 1 - alpha0 = 0.4`: below a unit in the last place of most ratios.
+/// Its hazard `P p(D) / (1 - P F)` is as small beside the arc's. [`konolige_range_density`]
+/// computes the exponential out to 39 spreads, where it underflows.
+pub const KONOLIGE_DENSITY_NEGLIGIBLE: f64 = 9.0;
+
+/// [`konolige_first_return`] with the range density taken as 0 beyond
+/// [`KONOLIGE_DENSITY_NEGLIGIBLE`] spreads of the reading (the fast kernel's; the difference
+/// is bounded in the documentation of that constant and tested against the exact terms).
+pub fn konolige_first_return_fast(
+    z: f64,
+    a: f64,
+    big_d: f64,
+    echo: bool,
+    p: &Params,
+) -> (f64, f64) {
+    if !in_cone(a, p) || z < p.min_range {
+        return (0.0, 0.0);
+    }
+    let g = konolige_angular(a, p);
+    let delta = konolige_delta(z, p);
+    let until = if echo { big_d } else { p.max_range };
+    let alpha = konolige_alpha(z, p) * g;
+    let f = alpha * (normal_cdf((until - z) / delta) - normal_cdf(-z / delta));
+    let x = (big_d - z) / delta;
+    let dens = if echo && x.abs() <= KONOLIGE_DENSITY_NEGLIGIBLE {
+        g * konolige_alpha(z, p) / ((2.0 * PI).sqrt() * delta) * (-0.5 * x * x).exp()
+    } else {
+        0.0
+    };
+    (f, dens)
+}
+
 /// The likelihood ratio `Lambda` of a reading for a cell occupied against empty, given its
 /// first-return terms `(f, dens)` = [`konolige_first_return`], the summed hazard `others` of
 /// the other cells of the cone at the reading (0 when they are taken as empty) and the

@@ -549,7 +549,7 @@ fn cone_cells_equal_brute_force() {
         };
         let extent = snap(next() * 45.0);
         let mut got = Vec::new();
-        cone_cells::<true>(rows, cols, (u, v, h), half, extent, |i, d, a, _, _| {
+        cone_cells::<true, false>(rows, cols, (u, v, h), half, extent, |i, d, a, _, _| {
             got.push((i, d, a))
         });
         let want = cone_cells_reference(rows, cols, (u, v, h), half, extent);
@@ -557,14 +557,53 @@ fn cone_cells_equal_brute_force() {
             got, want,
             "pose ({u}, {v}, {h}), half {half}, extent {extent}"
         );
+        // The fast angles: the same cells and distances, the angle within 4 ulp of atan2's.
+        let mut fast = Vec::new();
+        cone_cells::<true, true>(rows, cols, (u, v, h), half, extent, |i, d, a, _, _| {
+            fast.push((i, d, a))
+        });
+        assert_eq!(
+            fast.len(),
+            want.len(),
+            "fast: pose ({u}, {v}, {h}), half {half}"
+        );
+        for (&(i, d, a), &(wi, wd, wa)) in fast.iter().zip(&want) {
+            assert_eq!((i, d), (wi, wd), "fast: pose ({u}, {v}, {h}), half {half}");
+            assert!(
+                (a - wa).abs() <= 4.0 * f64::EPSILON * wa.abs(),
+                "fast: angle {a} for {wa} at pose ({u}, {v}, {h}), half {half}"
+            );
+        }
         // Without the angle: the same cells and distances, a = 0.
         let mut cells = Vec::new();
-        cone_cells::<false>(rows, cols, (u, v, h), half, extent, |i, d, a, _, _| {
+        cone_cells::<false, true>(rows, cols, (u, v, h), half, extent, |i, d, a, _, _| {
             cells.push((i, d, a))
         });
         let want: Vec<_> = want.iter().map(|&(i, d, _)| (i, d, 0.0)).collect();
         assert_eq!(cells, want, "no angle: pose ({u}, {v}, {h}), half {half}");
     }
+}
+
+#[test]
+fn atan_small_is_atan() {
+    // Against libm's atan on 2 million points of [-0.66, 0.66] (and its ends and tiny values):
+    // within 2 units in the last place, relative to the value.
+    let mut worst: f64 = 0.0;
+    let n = 2_000_000;
+    for k in 0..=n {
+        let t = -ATAN_SMALL_MAX + 2.0 * ATAN_SMALL_MAX * k as f64 / n as f64;
+        for t in [t, t * 1e-3, t * 1e-9] {
+            let (got, want) = (atan_small(t), t.atan());
+            if want != 0.0 {
+                worst = worst.max((got - want).abs() / (want.abs() * f64::EPSILON));
+            } else {
+                assert_eq!(got, 0.0);
+            }
+        }
+    }
+    assert!(worst <= 2.0, "atan_small is {worst} ulp from atan");
+    // The end: atan(0.66) = 0.583373006993856 (Python's math.atan).
+    assert!((atan_small(0.66) - 0.583_373_006_993_856).abs() < 2e-16);
 }
 
 /// The laser beam's cells by a test of every cell of the ray's bounding box (the kernel
@@ -676,7 +715,7 @@ fn bearing_bins_equal_the_formula() {
             _ => next() * 1.2,
         };
         let bins = BearingBins::new(n, h, half);
-        cone_cells::<false>(rows, cols, (u, v, h), half, 40.0, |_, d, _, dx, dy| {
+        cone_cells::<false, true>(rows, cols, (u, v, h), half, 40.0, |_, d, _, dx, dy| {
             assert_eq!(
                 bins.bin(dx, dy, d),
                 bins.formula(dx, dy),
@@ -690,6 +729,9 @@ fn bearing_bins_equal_the_formula() {
 
 /// Timing, not a test of speed: run with
 /// `cargo test --release -p mapbench-core -- --ignored --nocapture mapping_timing`.
+/// The fast kernel and the reference kernel ([`GridBuilder::reference`]) run in turns, three
+/// times each; the best of each and their ratio are printed (steadier than either alone on a
+/// shared machine).
 #[test]
 #[ignore]
 fn mapping_timing() {
@@ -710,28 +752,107 @@ fn mapping_timing() {
         ranges.push(10.0 + 90.0 * next());
         none.push(next() < 0.1);
     }
-    for kind in Paradigm::ALL {
-        let mut b = builder(kind, side, side, &[]);
-        let t = std::time::Instant::now();
-        b.integrate(&poses, &ranges, &none);
-        let secs = t.elapsed().as_secs_f64();
+    let only = std::env::var("MAPBENCH_TIMING_KIND").ok();
+    type Case = (String, Paradigm, Vec<(&'static str, f64)>);
+    let mut cases: Vec<Case> = Paradigm::ALL
+        .iter()
+        .map(|&k| (k.name().to_string(), k, vec![]))
+        .collect();
+    cases.push((
+        "konolige, no extensions".into(),
+        Paradigm::Konolige,
+        vec![("pose_buckets", 0.0), ("mixture", 0.0)],
+    ));
+    for (name, kind, params) in cases {
+        if only.as_deref().is_some_and(|o| !name.starts_with(o)) {
+            continue;
+        }
+        let mut best = [f64::INFINITY; 2];
+        for _ in 0..3 {
+            for (j, reference) in [false, true].into_iter().enumerate() {
+                let mut b = builder(kind, side, side, &params);
+                if reference {
+                    b = b.reference();
+                }
+                let t = std::time::Instant::now();
+                b.integrate(&poses, &ranges, &none);
+                best[j] = best[j].min(t.elapsed().as_secs_f64());
+            }
+        }
         println!(
-            "{:>15}: {:>8.0} readings/s ({n} readings in {secs:.3} s)",
-            kind.name(),
-            n as f64 / secs
+            "{name:>24}: fast {:>8.0} readings/s, reference {:>8.0}, fast / reference {:.2}x",
+            n as f64 / best[0],
+            n as f64 / best[1],
+            best[1] / best[0]
         );
     }
-    let mut b = builder(
-        Paradigm::Konolige,
-        side,
-        side,
-        &[("pose_buckets", 0.0), ("mixture", 0.0)],
-    );
-    let t = std::time::Instant::now();
-    b.integrate(&poses, &ranges, &none);
-    let secs = t.elapsed().as_secs_f64();
-    println!(
-        "konolige, no extensions: {:>8.0} readings/s",
-        n as f64 / secs
-    );
+}
+
+#[test]
+fn matthies_tables_are_the_model() {
+    // The fast kernel's tabulated increment against the model's closed form, at 400 000
+    // random cells of the cone (and on the axis and at its edge), for echoes at 2..100 cells
+    // and no-echo readings, at the defaults and at two other settings: within 1e-10 in
+    // log-odds (measured: 2.4e-12 at worst; the Abramowitz-Stegun erf in the model is itself
+    // within 1.5e-7 of erf).
+    let mut next = uniforms(17);
+    let settings: [&[(&str, f64)]; 3] = [
+        &[],
+        &[
+            ("sigma_range", 0.4),
+            ("band_offset", -1.0),
+            ("sigma_angle", 0.2),
+        ],
+        &[
+            ("sigma_range", 3.0),
+            ("thickness", 1.0),
+            ("p_min", 0.3),
+            ("p_max", 0.6),
+        ],
+    ];
+    for given in settings {
+        let p = Params::resolve(Paradigm::MatthiesElfes, given).unwrap();
+        let t = tables::MatthiesTables::new(&p);
+        let ends = (models::logit(p.p_min), models::logit(p.p_max));
+        let half = p.beam_width / 2.0;
+        let mut worst: f64 = 0.0;
+        for k in 0..400_000 {
+            let echo = k % 5 != 0;
+            let r = if echo {
+                2.0 + 98.0 * next()
+            } else {
+                p.max_range
+            };
+            let extent = if echo {
+                (r + p.band_offset + p.thickness + 3.0 * p.sigma_range).min(p.max_range)
+            } else {
+                p.max_range
+            };
+            let d = p.min_range + (extent - p.min_range) * next();
+            let a = match k % 7 {
+                0 => 0.0,
+                1 => half,
+                _ => (2.0 * next() - 1.0) * half,
+            };
+            let pm = models::matthies_elfes(d, a, r, echo, &p);
+            let want = models::logit(pm);
+            let got = t.increment(d, a, r, echo, &p, ends);
+            worst = worst.max((got - want).abs());
+        }
+        assert!(
+            worst <= 1e-10,
+            "{given:?}: tables are {worst} from the model"
+        );
+    }
+}
+
+#[test]
+fn hermite_tables_by_hand() {
+    // A cubic is reproduced exactly (up to rounding) by cubic Hermite interpolation:
+    // f(x) = x^3 - 2x on [0, 3] with 3 intervals, f(1.5) = 0.375, f(2.25) = 6.890625.
+    let h = tables::Hermite::new(|x| x * x * x - 2.0 * x, |x| 3.0 * x * x - 2.0, 0.0, 3.0, 3);
+    assert!((h.at(1.5) - 0.375).abs() < 1e-12);
+    assert!((h.at(2.25) - 6.890_625).abs() < 1e-12);
+    assert!((h.at(3.0) - 21.0).abs() < 1e-12);
+    assert!((h.at(0.0) - 0.0).abs() < 1e-12);
 }
