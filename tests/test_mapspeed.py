@@ -11,6 +11,7 @@ A digest pins the map bit for bit: any change of a cell or of a rounding shows.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 from pathlib import Path
@@ -72,3 +73,56 @@ def test_laser_log_odds_is_the_old_kernel_on_the_intel_log(shared_data: Path) ->
     grid = build_map(log, "log-odds", resolution_m=0.1)
     assert grid.shape == (363, 390)
     assert digest(grid.data) == "234aa4abb31ad578202d3a14c016d64e6562872dcdf0e57322c87451a23f2d2d"
+
+
+@pytest.fixture
+def reference_kernels(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every preset built with the reference kernel (``_core.GridBuilder(reference=True)``:
+    the closed-form models and libm's ``atan2`` for every cell, the kernels before the fast
+    path)."""
+    from mapbench import _core
+    from mapbench.builders import presets
+
+    monkeypatch.setattr(
+        presets, "_kernel_class", lambda: functools.partial(_core.GridBuilder, reference=True)
+    )
+
+
+@pytest.mark.parametrize("preset", sorted(SONAR_DIGESTS))
+def test_reference_kernel_is_the_old_kernel(
+    sonar_run: SensorLog, preset: str, reference_kernels: None
+) -> None:
+    grid = build_map(sonar_run, preset, resolution_m=0.05)
+    assert digest(grid.data) == SONAR_DIGESTS[preset]
+
+
+def _three_valued(p: np.ndarray) -> np.ndarray:
+    return np.digitize(p, [0.35, 0.65])
+
+
+@pytest.mark.parametrize("world", ["cluttered", "maze", "star"])
+def test_fast_kernels_are_the_reference_within_tolerance(
+    world: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The fast kernels change roundings only (tabulated Matthies-Elfes terms within 2.4e-12 in
+    # log-odds, Cephes's atan within 2 ulp, reciprocals, Konolige's density dropped below
+    # 6.2e-19 / delta; see crates/mapbench-core/src/mapping): over a whole run of another world
+    # (odometry poses, every preset) the maps stay within 1e-6 in probability of the reference
+    # kernel's, and every cell's three-valued class (free / unknown / occupied) is the same.
+    from mapbench import _core
+    from mapbench.builders import presets
+
+    log = mapbench.sim.simulate(world, duration_s=90.0, seed=1)
+    for preset in sorted(SONAR_DIGESTS):
+        fast = build_map(log, preset, resolution_m=0.05, pose="odometry").data
+        with monkeypatch.context() as m:
+            m.setattr(
+                presets,
+                "_kernel_class",
+                lambda: functools.partial(_core.GridBuilder, reference=True),
+            )
+            ref = build_map(log, preset, resolution_m=0.05, pose="odometry").data
+        assert (ref != 0.5).mean() > 0.1, preset  # a map, not a blank grid
+        diff = np.abs(fast.astype(np.float64) - ref)
+        assert diff.max() <= 1e-6, f"{preset}: {diff.max():.3g}"
+        assert (_three_valued(fast) == _three_valued(ref)).all(), preset

@@ -781,7 +781,8 @@ enum State {
     },
     Konolige {
         l: Vec<f64>,
-        /// The pose buckets, `pose_buckets x range_bands` values per cell; empty when off.
+        /// The pose buckets, `pose_buckets x range_bands` values per cell, bin-major (bin `b`
+        /// of cell `i` at `b n + i`, `n` cells); empty when off.
         buckets: Vec<f32>,
         /// Scratch: the cells of the current reading's cone.
         cone: Vec<ArcCell>,
@@ -957,13 +958,28 @@ impl GridBuilder {
                 let extent = (r + p.range_error).min(p.max_range);
                 front.clear();
                 let mut sum = 0.0;
+                let inv = (
+                    1.0 / (r - p.range_error - p.min_range),
+                    1.0 / p.range_error,
+                    1.0 / (half * half),
+                );
                 cone_cells::<true, FAST>(rows, cols, pose, half, extent, |i, d, a, _, _| {
-                    let pe = c * models::moravec_elfes_empty(d, a, r, &p);
+                    let (pe, po) = if FAST {
+                        models::moravec_elfes_fast(d, a, r, &p, inv)
+                    } else {
+                        let po = if echo {
+                            models::moravec_elfes_occupied(d, a, r, &p)
+                        } else {
+                            0.0
+                        };
+                        (models::moravec_elfes_empty(d, a, r, &p), po)
+                    };
+                    let pe = c * pe;
                     if pe > 0.0 {
                         emp[i] += pe - emp[i] * pe;
                     }
                     if echo {
-                        let po = models::moravec_elfes_occupied(d, a, r, &p) * (1.0 - emp[i]);
+                        let po = po * (1.0 - emp[i]);
                         if po > 0.0 {
                             front.push((i, po));
                             sum += po;
@@ -1152,25 +1168,36 @@ fn konolige_reading<const FAST: bool>(
     cone.clear();
     let mut total = 0.0;
     let sectors = BearingBins::new(bearings, pose.2, half);
+    let inv_half2 = 1.0 / (half * half);
+    let n = l.len();
+    // The update of cell `i` (its bucket `bin`) by the ratio `lambda`.
+    let update = |l: &mut [f64], buckets: &mut [f32], i: usize, bin: usize, lambda: f64| {
+        if lambda == 1.0 {
+            return; // no evidence: the cell (and its bucket) stays as it is
+        }
+        if bins == 0 {
+            let inc = models::konolige_mixture(lambda, w, 0.0);
+            l[i] = (l[i] + inc).clamp(-p.l_max, p.l_max);
+        } else {
+            // Bin-major: a reading's cells mostly share a bin, so its slots lie along the
+            // rows as its cells do (cell-major put every cell's 64 bytes on its own line).
+            let slot = &mut buckets[bin * n + i];
+            let old = *slot as f64;
+            let new = models::konolige_mixture(lambda, w, old) as f32;
+            l[i] += new as f64 - old;
+            *slot = new;
+        }
+    };
     {
-        let l = &*l;
         let mut visit = |index: usize, d: f64, a: f64, dx: f64, dy: f64| {
             let (f, dens) = if FAST {
-                models::konolige_first_return_fast(d, a, r, echo, p)
+                models::konolige_first_return_fast(d, a, r, echo, p, inv_half2)
             } else {
                 models::konolige_first_return(d, a, r, echo, p)
             };
             if f == 0.0 && dens == 0.0 {
                 return; // Lambda = 1: no evidence
             }
-            // Without a density the hazard is exactly 0 (the fast kernel skips its logistic).
-            let hazard = if arc && !(FAST && dens == 0.0) {
-                let occ = logistic(l[index].clamp(-p.l_max, p.l_max));
-                occ * dens / (1.0 - occ * f)
-            } else {
-                0.0
-            };
-            total += hazard;
             let bin = if bins == 0 {
                 0
             } else {
@@ -1178,6 +1205,20 @@ fn konolige_reading<const FAST: bool>(
                 let band = ((d / p.max_range * bands as f64) as usize).min(bands - 1);
                 b * bands + band
             };
+            if FAST && dens == 0.0 {
+                // Without a density the cell's hazard is 0 and its ratio `(1 - F) + 0 / (h +
+                // others)` is `1 - F` whatever the others: the fast kernel updates it now
+                // (each cell's update touches only its own values, so the order is free).
+                update(l, buckets, index, bin, 1.0 - f);
+                return;
+            }
+            let hazard = if arc {
+                let occ = logistic(l[index].clamp(-p.l_max, p.l_max));
+                occ * dens / (1.0 - occ * f)
+            } else {
+                0.0
+            };
+            total += hazard;
             cone.push(ArcCell {
                 index,
                 bin,
@@ -1200,20 +1241,7 @@ fn konolige_reading<const FAST: bool>(
             0.0
         };
         let lambda = models::konolige_ratio(cell.f, cell.dens, others, echo, p.hazard);
-        if lambda == 1.0 {
-            continue; // no evidence: the cell (and its bucket) stays as it is
-        }
-        let i = cell.index;
-        if bins == 0 {
-            let inc = models::konolige_mixture(lambda, w, 0.0);
-            l[i] = (l[i] + inc).clamp(-p.l_max, p.l_max);
-        } else {
-            let slot = &mut buckets[i * bins + cell.bin];
-            let old = *slot as f64;
-            let new = models::konolige_mixture(lambda, w, old) as f32;
-            l[i] += new as f64 - old;
-            *slot = new;
-        }
+        update(l, buckets, cell.index, cell.bin, lambda);
     }
 }
 

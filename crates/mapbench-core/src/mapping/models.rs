@@ -217,31 +217,77 @@ pub fn konolige_first_return(z: f64, a: f64, big_d: f64, echo: bool, p: &Params)
 /// computes the exponential out to 39 spreads, where it underflows.
 pub const KONOLIGE_DENSITY_NEGLIGIBLE: f64 = 9.0;
 
-/// [`konolige_first_return`] with the range density taken as 0 beyond
-/// [`KONOLIGE_DENSITY_NEGLIGIBLE`] spreads of the reading (the fast kernel's; the difference
-/// is bounded in the documentation of that constant and tested against the exact terms).
+/// [`konolige_first_return`] as the fast kernel computes it: the range density taken as 0
+/// beyond [`KONOLIGE_DENSITY_NEGLIGIBLE`] spreads of the reading (the difference is bounded in
+/// the documentation of that constant), `(2a / w)^2` as `a^2` times `4 / w^2`
+/// (`inv_half2 = 1 / (w/2)^2`), and the saturation of `Phi` decided on `D - z` against `9
+/// delta` before any division (where `Phi` is exactly 0 or 1 either way), so that a cell well
+/// before the reading costs no division. Tested against [`konolige_first_return`].
 pub fn konolige_first_return_fast(
     z: f64,
     a: f64,
     big_d: f64,
     echo: bool,
     p: &Params,
+    inv_half2: f64,
 ) -> (f64, f64) {
-    if !in_cone(a, p) || z < p.min_range {
+    if z < p.min_range || a.abs() > p.beam_width / 2.0 {
         return (0.0, 0.0);
     }
-    let g = konolige_angular(a, p);
+    let g = 1.0 - p.angle_falloff * (a * a * inv_half2);
     let delta = konolige_delta(z, p);
     let until = if echo { big_d } else { p.max_range };
-    let alpha = konolige_alpha(z, p) * g;
-    let f = alpha * (normal_cdf((until - z) / delta) - normal_cdf(-z / delta));
-    let x = (big_d - z) / delta;
-    let dens = if echo && x.abs() <= KONOLIGE_DENSITY_NEGLIGIBLE {
-        g * konolige_alpha(z, p) / ((2.0 * PI).sqrt() * delta) * (-0.5 * x * x).exp()
+    let alpha_z = konolige_alpha(z, p);
+    let alpha = alpha_z * g;
+    let cut = KONOLIGE_DENSITY_NEGLIGIBLE * delta;
+    let near = echo && (big_d - z).abs() <= cut;
+    if until - z >= CDF_SATURATES * delta && z >= CDF_SATURATES * delta && !near {
+        return (alpha, 0.0); // Phi((until - z) / delta) = 1, Phi(-z / delta) = 0
+    }
+    let inv = 1.0 / delta;
+    let f = alpha * (normal_cdf((until - z) * inv) - normal_cdf(-z * inv));
+    let dens = if near {
+        let x = (big_d - z) * inv;
+        g * alpha_z * inv * FRAC_1_SQRT_2PI * (-0.5 * x * x).exp()
     } else {
         0.0
     };
     (f, dens)
+}
+
+/// `1 / sqrt(2 pi)`.
+const FRAC_1_SQRT_2PI: f64 = 0.398_942_280_401_432_7;
+
+/// The Moravec-Elfes profiles `(pE, pO)` ([`moravec_elfes_empty`], [`moravec_elfes_occupied`])
+/// as the fast kernel computes them: with the reciprocals `inv_span = 1 / (R - eps - Rmin)`
+/// (per reading), `inv_eps = 1 / eps` and `inv_half2 = 1 / (w/2)^2` instead of divisions per
+/// cell. Tested against the two profiles.
+#[inline(always)]
+pub fn moravec_elfes_fast(
+    d: f64,
+    a: f64,
+    r: f64,
+    p: &Params,
+    (inv_span, inv_eps, inv_half2): (f64, f64, f64),
+) -> (f64, f64) {
+    if d < p.min_range || a.abs() > p.beam_width / 2.0 {
+        return (0.0, 0.0);
+    }
+    let ang = 1.0 - a * a * inv_half2;
+    let end = r - p.range_error;
+    let pe = if d > end || end <= p.min_range {
+        0.0
+    } else {
+        let x = (d - p.min_range) * inv_span;
+        (1.0 - x * x) * ang
+    };
+    let po = if (d - r).abs() > p.range_error {
+        0.0
+    } else {
+        let x = (d - r) * inv_eps;
+        (1.0 - x * x) * ang
+    };
+    (pe, po)
 }
 
 /// The likelihood ratio `Lambda` of a reading for a cell occupied against empty, given its

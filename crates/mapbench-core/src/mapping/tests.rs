@@ -856,3 +856,58 @@ fn hermite_tables_by_hand() {
     assert!((h.at(3.0) - 21.0).abs() < 1e-12);
     assert!((h.at(0.0) - 0.0).abs() < 1e-12);
 }
+
+#[test]
+fn fast_models_are_the_models() {
+    // The fast kernel's Moravec-Elfes and Konolige terms (reciprocals instead of divisions,
+    // Konolige's density cut at 9 spreads) against the closed forms at 400 000 random cells
+    // of the cone: within 1e-14 (a few units in the last place), and Konolige's density, where
+    // the fast terms drop it, below the bound of KONOLIGE_DENSITY_NEGLIGIBLE's documentation.
+    let mut next = uniforms(23);
+    let me = Params::resolve(Paradigm::MoravecElfes, &[]).unwrap();
+    let ko = Params::resolve(Paradigm::Konolige, &[]).unwrap();
+    let half = me.beam_width / 2.0;
+    let inv_half2 = 1.0 / (half * half);
+    for k in 0..400_000 {
+        let echo = k % 5 != 0;
+        let r = if echo {
+            2.0 + 98.0 * next()
+        } else {
+            me.max_range
+        };
+        let d = 110.0 * next();
+        let a = match k % 7 {
+            0 => 0.0,
+            1 => half,
+            2 => half * 1.01,
+            _ => (2.0 * next() - 1.0) * half,
+        };
+        let inv = (
+            1.0 / (r - me.range_error - me.min_range),
+            1.0 / me.range_error,
+            inv_half2,
+        );
+        let (pe, po) = models::moravec_elfes_fast(d, a, r, &me, inv);
+        assert!((pe - models::moravec_elfes_empty(d, a, r, &me)).abs() <= 1e-14);
+        assert!((po - models::moravec_elfes_occupied(d, a, r, &me)).abs() <= 1e-14);
+        let (f, dens) = models::konolige_first_return_fast(d, a, r, echo, &ko, inv_half2);
+        let (wf, wdens) = models::konolige_first_return(d, a, r, echo, &ko);
+        assert!(
+            (f - wf).abs() <= 1e-14,
+            "F {f} for {wf} at d {d}, a {a}, r {r}"
+        );
+        let delta = models::konolige_delta(d, &ko);
+        if (r - d).abs() <= models::KONOLIGE_DENSITY_NEGLIGIBLE * delta {
+            assert!(
+                (dens - wdens).abs() <= 1e-14 * wdens.max(1.0),
+                "p {dens} for {wdens}"
+            );
+        } else {
+            assert_eq!(dens, 0.0);
+            assert!(
+                wdens <= 6.2e-19 / delta,
+                "dropped density {wdens} at delta {delta}"
+            );
+        }
+    }
+}
