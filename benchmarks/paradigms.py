@@ -12,8 +12,9 @@ The benchmark skips MRPT, and says so, when g++ or MRPT is absent.
 
 Ours is timed through the builders' batch path (``integrate_steps``, the whole run in one
 kernel call: what ``build_map`` does less its progress blocks), and end to end through
-``build_map`` (the +lfp presets only that way: their filter is in the build loop). Peer and
-ours run interleaved, ``REPEATS`` times each; medians.
+``build_map`` (the +lfp presets only that way: their filter is in the build loop), and on the
+reference kernel (the kernels before the fast path, kept for the tests). Peer and ours run
+interleaved, ``REPEATS`` times each; medians.
 
 Cells updated per second: equal work is the same readings, so both sides are credited with
 the same count per reading, the cells of the sonar's cone to the reading (``beam / 2 (R /
@@ -38,6 +39,7 @@ import numpy as np
 
 import mapbench
 import mapbench.sim
+from mapbench import _core
 from mapbench.builders import build_map, make, names
 from mapbench.builders.build import grid_for
 from mapbench.grid import GridSpec
@@ -140,10 +142,17 @@ def time_peer(exe: Path, readings: Path) -> float:
     return float(got.stdout.split()[1])
 
 
-def time_ours(log: SensorLog, paradigm: str) -> float:
-    """Seconds our builder takes for the whole run in one batch call (a fresh grid)."""
+def time_ours(log: SensorLog, paradigm: str, reference: bool = False) -> float:
+    """Seconds our builder takes for the whole run in one batch call (a fresh grid); with
+    ``reference``, on the reference kernel (``_core.GridBuilder(reference=True)``, the kernels
+    before the fast path: libm's ``atan2`` and the closed-form models for every cell)."""
     poses = np.asarray(log.true_poses, np.float64)
     builder = make(paradigm, bench_grid(log), log.rig)
+    if reference:
+        kernel = builder._kernel
+        builder._kernel = _core.GridBuilder(
+            kernel.kind, builder.grid.rows, builder.grid.cols, builder.params(), reference=True
+        )
     ranges = np.asarray(log.ranges_m, np.float64)
     t = time.perf_counter()
     builder.integrate_steps(poses, ranges)
@@ -197,13 +206,14 @@ def main() -> None:
         print(f"- {REPEATS} interleaved repeats, medians\n")
         print(
             "| preset | ours: batch [s] | ours: M cells/s | build_map [s] | MRPT [s] "
-            "| MRPT: M cells/s | ours / MRPT |"
+            "| MRPT: M cells/s | ours / MRPT | reference kernel [s] | fast / reference |"
         )
-        print("|---|---|---|---|---|---|---|")
+        print("|---|---|---|---|---|---|---|---|---|")
         for name in names():
             runs: dict[str, Callable[[], float]] = {"build": lambda n=name: time_build(sonar, n)}
             if "+lfp" not in name:
                 runs["ours"] = lambda n=name: time_ours(sonar, n)
+                runs["reference"] = lambda n=name: time_ours(sonar, n, reference=True)
             if exe is not None:
                 runs["mrpt"] = lambda: time_peer(exe, scratch / "sonar.bin")
             t = interleaved(runs)
@@ -217,6 +227,8 @@ def main() -> None:
                 "-" if mrpt is None else f"{mrpt:.2f}",
                 "-" if mrpt is None else f"{sonar_cells / mrpt / 1e6:.0f}",
                 "-" if mrpt is None else f"{mrpt / (ours or t['build']):.2f}x",
+                "-" if ours is None else f"{t['reference']:.2f}",
+                "-" if ours is None else f"{t['reference'] / ours:.2f}x",
             ]
             print("| " + " | ".join(col) + " |")
         runs = {

@@ -94,6 +94,17 @@
 //! The occupancy of the log-odds paradigms is `logistic(clamp(L, -l_max, l_max))`; untouched
 //! cells are 0.5.
 //!
+//! # Fast and reference kernels
+//!
+//! [`GridBuilder`] runs a fast kernel that changes roundings only; [`GridBuilder::reference`]
+//! runs the formulas above as written for every cell (the kernels before the fast one), and
+//! the fast kernel is tested against it: the angle of a cell clearly inside the cone by
+//! [`atan_small`] (the membership test is unchanged, so are the cells), reciprocals instead of
+//! divisions per cell ([`models::moravec_elfes_fast`], [`models::konolige_first_return_fast`]),
+//! Matthies and Elfes's terms from [`tables::MatthiesTables`], Konolige's density dropped beyond
+//! [`models::KONOLIGE_DENSITY_NEGLIGIBLE`] spreads, and Konolige's cells without density updated
+//! in the first pass over the cone (their ratio does not depend on the others').
+//!
 //! # Parameters
 //!
 //! In cells and radians (the caller converts metres with the resolution; the defaults assume
