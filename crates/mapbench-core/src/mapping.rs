@@ -594,6 +594,20 @@ fn cone_cells<const ANGLE: bool, const FAST: bool>(
         let Some((c0, c1)) = span(u + x0 - SLACK, u + x1 + SLACK, cols) else {
             continue;
         };
+        if ANGLE && FAST && poly {
+            let geometry = Geometry {
+                u,
+                dy,
+                c,
+                s,
+                e2,
+                cos_half,
+                tan_in,
+                tan_out,
+            };
+            row_fast(&geometry, r * cols, c0, c1, half, &mut f);
+            continue;
+        }
         for col in c0..=c1 {
             let dx = col as f64 + 0.5 - u;
             let d2 = dx * dx + dy * dy;
@@ -627,6 +641,91 @@ fn cone_cells<const ANGLE: bool, const FAST: bool>(
                 f(r * cols + col, d, if ANGLE { a } else { 0.0 }, dx, dy);
             }
         }
+    }
+}
+
+/// What [`row_fast`] needs of a row of a cone.
+struct Geometry {
+    u: f64,
+    dy: f64,
+    c: f64,
+    s: f64,
+    e2: f64,
+    cos_half: f64,
+    tan_in: f64,
+    tan_out: f64,
+}
+
+/// The cells of a cone's row `c0..=c1` (indices from `base`), as [`cone_cells`] visits them
+/// with `ANGLE` and `FAST` where [`atan_small`] holds, in two passes per block of cells: a
+/// pass without branches works out every cell's distance, angle and class (outside, inside,
+/// at the sensor, or undecided), which the compiler can vectorise; then the cells inside are
+/// visited and the undecided ones (within a relative 1e-9 of the cone's edge) take `atan2`
+/// as in [`cone_cells`]. The same cells with the same `d` and `a` as [`cone_cells`]'s loop
+/// (the expressions are the same; tested).
+#[inline(always)]
+fn row_fast(
+    g: &Geometry,
+    base: usize,
+    c0: usize,
+    c1: usize,
+    half: f64,
+    f: &mut impl FnMut(usize, f64, f64, f64, f64),
+) {
+    const BLOCK: usize = 64;
+    let mut dist = [0.0f64; BLOCK];
+    let mut angle = [0.0f64; BLOCK];
+    let mut dxs = [0.0f64; BLOCK];
+    let mut class = [0u8; BLOCK];
+    let mut start = c0;
+    while start <= c1 {
+        let n = (c1 + 1 - start).min(BLOCK);
+        for k in 0..n {
+            let dx = (start + k) as f64 + 0.5 - g.u;
+            let d2 = dx * dx + g.dy * g.dy;
+            let dot = dx * g.c + g.dy * g.s;
+            let d = d2.sqrt();
+            let cross = g.c * g.dy - g.s * dx;
+            let reach = cross.abs();
+            let candidate = (d2 <= g.e2) & (dot >= g.cos_half * d - 1e-9);
+            let centre = d2 == 0.0;
+            let inside = (dot > 0.0) & (reach <= dot * g.tan_in);
+            let outside = (dot <= 0.0) | (reach >= dot * g.tan_out);
+            // 0 outside, 1 inside, 2 the sensor's own cell, 3 undecided.
+            let code = if centre {
+                2
+            } else if inside {
+                1
+            } else if outside {
+                0
+            } else {
+                3
+            };
+            class[k] = if candidate { code } else { 0 };
+            dist[k] = d;
+            dxs[k] = dx;
+            angle[k] = atan_small(cross / dot);
+        }
+        for k in 0..n {
+            let code = class[k];
+            if code == 0 {
+                continue;
+            }
+            let (index, d, dx) = (base + start + k, dist[k], dxs[k]);
+            match code {
+                1 => f(index, d, angle[k], dx, g.dy),
+                2 => f(index, d, 0.0, dx, g.dy),
+                _ => {
+                    let cross = g.c * g.dy - g.s * dx;
+                    let dot = dx * g.c + g.dy * g.s;
+                    let a = cross.atan2(dot);
+                    if a.abs() <= half {
+                        f(index, d, a, dx, g.dy);
+                    }
+                }
+            }
+        }
+        start += n;
     }
 }
 
@@ -1180,6 +1279,7 @@ fn konolige_reading<const FAST: bool>(
     let mut total = 0.0;
     let sectors = BearingBins::new(bearings, pose.2, half);
     let inv_half2 = 1.0 / (half * half);
+    let band_scale = bands as f64 / p.max_range;
     let n = l.len();
     // The update of cell `i` (its bucket `bin`) by the ratio `lambda`.
     let update = |l: &mut [f64], buckets: &mut [f32], i: usize, bin: usize, lambda: f64| {
@@ -1213,7 +1313,14 @@ fn konolige_reading<const FAST: bool>(
                 0
             } else {
                 let b = sectors.bin(dx, dy, d);
-                let band = ((d / p.max_range * bands as f64) as usize).min(bands - 1);
+                // The fast kernel multiplies by `bands / max_range` (a band changes only for a
+                // cell within a unit in the last place of a band's edge).
+                let x = if FAST {
+                    d * band_scale
+                } else {
+                    d / p.max_range * bands as f64
+                };
+                let band = (x as usize).min(bands - 1);
                 b * bands + band
             };
             if FAST && dens == 0.0 {

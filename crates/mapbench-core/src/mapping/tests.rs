@@ -770,6 +770,11 @@ fn mapping_timing() {
         let mut best = [f64::INFINITY; 2];
         for _ in 0..3 {
             for (j, reference) in [false, true].into_iter().enumerate() {
+                // MAPBENCH_TIMING_MODE=fast or reference runs that one only (for `perf stat`).
+                let mode = std::env::var("MAPBENCH_TIMING_MODE").ok();
+                if mode.is_some_and(|m| (m == "reference") != reference) {
+                    continue;
+                }
                 let mut b = builder(kind, side, side, &params);
                 if reference {
                     b = b.reference();
