@@ -1271,6 +1271,56 @@ pub fn surface_normal(
     toward: (f64, f64),
     radius: i64,
 ) -> (f64, f64) {
+    surface_normal_on_side(occ, rows, cols, cell, viewer_side(toward), radius)
+        .unwrap_or_else(|| unit_toward(toward))
+}
+
+/// [`surface_normal`]'s fallback: `toward` normalised, `(0, 0)` for a zero or infinite one.
+pub(crate) fn unit_toward(toward: (f64, f64)) -> (f64, f64) {
+    let len = (toward.0 * toward.0 + toward.1 * toward.1).sqrt();
+    if len > 0.0 && len.is_finite() {
+        (toward.0 / len, toward.1 / len)
+    } else {
+        (0.0, 0.0)
+    }
+}
+
+/// The neighbour offsets of [`surface_normal`]'s seeds: the 4-neighbours, then the diagonals.
+const SEED_OFFSETS: [(i64, i64); 8] = [
+    (1, 0),
+    (-1, 0),
+    (0, 1),
+    (0, -1),
+    (1, 1),
+    (1, -1),
+    (-1, 1),
+    (-1, -1),
+];
+
+/// Which of the 8 neighbours of a cell lie on the viewer's side of it for the direction
+/// `toward`: bit `k` set when `dc toward.0 + dr toward.1 > 0` for the `k`-th of
+/// [`SEED_OFFSETS`] `(dr, dc)`. All that [`surface_normal`] takes of `toward` besides its
+/// fallback, so a normal depends on the cell and these 8 bits only (a cache key).
+pub(crate) fn viewer_side(toward: (f64, f64)) -> u8 {
+    let mut side = 0u8;
+    for (k, &(dr, dc)) in SEED_OFFSETS.iter().enumerate() {
+        if dc as f64 * toward.0 + dr as f64 * toward.1 > 0.0 {
+            side |= 1 << k;
+        }
+    }
+    side
+}
+
+/// [`surface_normal`] for the neighbours `side` ([`viewer_side`]) on the viewer's side:
+/// `None` where it falls back to the direction toward the viewer.
+pub(crate) fn surface_normal_on_side(
+    occ: &[u8],
+    rows: usize,
+    cols: usize,
+    cell: usize,
+    side: u8,
+    radius: i64,
+) -> Option<(f64, f64)> {
     assert_eq!(
         occ.len(),
         rows * cols,
@@ -1307,25 +1357,16 @@ pub fn surface_normal(
             }
         }
     }
-    let fallback = || {
-        let len = (toward.0 * toward.0 + toward.1 * toward.1).sqrt();
-        if len > 0.0 && len.is_finite() {
-            (toward.0 / len, toward.1 / len)
-        } else {
-            (0.0, 0.0)
-        }
-    };
     // Seed the near side with the free 4-neighbours on the viewer's side (8-neighbours when
     // there are none), then flood it, 4-connected, within the window.
     let (rc, jc) = (radius as usize, radius as u32);
     let mut near = [0u64; SIDE];
-    const N4: [(i64, i64); 4] = [(1, 0), (-1, 0), (0, 1), (0, -1)];
-    const DIAG: [(i64, i64); 4] = [(1, 1), (1, -1), (-1, 1), (-1, -1)];
-    for seeds in [&N4, &DIAG] {
-        for &(dr, dc) in seeds {
-            let (k, j) = ((rc as i64 + dr) as usize, (jc as i64 + dc) as u32);
-            if dc as f64 * toward.0 + dr as f64 * toward.1 > 0.0 && free[k] >> j & 1 == 1 {
-                near[k] |= 1 << j;
+    for seeds in [0..4, 4..8] {
+        for k in seeds {
+            let (dr, dc) = SEED_OFFSETS[k];
+            let (row, j) = ((rc as i64 + dr) as usize, (jc as i64 + dc) as u32);
+            if side >> k & 1 == 1 && free[row] >> j & 1 == 1 {
+                near[row] |= 1 << j;
             }
         }
         if near.iter().any(|&m| m != 0) {
@@ -1333,7 +1374,7 @@ pub fn surface_normal(
         }
     }
     if near.iter().all(|&m| m == 0) {
-        return fallback();
+        return None;
     }
     let around = |m: &[u64; SIDE], k: usize| {
         let mut a = m[k] << 1 | m[k] >> 1;
@@ -1407,16 +1448,12 @@ pub fn surface_normal(
                     .all(|s| (f.0 - s.0) as f64 * n.0 + (f.1 - s.1) as f64 * n.1 > 1e-9 * n_len)
             });
         if separates {
-            return (n.0 / n_len, n.1 / n_len);
+            return Some((n.0 / n_len, n.1 / n_len));
         }
     }
     let (sum_c, sum_r) = bits_of(&near[..w], radius).fold((0, 0), |a, c| (a.0 + c.0, a.1 + c.1));
     let len = ((sum_c * sum_c + sum_r * sum_r) as f64).sqrt();
-    if len > 0.0 {
-        (sum_c as f64 / len, sum_r as f64 / len)
-    } else {
-        fallback()
-    }
+    (len > 0.0).then(|| (sum_c as f64 / len, sum_r as f64 / len))
 }
 
 #[cfg(test)]

@@ -79,7 +79,28 @@
 //! simulators of mobile-robot packages.
 
 use crate::error::{Error, Result};
-use crate::raycast::{self, cast_dir, par_map, surface_normal, MAX_NORMAL_RADIUS};
+use crate::raycast::{
+    self, cast_dir, par_map, surface_normal, surface_normal_on_side, unit_toward, viewer_side,
+    RayCaster, MAX_NORMAL_RADIUS,
+};
+use std::cell::RefCell;
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// A fresh id per [`sonar_scan`] call, for [`NORMALS`].
+static SCANS: AtomicU64 = AtomicU64::new(1);
+
+/// Most normals a thread keeps (about 40 bytes each); the cache starts over beyond.
+const MAX_CACHED_NORMALS: usize = 1 << 20;
+
+thread_local! {
+    /// Each thread's surface normals of the current scan, by `cell << 8 | side`
+    /// ([`viewer_side`]): the estimate depends on the cell and those 8 bits only (`None`: the
+    /// fallback toward the viewer), and the rays of a scan meet the same wall cells from the
+    /// same sides again and again. Cleared when another scan's id comes.
+    static NORMALS: RefCell<(u64, HashMap<u64, Option<(f64, f64)>>)> =
+        RefCell::new((0, HashMap::new()));
+}
 
 /// Kind of an echo: straight back from the first surface on the ray. Same code as Python's
 /// `ReadingKind.DIRECT`.
@@ -256,6 +277,11 @@ impl Materials<'_> {
 struct Cone<'a> {
     occ: &'a [u8],
     dist: Option<&'a [f64]>,
+    /// The mask prepared for many casts (bit-packed, with empty blocks leapt over; the same
+    /// hits as the exact traversal), when the caller made one.
+    caster: Option<&'a RayCaster>,
+    /// The scan's id for the cache of surface normals ([`NORMALS`]); 0: no cache.
+    scan: u64,
     rows: usize,
     cols: usize,
     p: &'a SonarParams,
@@ -279,10 +305,35 @@ impl Cone<'_> {
         }
     }
 
+    /// [`surface_normal`] of `cell` seen from `toward`, through the scan's cache.
+    fn normal(&self, cell: usize, toward: (f64, f64)) -> (f64, f64) {
+        let radius = self.p.normal_radius;
+        if self.scan == 0 {
+            return surface_normal(self.occ, self.rows, self.cols, cell, toward, radius);
+        }
+        let side = viewer_side(toward);
+        let got = NORMALS.with(|cache| {
+            let mut cache = cache.borrow_mut();
+            let (id, map) = &mut *cache;
+            if *id != self.scan || map.len() >= MAX_CACHED_NORMALS {
+                map.clear();
+                *id = self.scan;
+            }
+            *map.entry((cell as u64) << 8 | side as u64)
+                .or_insert_with(|| {
+                    surface_normal_on_side(self.occ, self.rows, self.cols, cell, side, radius)
+                })
+        });
+        got.unwrap_or_else(|| unit_toward(toward))
+    }
+
     fn cast(&self, from: (f64, f64), dir: (f64, f64), max_range: f64) -> raycast::Hit {
-        cast_dir(
-            self.occ, self.dist, self.rows, self.cols, from, dir, max_range,
-        )
+        match (self.dist, self.caster) {
+            (None, Some(caster)) => caster.cast_dir(from, dir, max_range),
+            _ => cast_dir(
+                self.occ, self.dist, self.rows, self.cols, from, dir, max_range,
+            ),
+        }
     }
 
     /// The echo of the ray leaving along `dir` whose first hit is `first`, with a range of at
@@ -301,14 +352,7 @@ impl Cone<'_> {
             let cell = hit.cell?;
             let at = (from.0 + hit.distance * d.0, from.1 + hit.distance * d.1);
             path += hit.distance;
-            let n = surface_normal(
-                self.occ,
-                self.rows,
-                self.cols,
-                cell,
-                (-d.0, -d.1),
-                self.p.normal_radius,
-            );
+            let n = self.normal(cell, (-d.0, -d.1));
             let dn = d.0 * n.0 + d.1 * n.1;
             let off = (
                 at.0 + OFF_SURFACE * hit.normal.0,
@@ -418,6 +462,7 @@ pub fn sonar_reading(
     reading(
         occ,
         dist_cells,
+        (None, 0),
         rows,
         cols,
         pose,
@@ -460,6 +505,7 @@ fn check(
 fn reading(
     occ: &[u8],
     dist: Option<&[f64]>,
+    (caster, scan): (Option<&RayCaster>, u64),
     rows: usize,
     cols: usize,
     pose: (f64, f64, f64),
@@ -485,6 +531,8 @@ fn reading(
     let cone = Cone {
         occ,
         dist,
+        caster,
+        scan,
         rows,
         cols,
         p,
@@ -557,10 +605,29 @@ pub fn sonar_scan(
         assert_eq!(s.len(), poses.len(), "one salt per pose");
     }
     let offsets = p.ray_offsets();
+    // Without a distance field the casts go through a RayCaster made for the batch (the same
+    // hits as the exact traversal, bit for bit; tested in crate::raycast): packing the mask
+    // costs a pass over it, the casts of a batch far more. Too large a mask to pack keeps the
+    // exact traversal.
+    let caster = if dist_cells.is_none() {
+        RayCaster::new(occ, rows, cols).ok()
+    } else {
+        None
+    };
+    let scan = SCANS.fetch_add(1, Ordering::Relaxed);
     par_map(poses.len(), READINGS_PER_THREAD, |i| {
         let salt = salts.map_or(0, |s| s[i]);
         reading(
-            occ, dist_cells, rows, cols, poses[i], p, materials, &offsets, salt,
+            occ,
+            dist_cells,
+            (caster.as_ref(), scan),
+            rows,
+            cols,
+            poses[i],
+            p,
+            materials,
+            &offsets,
+            salt,
         )
     })
 }
@@ -1005,6 +1072,8 @@ mod tests {
         let cone = Cone {
             occ: &occ,
             dist: None,
+            caster: None,
+            scan: 0,
             rows,
             cols,
             p: &p,
@@ -1129,7 +1198,9 @@ mod tests {
             a,
             sonar_scan(&occ, None, side, side, &poses, &p, None, None)
         );
-        for (i, &pose) in poses.iter().enumerate().step_by(37) {
+        // Single readings take the exact traversal and no cache of normals: every reading of
+        // the scan (the RayCaster's casts, the cached normals) is theirs, bit for bit.
+        for (i, &pose) in poses.iter().enumerate() {
             assert_eq!(a[i], sonar_reading(&occ, None, side, side, pose, &p));
         }
         assert_eq!(occ, snapshot, "input modified");

@@ -1005,7 +1005,9 @@ def write_carmen(log: SensorLog, path: str | os.PathLike[str]) -> None:
     float64 (Python's ``repr``). So the arrays survive exactly, except the true poses of a
     laser mounted off the robot's centre, which go through a rotation and back (exact to
     within rounding, about 1e-16 of their size). A gzipped file has no timestamp in its
-    header, so the same log gives the same bytes.
+    header, so the same log gives the same bytes; it is compressed at zlib level 3 (on a
+    10-minute simulated sonar run, 12 MB of text: 0.09 s and 8 % larger than level 9, which
+    took 0.82 s, the longest part of writing a suite's log).
     """
     if not isinstance(log, SensorLog):
         raise InvalidInputError(f"write_carmen needs a SensorLog, got {type(log).__name__}")
@@ -1135,12 +1137,18 @@ def _f32_text(values: np.ndarray) -> list[str]:
     return [" ".join(text[i : i + width]) for i in range(0, len(text), width)]
 
 
+#: zlib's level for gzipped logs (see :func:`write_carmen`).
+GZIP_LEVEL = 3
+
+
 def _write_text(path: Path, text: str) -> None:
     data = text.encode("utf-8")
     try:
         with open(path, "wb") as f:
             if path.suffix == ".gz":
-                with gzip.GzipFile(filename="", mode="wb", fileobj=f, mtime=0) as gz:
+                with gzip.GzipFile(
+                    filename="", mode="wb", fileobj=f, mtime=0, compresslevel=GZIP_LEVEL
+                ) as gz:
                     gz.write(data)
             else:
                 f.write(data)
