@@ -93,13 +93,15 @@ static SCANS: AtomicU64 = AtomicU64::new(1);
 /// Most normals a thread keeps (about 40 bytes each); the cache starts over beyond.
 const MAX_CACHED_NORMALS: usize = 1 << 20;
 
+/// A scan's id and its normals by key (see [`NORMALS`]).
+type NormalCache = (u64, HashMap<u64, Option<(f64, f64)>>);
+
 thread_local! {
     /// Each thread's surface normals of the current scan, by `cell << 8 | side`
     /// ([`viewer_side`]): the estimate depends on the cell and those 8 bits only (`None`: the
     /// fallback toward the viewer), and the rays of a scan meet the same wall cells from the
     /// same sides again and again. Cleared when another scan's id comes.
-    static NORMALS: RefCell<(u64, HashMap<u64, Option<(f64, f64)>>)> =
-        RefCell::new((0, HashMap::new()));
+    static NORMALS: RefCell<NormalCache> = RefCell::new((0, HashMap::new()));
 }
 
 /// Kind of an echo: straight back from the first surface on the ray. Same code as Python's
