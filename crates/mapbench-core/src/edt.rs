@@ -10,8 +10,8 @@
 //! The grid-sized buffers are asked for through [`crate::alloc`], so a grid whose working
 //! memory cannot be had is [`crate::Error::TooLarge`] naming the buffer, not an abort.
 
-use crate::alloc::{filled, zeroed};
-use crate::error::Result;
+use crate::alloc::{filled, reserve, zeroed};
+use crate::error::{Error, Result};
 
 /// Squared distances and nearest features of a mask; see [`squared_edt`].
 pub struct Edt {
@@ -233,7 +233,7 @@ pub fn squared_edt(features: &[u8], rows: usize, cols: usize, want_nearest: bool
     let n = rows * cols;
     if !want_nearest {
         return Ok(Edt {
-            squared: squared_only(features, rows, cols)?,
+            squared: transform(features, rows, cols, Output::Squared)?,
             nearest: None,
         });
     }
@@ -260,46 +260,210 @@ pub fn squared_edt(features: &[u8], rows: usize, cols: usize, want_nearest: bool
     })
 }
 
-/// Vertical distances of pass 1 at or above this mean no feature in the column (a distance is
-/// below `rows`, which is below 2^31 for any grid that fits in memory).
-const FAR: u32 = u32::MAX / 2;
+/// Pass-1 vertical distances at or above this mean no feature in the column: a column's
+/// distance starts here and counts up, and real distances are below `rows <= MAX_SIDE`, so it
+/// never reaches `u32::MAX`.
+const NO_FEATURE: u32 = 1 << 31;
 
-/// [`squared_edt`] without nearest features: pass 1 as two branch-free sweeps of vertical
-/// distances (one row at a time, the compiler's vector code), the first kept in the output
-/// buffer as raw bits, the second feeding pass 2 row by row as it completes.
-fn squared_only(features: &[u8], rows: usize, cols: usize) -> Result<Vec<f64>> {
-    let mut out = zeroed(rows * cols, "the distance transform's squared distances")?;
-    let mut run = vec![FAR; cols];
-    for r in 0..rows {
-        let line = &features[r * cols..(r + 1) * cols];
-        let dst = &mut out[r * cols..(r + 1) * cols];
-        for ((d, &m), o) in run.iter_mut().zip(line).zip(dst.iter_mut()) {
-            *d = if m != 0 { 0 } else { (*d + 1).min(FAR) };
-            // Kept as the bits of the f64 (no conversion either way); overwritten in pass 2.
-            *o = f64::from_bits(*d as u64);
-        }
+/// The largest side the distance-only path takes: vertical distances then fit below
+/// [`NO_FEATURE`], and `f + q²` (at most `rows² + cols²`) fits `i64`.
+const MAX_SIDE: usize = (1 << 31) - 1;
+
+/// Up to this side the envelope's cross-products fit `i64`: `|num| <= rows² + cols² <= 2^41`
+/// and `den <= 2 cols <= 2^21`, so a product is below 2^62. Larger sides compare in `i128`.
+const NARROW_SIDE: usize = 1 << 20;
+
+/// What the distance-only path writes for each cell: the squared distance in cells², or
+/// `sqrt(d²) * resolution_m`.
+#[derive(Clone, Copy)]
+enum Output {
+    Squared,
+    Metres(f64),
+}
+
+/// [`squared_edt`] without nearest features, and [`distance`].
+///
+/// Pass 1 is two branch-free sweeps of vertical distances, one row at a time (the compiler's
+/// vector code): the downward one kept in the output buffer as raw bits, the upward one
+/// feeding pass 2 row by row as it completes. Pass 2 splits each row at its feature cells
+/// (vertical distance 0): a feature between a cell and a column is nearer to the cell than
+/// anything in that column (`|c - a| < |c - q|`), so each run of non-feature cells needs only
+/// the lower envelope of its own columns and of the two features that bound it, and the
+/// feature cells are 0 without an envelope. In a run bounded on both sides, a column whose
+/// vertical distance is at least half the run's span `(b - a) / 2` is never strictly below the
+/// nearer bounding feature, so it is left out of the envelope (the distances are the same; only
+/// which of two equally near features is nearest could change, and this path returns none).
+fn transform(features: &[u8], rows: usize, cols: usize, output: Output) -> Result<Vec<f64>> {
+    assert_eq!(
+        features.len(),
+        rows * cols,
+        "mask size does not match rows x cols"
+    );
+    if rows > MAX_SIDE || cols > MAX_SIDE {
+        return Err(Error::TooLarge(format!(
+            "the distance transform takes at most {MAX_SIDE} rows and columns, got {rows} x {cols}"
+        )));
     }
-    run.fill(FAR);
-    let mut pass = RowPass::new(cols);
-    for r in (0..rows).rev() {
-        let line = &features[r * cols..(r + 1) * cols];
-        let dst = &mut out[r * cols..(r + 1) * cols];
-        for (((d, &m), o), f) in run
-            .iter_mut()
-            .zip(line)
-            .zip(dst.iter())
-            .zip(pass.f.iter_mut())
-        {
-            *d = if m != 0 { 0 } else { (*d + 1).min(FAR) };
-            let g = (*d).min(o.to_bits() as u32) as i64;
-            *f = if g >= FAR as i64 { NONE } else { g * g };
+    let mut out = Vec::new();
+    reserve(
+        &mut out,
+        rows * cols,
+        "the distance transform's squared distances",
+    )?;
+    if rows * cols == 0 {
+        return Ok(out);
+    }
+    let mut run = vec![NO_FEATURE; cols];
+    for line in features.chunks_exact(cols) {
+        // Written once, as the downward sweep's distances (the bits of the f64, no conversion
+        // either way), then overwritten in pass 2: no page is zeroed first.
+        out.extend(line.iter().zip(run.iter_mut()).map(|(&m, d)| {
+            *d = (*d + 1) & u32::from(m == 0).wrapping_neg();
+            f64::from_bits(u64::from(*d))
+        }));
+    }
+    run.fill(NO_FEATURE);
+    let mut g = vec![0u32; cols];
+    let mut env = Envelope::new(cols);
+    let wide = rows.max(cols) > NARROW_SIDE;
+    for (line, dst) in features
+        .chunks_exact(cols)
+        .zip(out.chunks_exact_mut(cols))
+        .rev()
+    {
+        for (((u, &m), o), gc) in run.iter_mut().zip(line).zip(dst.iter()).zip(g.iter_mut()) {
+            *u = (*u + 1) & u32::from(m == 0).wrapping_neg();
+            *gc = (*u).min(o.to_bits() as u32);
         }
-        match pass.envelope() {
-            Some(top) => pass.fill(top, dst),
-            None => dst.fill(f64::INFINITY),
+        if wide {
+            row_pass::<true>(&g, dst, &mut env);
+        } else {
+            row_pass::<false>(&g, dst, &mut env);
+        }
+        if let Output::Metres(resolution_m) = output {
+            for x in dst.iter_mut() {
+                *x = x.sqrt() * resolution_m;
+            }
         }
     }
     Ok(out)
+}
+
+/// Pass 2 of [`transform`] for one row of vertical distances `g`: squared distances to `out`.
+fn row_pass<const WIDE: bool>(g: &[u32], out: &mut [f64], env: &mut Envelope) {
+    let cols = g.len();
+    let mut c = 0;
+    while c < cols {
+        if g[c] == 0 {
+            out[c] = 0.0;
+            c += 1;
+            continue;
+        }
+        let start = c;
+        while c < cols && g[c] != 0 {
+            c += 1;
+        }
+        env.run::<WIDE>(g, start, c, &mut out[start..c]);
+    }
+}
+
+/// The lower envelope of the parabolas `(c - v)² + f` of one run of non-feature cells, in
+/// integers as [`RowPass`]'s (no division), with its scratch sized for a whole row.
+struct Envelope {
+    /// Column and height of each parabola on the envelope.
+    v: Vec<i64>,
+    f: Vec<i64>,
+    /// `z[k] = zn[k] / zd[k]`: where parabola `k` starts to be lowest (`zd > 0`; `k >= 1`).
+    zn: Vec<i64>,
+    zd: Vec<i64>,
+}
+
+impl Envelope {
+    fn new(cols: usize) -> Self {
+        // A run's columns and its two bounding features.
+        let n = cols + 2;
+        Envelope {
+            v: vec![0; n],
+            f: vec![0; n],
+            zn: vec![0; n],
+            zd: vec![1; n],
+        }
+    }
+
+    /// Squared distances of the cells `start..end` of a row with vertical distances `g`, none
+    /// of them 0, bounded by features at `start - 1` and `end` where those are in the row.
+    #[inline]
+    fn run<const WIDE: bool>(&mut self, g: &[u32], start: usize, end: usize, out: &mut [f64]) {
+        let (left, right) = (start > 0, end < g.len());
+        // Columns at least this high are never strictly lowest (see `transform`); with an
+        // open side, only the columns without a feature are left out.
+        let cap = if left && right {
+            ((end - start + 1) / 2) as u32
+        } else {
+            NO_FEATURE
+        };
+        let mut top = usize::MAX;
+        if left {
+            self.push::<WIDE>(&mut top, start as i64 - 1, 0);
+        }
+        for (q, &gq) in g[start..end].iter().enumerate() {
+            if gq < cap {
+                let gq = i64::from(gq);
+                self.push::<WIDE>(&mut top, (start + q) as i64, gq * gq);
+            }
+        }
+        if right {
+            self.push::<WIDE>(&mut top, end as i64, 0);
+        }
+        if top == usize::MAX {
+            out.fill(f64::INFINITY);
+            return;
+        }
+        let (v, f, zn, zd) = (&self.v, &self.f, &self.zn, &self.zd);
+        let mut k = 0;
+        for (c, o) in (start as i64..).zip(out.iter_mut()) {
+            while k < top && zn[k + 1] < c * zd[k + 1] {
+                k += 1;
+            }
+            let x = c - v[k];
+            *o = (x * x + f[k]) as f64;
+        }
+    }
+
+    /// Adds the parabola `(c - q)² + fq` (`q` right of every parabola so far) to the envelope
+    /// whose last parabola is `top` (`usize::MAX` when empty).
+    #[inline(always)]
+    fn push<const WIDE: bool>(&mut self, top: &mut usize, q: i64, fq: i64) {
+        let hq = fq + q * q;
+        let mut k = *top;
+        if k == usize::MAX {
+            self.v[0] = q;
+            self.f[0] = fq;
+            *top = 0;
+            return;
+        }
+        loop {
+            let p = self.v[k];
+            let (num, den) = (hq - (self.f[k] + p * p), 2 * (q - p));
+            // s <= z[k] (z[0] is minus infinity): parabola k is nowhere lowest.
+            let below = if WIDE {
+                num as i128 * self.zd[k] as i128 <= self.zn[k] as i128 * den as i128
+            } else {
+                num * self.zd[k] <= self.zn[k] * den
+            };
+            if k > 0 && below {
+                k -= 1;
+                continue;
+            }
+            k += 1;
+            self.v[k] = q;
+            self.f[k] = fq;
+            self.zn[k] = num;
+            self.zd[k] = den;
+            *top = k;
+            return;
+        }
+    }
 }
 
 /// Whether each cell's distance to the nearest non-free cell is at least `min_m`, for square
@@ -351,11 +515,7 @@ pub fn clear_of_nonfree(
 /// # Errors
 /// [`crate::Error::TooLarge`] when the distances (8 bytes a cell) cannot be allocated.
 pub fn distance(features: &[u8], rows: usize, cols: usize, resolution_m: f64) -> Result<Vec<f64>> {
-    let mut d = squared_edt(features, rows, cols, false)?.squared;
-    for x in d.iter_mut() {
-        *x = x.sqrt() * resolution_m;
-    }
-    Ok(d)
+    transform(features, rows, cols, Output::Metres(resolution_m))
 }
 
 #[cfg(test)]
