@@ -20,6 +20,9 @@ def fill_even_odd(spec: _Spec, rings: list[NDArray[np.float64]]) -> NDArray[np.u
 def distance_transform(
     features: NDArray[np.uint8], resolution_m: float, return_indices: bool
 ) -> tuple[NDArray[np.float64], NDArray[np.int64] | None]: ...
+def distance_transform_into(
+    features: NDArray[np.uint8], resolution_m: float, out: NDArray[np.float64]
+) -> None: ...
 def voronoi_graph(
     free: NDArray[np.uint8], min_clearance_cells: float, min_branch_cells: float
 ) -> tuple[

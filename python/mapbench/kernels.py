@@ -56,6 +56,9 @@ def _as_mask(mask: ArrayLike, name: str, bytes_per_cell: int = 1) -> NDArray[np.
     if arr.ndim != 2:
         raise InvalidInputError(f"{name} must be a 2-D array, got shape {arr.shape}")
     checks.check_allocation(arr.size * (1 + bytes_per_cell), name)
+    if arr.dtype == np.bool_ and arr.flags.c_contiguous:
+        # NumPy's booleans are the bytes 0 and 1 already: read in place, not copied.
+        return arr.view(np.uint8)
     if arr.dtype != np.bool_:
         if not np.issubdtype(arr.dtype, np.number):
             raise InvalidInputError(f"{name} must be boolean, got dtype {arr.dtype}")
@@ -106,9 +109,12 @@ def distance_transform(
     """
     res = check_resolution(resolution_m, "resolution_m")
     m = _as_mask(obstacles, "obstacles", 24 if return_indices else 8)
-    dist, flat = _core.distance_transform(m, res, bool(return_indices))
     if not return_indices:
-        return dist
+        # Allocated by NumPy, which gives a large array huge pages (see the kernel's note).
+        out = np.empty(m.shape, dtype=np.float64)
+        _core.distance_transform_into(m, res, out)
+        return out
+    dist, flat = _core.distance_transform(m, res, True)
     assert flat is not None
     cols = m.shape[1]
     idx = np.where(flat >= 0, np.stack([flat // max(cols, 1), flat % max(cols, 1)]), -1)

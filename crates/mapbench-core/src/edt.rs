@@ -10,7 +10,7 @@
 //! The grid-sized buffers are asked for through [`crate::alloc`], so a grid whose working
 //! memory cannot be had is [`crate::Error::TooLarge`] naming the buffer, not an abort.
 
-use crate::alloc::{filled, reserve, zeroed};
+use crate::alloc::{filled, zeroed};
 use crate::error::{Error, Result};
 
 /// Squared distances and nearest features of a mask; see [`squared_edt`].
@@ -232,8 +232,10 @@ pub fn squared_edt(features: &[u8], rows: usize, cols: usize, want_nearest: bool
     );
     let n = rows * cols;
     if !want_nearest {
+        let mut squared = zeroed(n, "the distance transform's squared distances")?;
+        transform(features, rows, cols, Output::Squared, &mut squared)?;
         return Ok(Edt {
-            squared: transform(features, rows, cols, Output::Squared)?,
+            squared,
             nearest: None,
         });
     }
@@ -262,12 +264,12 @@ pub fn squared_edt(features: &[u8], rows: usize, cols: usize, want_nearest: bool
 
 /// Pass-1 vertical distances at or above this mean no feature in the column: a column's
 /// distance starts here and counts up, and real distances are below `rows <= MAX_SIDE`, so it
-/// never reaches `u32::MAX`.
-const NO_FEATURE: u32 = 1 << 31;
+/// stays below `i32::MAX` (signed, for the vector instructions that SSE2 has).
+const NO_FEATURE: i32 = 1 << 30;
 
 /// The largest side the distance-only path takes: vertical distances then fit below
 /// [`NO_FEATURE`], and `f + q²` (at most `rows² + cols²`) fits `i64`.
-const MAX_SIDE: usize = (1 << 31) - 1;
+const MAX_SIDE: usize = (1 << 30) - 1;
 
 /// Up to this side the envelope's cross-products fit `i64`: `|num| <= rows² + cols² <= 2^41`
 /// and `den <= 2 cols <= 2^21`, so a product is below 2^62. Larger sides compare in `i128`.
@@ -281,89 +283,193 @@ enum Output {
     Metres(f64),
 }
 
-/// [`squared_edt`] without nearest features, and [`distance`].
+/// Pass 1 keeps the vertical distances of this many bytes of rows (a strip) at a time, so that
+/// they are written and read again in cache rather than in memory.
+const STRIP_BYTES: usize = 256 << 10;
+
+/// [`squared_edt`] without nearest features, and [`distance_into`], into `out`.
 ///
-/// Pass 1 is two branch-free sweeps of vertical distances, one row at a time (the compiler's
-/// vector code): the downward one kept in the output buffer as raw bits, the upward one
-/// feeding pass 2 row by row as it completes. Pass 2 splits each row at its feature cells
-/// (vertical distance 0): a feature between a cell and a column is nearer to the cell than
-/// anything in that column (`|c - a| < |c - q|`), so each run of non-feature cells needs only
-/// the lower envelope of its own columns and of the two features that bound it, and the
-/// feature cells are 0 without an envelope. In a run bounded on both sides, a column whose
-/// vertical distance is at least half the run's span `(b - a) / 2` is never strictly below the
-/// nearer bounding feature, so it is left out of the envelope (the distances are the same; only
-/// which of two equally near features is nearest could change, and this path returns none).
-fn transform(features: &[u8], rows: usize, cols: usize, output: Output) -> Result<Vec<f64>> {
+/// Pass 1 (vertical distances) runs by strips of rows, top to bottom: a branch-free downward
+/// sweep over the strip's rows (the compiler's vector code), then an upward one that starts
+/// from the upward distances just below the strip (found beforehand by one upward sweep over
+/// the mask that keeps them at every strip's lower edge) and keeps the smaller of the two; the
+/// strip's rows then go through pass 2, so the output is written once and the vertical
+/// distances never leave the cache.
+///
+/// Pass 2 splits each row at its feature cells (vertical distance 0): a feature between a cell
+/// and a column is nearer to the cell than anything in that column (`|c - a| < |c - q|`), so
+/// each run of non-feature cells needs only the lower envelope of its own columns and of the
+/// two features that bound it, and the feature cells are 0 without an envelope. In a run
+/// bounded on both sides, a column whose vertical distance is at least half the run's span
+/// `(b - a) / 2` is never strictly below the nearer bounding feature, so it is left out of the
+/// envelope (the distances are the same; only which of two equally near features is nearest
+/// could change, and this path returns none).
+fn transform(
+    features: &[u8],
+    rows: usize,
+    cols: usize,
+    output: Output,
+    out: &mut [f64],
+) -> Result<()> {
     assert_eq!(
         features.len(),
         rows * cols,
         "mask size does not match rows x cols"
     );
+    assert_eq!(out.len(), rows * cols, "output size does not match rows x cols");
     if rows > MAX_SIDE || cols > MAX_SIDE {
         return Err(Error::TooLarge(format!(
             "the distance transform takes at most {MAX_SIDE} rows and columns, got {rows} x {cols}"
         )));
     }
-    let mut out = Vec::new();
-    reserve(
-        &mut out,
-        rows * cols,
-        "the distance transform's squared distances",
-    )?;
     if rows * cols == 0 {
-        return Ok(out);
+        return Ok(());
     }
+    let strip = (STRIP_BYTES / (4 * cols)).clamp(16, 256).min(rows);
+    let strips = rows.div_ceil(strip);
+    let line = |r: usize| &features[r * cols..(r + 1) * cols];
+    // below[s]: the upward sweep's distances at the row just below strip s.
+    let mut below = filled(
+        strips * cols,
+        NO_FEATURE,
+        "the distance transform's strip edges",
+    )?;
     let mut run = vec![NO_FEATURE; cols];
-    for line in features.chunks_exact(cols) {
-        // Written once, as the downward sweep's distances (the bits of the f64, no conversion
-        // either way), then overwritten in pass 2: no page is zeroed first.
-        out.extend(line.iter().zip(run.iter_mut()).map(|(&m, d)| {
-            *d = (*d + 1) & u32::from(m == 0).wrapping_neg();
-            f64::from_bits(u64::from(*d))
-        }));
+    for s in (1..strips).rev() {
+        for r in (s * strip..((s + 1) * strip).min(rows)).rev() {
+            sweep(&mut run, line(r));
+        }
+        below[(s - 1) * cols..s * cols].copy_from_slice(&run);
     }
     run.fill(NO_FEATURE);
-    let mut g = vec![0u32; cols];
+    let mut g = vec![0i32; strip * cols];
     let mut env = Envelope::new(cols);
+    let values = Values::new(output, rows, cols);
     let wide = rows.max(cols) > NARROW_SIDE;
-    for (line, dst) in features
-        .chunks_exact(cols)
-        .zip(out.chunks_exact_mut(cols))
-        .rev()
-    {
-        for (((u, &m), o), gc) in run.iter_mut().zip(line).zip(dst.iter()).zip(g.iter_mut()) {
-            *u = (*u + 1) & u32::from(m == 0).wrapping_neg();
-            *gc = (*u).min(o.to_bits() as u32);
+    for (s, up) in below.chunks_exact_mut(cols).enumerate() {
+        let r0 = s * strip;
+        let g = &mut g[..(strip.min(rows - r0)) * cols];
+        for (i, gr) in g.chunks_exact_mut(cols).enumerate() {
+            sweep(&mut run, line(r0 + i));
+            gr.copy_from_slice(&run);
         }
-        if wide {
-            row_pass::<true>(&g, dst, &mut env);
-        } else {
-            row_pass::<false>(&g, dst, &mut env);
+        for (i, gr) in g.chunks_exact_mut(cols).enumerate().rev() {
+            sweep(up, line(r0 + i));
+            for (x, &u) in gr.iter_mut().zip(up.iter()) {
+                *x = (*x).min(u);
+            }
         }
-        if let Output::Metres(resolution_m) = output {
-            for x in dst.iter_mut() {
-                *x = x.sqrt() * resolution_m;
+        for (i, gr) in g.chunks_exact(cols).enumerate() {
+            let dst = &mut out[(r0 + i) * cols..(r0 + i + 1) * cols];
+            if wide {
+                row_pass::<true>(line(r0 + i), gr, dst, &mut env, &values);
+            } else {
+                row_pass::<false>(line(r0 + i), gr, dst, &mut env, &values);
             }
         }
     }
-    Ok(out)
+    Ok(())
 }
 
-/// Pass 2 of [`transform`] for one row of vertical distances `g`: squared distances to `out`.
-fn row_pass<const WIDE: bool>(g: &[u32], out: &mut [f64], env: &mut Envelope) {
+/// One row of a branch-free sweep of vertical distances: 0 at a feature, one more than the
+/// previous row's elsewhere.
+#[inline]
+fn sweep(run: &mut [i32], line: &[u8]) {
+    for (d, &m) in run.iter_mut().zip(line) {
+        *d = (*d + 1) & -i32::from(m == 0);
+    }
+}
+
+/// Pass 2 of [`transform`] for one row: the mask's `line` and its vertical distances `g` give
+/// the row's output values in `out`.
+fn row_pass<const WIDE: bool>(
+    line: &[u8],
+    g: &[i32],
+    out: &mut [f64],
+    env: &mut Envelope,
+    values: &Values,
+) {
     let cols = g.len();
     let mut c = 0;
     while c < cols {
-        if g[c] == 0 {
-            out[c] = 0.0;
-            c += 1;
-            continue;
+        let start = next_byte(line, c, false);
+        out[c..start].fill(0.0);
+        if start == cols {
+            break;
         }
-        let start = c;
-        while c < cols && g[c] != 0 {
-            c += 1;
+        let end = next_byte(line, start, true);
+        env.run::<WIDE>(g, start, end, &mut out[start..end], values);
+        c = end;
+    }
+}
+
+/// The first index at or after `from` where `line` is non-zero (`nonzero`) or zero
+/// (`!nonzero`), else `line.len()`; eight bytes at a time.
+#[inline]
+fn next_byte(line: &[u8], from: usize, nonzero: bool) -> usize {
+    const LOW7: u64 = 0x7f7f_7f7f_7f7f_7f7f;
+    const HIGH: u64 = 0x8080_8080_8080_8080;
+    let flip = if nonzero { 0 } else { HIGH };
+    let mut i = from;
+    let mut words = line[from..].chunks_exact(8);
+    for w in words.by_ref() {
+        let w = u64::from_le_bytes(w.try_into().expect("8 bytes"));
+        // The high bit of each byte of `hit`: that byte is non-zero (or, flipped, zero).
+        let hit = ((((w & LOW7) + LOW7) | w) & HIGH) ^ flip;
+        if hit != 0 {
+            return i + (hit.trailing_zeros() / 8) as usize;
         }
-        env.run::<WIDE>(g, start, c, &mut out[start..c]);
+        i += 8;
+    }
+    for &b in words.remainder() {
+        if (b != 0) == nonzero {
+            return i;
+        }
+        i += 1;
+    }
+    line.len()
+}
+
+/// Output values from squared distances `f` (whole cells²): `f` itself, or `sqrt(f) *
+/// resolution_m`, taken for the smaller `f` from a table of those same products.
+struct Values {
+    table: Vec<f64>,
+    resolution_m: Option<f64>,
+}
+
+/// The squared distances [`Values`] tabulates: 32 KiB, enough for most floor plans' rooms.
+const TABLE_LEN: usize = 4096;
+
+impl Values {
+    fn new(output: Output, rows: usize, cols: usize) -> Self {
+        match output {
+            Output::Squared => Values {
+                table: Vec::new(),
+                resolution_m: None,
+            },
+            Output::Metres(resolution_m) => {
+                // No squared distance exceeds (rows - 1)² + (cols - 1)².
+                let (r, c) = ((rows - 1) as f64, (cols - 1) as f64);
+                let len = (r * r + c * c + 1.0).min(TABLE_LEN as f64) as usize;
+                Values {
+                    table: (0..len)
+                        .map(|f| (f as f64).sqrt() * resolution_m)
+                        .collect(),
+                    resolution_m: Some(resolution_m),
+                }
+            }
+        }
+    }
+
+    #[inline(always)]
+    fn get(&self, f: i64) -> f64 {
+        match self.table.get(f as usize) {
+            Some(&x) => x,
+            None => match self.resolution_m {
+                Some(resolution_m) => (f as f64).sqrt() * resolution_m,
+                None => f as f64,
+            },
+        }
     }
 }
 
@@ -390,15 +496,22 @@ impl Envelope {
         }
     }
 
-    /// Squared distances of the cells `start..end` of a row with vertical distances `g`, none
+    /// The output values of the cells `start..end` of a row with vertical distances `g`, none
     /// of them 0, bounded by features at `start - 1` and `end` where those are in the row.
     #[inline]
-    fn run<const WIDE: bool>(&mut self, g: &[u32], start: usize, end: usize, out: &mut [f64]) {
+    fn run<const WIDE: bool>(
+        &mut self,
+        g: &[i32],
+        start: usize,
+        end: usize,
+        out: &mut [f64],
+        values: &Values,
+    ) {
         let (left, right) = (start > 0, end < g.len());
         // Columns at least this high are never strictly lowest (see `transform`); with an
         // open side, only the columns without a feature are left out.
         let cap = if left && right {
-            ((end - start + 1) / 2) as u32
+            ((end - start + 1) / 2) as i32
         } else {
             NO_FEATURE
         };
@@ -426,7 +539,7 @@ impl Envelope {
                 k += 1;
             }
             let x = c - v[k];
-            *o = (x * x + f[k]) as f64;
+            *o = values.get(x * x + f[k]);
         }
     }
 
@@ -515,7 +628,26 @@ pub fn clear_of_nonfree(
 /// # Errors
 /// [`crate::Error::TooLarge`] when the distances (8 bytes a cell) cannot be allocated.
 pub fn distance(features: &[u8], rows: usize, cols: usize, resolution_m: f64) -> Result<Vec<f64>> {
-    transform(features, rows, cols, Output::Metres(resolution_m))
+    let mut d = zeroed(rows * cols, "the distance transform's distances")?;
+    distance_into(features, rows, cols, resolution_m, &mut d)?;
+    Ok(d)
+}
+
+/// [`distance`] into `out` (`rows * cols` values, whatever they hold, all overwritten), for a
+/// caller that has the output's memory already (a NumPy array, which asks the kernel for huge
+/// pages).
+///
+/// # Errors
+/// [`crate::Error::TooLarge`] when the working memory (about `4 * cols * (rows / 16 + 64)`
+/// bytes) cannot be allocated, or a side exceeds 2^30 - 1.
+pub fn distance_into(
+    features: &[u8],
+    rows: usize,
+    cols: usize,
+    resolution_m: f64,
+    out: &mut [f64],
+) -> Result<()> {
+    transform(features, rows, cols, Output::Metres(resolution_m), out)
 }
 
 #[cfg(test)]

@@ -12,7 +12,10 @@ use mapbench_core::{
     GridSpec,
 };
 use numpy::ndarray::Array2;
-use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{
+    PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyReadwriteArray2,
+    PyUntypedArrayMethods,
+};
 use pyo3::exceptions::{PyMemoryError, PyValueError};
 use pyo3::prelude::*;
 
@@ -232,6 +235,33 @@ fn distance_transform<'py>(
         .map_err(to_py_err)?;
     let idx = e.nearest.map(|v| to_2d(py, v, rows, cols));
     Ok((to_2d(py, e.squared, rows, cols), idx))
+}
+
+/// `distance_transform` without nearest features, into `out` (C-contiguous, the shape of
+/// `features`; every value is overwritten). The caller allocates it with NumPy, which asks the
+/// kernel for huge pages for large arrays: the page faults of a fresh 8-byte-a-cell map are
+/// then a few hundred per GiB rather than a quarter of a million.
+#[pyfunction]
+fn distance_transform_into<'py>(
+    py: Python<'py>,
+    features: PyReadonlyArray2<'py, u8>,
+    resolution_m: f64,
+    mut out: PyReadwriteArray2<'py, f64>,
+) -> PyResult<()> {
+    let (rows, cols) = (features.shape()[0], features.shape()[1]);
+    if out.shape() != features.shape() {
+        return Err(PyValueError::new_err(format!(
+            "out has shape {:?}, features {:?}",
+            out.shape(),
+            features.shape()
+        )));
+    }
+    let m = slice(&features, "features")?;
+    let o = out
+        .as_slice_mut()
+        .map_err(|_| PyValueError::new_err("out must be C-contiguous"))?;
+    py.detach(|| edt::distance_into(m, rows, cols, resolution_m, o))
+        .map_err(to_py_err)
 }
 
 /// 1 where the distance [m] to the nearest zero cell of `free` (cells of `resolution_m`) is at
@@ -787,6 +817,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(world_to_local, m)?)?;
     m.add_function(wrap_pyfunction!(fill_even_odd, m)?)?;
     m.add_function(wrap_pyfunction!(distance_transform, m)?)?;
+    m.add_function(wrap_pyfunction!(distance_transform_into, m)?)?;
     m.add_function(wrap_pyfunction!(voronoi_graph, m)?)?;
     m.add_function(wrap_pyfunction!(clear_of_nonfree, m)?)?;
     m.add_function(wrap_pyfunction!(label, m)?)?;
