@@ -74,8 +74,9 @@ CHILD = """
 
 # Each call and the start of the message naming the buffer it could not have.
 EXPECTED = {
-    "_core.distance_transform": "the distance transform's squared distances needs 0.1 GiB",
-    "kernels.distance_transform": "the distance transform's squared distances needs 0.1 GiB",
+    "_core.distance_transform": "the distance transform's distances needs 0.1 GiB",
+    # Its output is a NumPy array (for the huge pages NumPy asks for), refused as NumPy fails.
+    "kernels.distance_transform": "the distance transform's distances needs 0.1 GiB",
     "_core.distance_transform(return_indices)": "the distance transform's nearest features needs",
     "kernels.clear_of_nonfree": "clear_of_nonfree's nearest rows needs 0.1 GiB",
     "kernels.label": "label's labels needs 0.1 GiB",

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from mapbench import _core, checks
-from mapbench.errors import InvalidInputError
+from mapbench.errors import InvalidInputError, ResourceLimitError
 from mapbench.grid import MAX_RESOLUTION_M, MIN_RESOLUTION_M, GridSpec, OccupancyGrid
 
 if TYPE_CHECKING:
@@ -48,16 +48,20 @@ NODE_KINDS = ("dead_end", "junction", "loop", "isolated")
 MAX_LENGTH_M = 1e9
 
 
-def _as_mask(mask: ArrayLike, name: str, bytes_per_cell: int = 1) -> NDArray[np.uint8]:
+def _as_mask(
+    mask: ArrayLike, name: str, bytes_per_cell: int = 1, *, in_place: bool = False
+) -> NDArray[np.uint8]:
     """``mask`` as C-contiguous 0/1 bytes, after checking that the copy and the kernel's
     ``bytes_per_cell`` of working memory fit: a broadcast view claims any shape in a few
-    bytes, and its copy would be made before any kernel could refuse it."""
+    bytes, and its copy would be made before any kernel could refuse it. With ``in_place``,
+    for a kernel that only tests its bytes for zero, a C-contiguous boolean array is its own
+    bytes, not copied (a boolean holds 0 or 1, or any non-zero byte where it is a view of
+    other bytes)."""
     arr = checks.as_array(mask, name)
     if arr.ndim != 2:
         raise InvalidInputError(f"{name} must be a 2-D array, got shape {arr.shape}")
     checks.check_allocation(arr.size * (1 + bytes_per_cell), name)
-    if arr.dtype == np.bool_ and arr.flags.c_contiguous:
-        # NumPy's booleans are the bytes 0 and 1 already: read in place, not copied.
+    if in_place and arr.dtype == np.bool_ and arr.flags.c_contiguous:
         return arr.view(np.uint8)
     if arr.dtype != np.bool_:
         if not np.issubdtype(arr.dtype, np.number):
@@ -66,6 +70,17 @@ def _as_mask(mask: ArrayLike, name: str, bytes_per_cell: int = 1) -> NDArray[np.
             raise InvalidInputError(f"{name} holds non-finite values")
         arr = arr != 0
     return np.ascontiguousarray(arr, dtype=np.uint8)
+
+
+def _empty(shape: tuple[int, ...], what: str) -> NDArray[np.float64]:
+    """``np.empty(shape)`` of float64, its failure a ResourceLimitError naming ``what``."""
+    try:
+        return np.empty(shape, dtype=np.float64)
+    except MemoryError as e:
+        n = math.prod(shape)
+        raise ResourceLimitError(
+            f"{what} needs {n * 8 / (1 << 30):.1f} GiB ({n} elements), more than can be allocated"
+        ) from e
 
 
 def distance_transform(
@@ -108,12 +123,13 @@ def distance_transform(
     [[0.0, 0.5, 1.0], [0.5, 0.707, 1.118]]
     """
     res = check_resolution(resolution_m, "resolution_m")
-    m = _as_mask(obstacles, "obstacles", 24 if return_indices else 8)
     if not return_indices:
+        m = _as_mask(obstacles, "obstacles", 8, in_place=True)
         # Allocated by NumPy, which gives a large array huge pages (see the kernel's note).
-        out = np.empty(m.shape, dtype=np.float64)
+        out = _empty(m.shape, "the distance transform's distances")
         _core.distance_transform_into(m, res, out)
         return out
+    m = _as_mask(obstacles, "obstacles", 24)
     dist, flat = _core.distance_transform(m, res, True)
     assert flat is not None
     cols = m.shape[1]

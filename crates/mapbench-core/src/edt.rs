@@ -283,8 +283,8 @@ enum Output {
     Metres(f64),
 }
 
-/// Pass 1 keeps the vertical distances of this many bytes of rows (a strip) at a time, so that
-/// they are written and read again in cache rather than in memory.
+/// Pass 1 keeps the vertical distances of about this many bytes of rows (a strip, of 16 to 256
+/// rows) at a time, so that they are written and read again in cache rather than in memory.
 const STRIP_BYTES: usize = 256 << 10;
 
 /// [`squared_edt`] without nearest features, and [`distance_into`], into `out`.
@@ -326,6 +326,20 @@ fn transform(
         return Ok(());
     }
     let strip = (STRIP_BYTES / (4 * cols)).clamp(16, 256).min(rows);
+    let wide = rows.max(cols) > NARROW_SIDE;
+    transform_by(features, rows, cols, output, out, strip, wide)
+}
+
+/// [`transform`] of a non-empty grid by strips of `strip` rows, comparing in `i128` if `wide`.
+fn transform_by(
+    features: &[u8],
+    rows: usize,
+    cols: usize,
+    output: Output,
+    out: &mut [f64],
+    strip: usize,
+    wide: bool,
+) -> Result<()> {
     let strips = rows.div_ceil(strip);
     let line = |r: usize| &features[r * cols..(r + 1) * cols];
     // below[s]: the upward sweep's distances at the row just below strip s.
@@ -334,7 +348,7 @@ fn transform(
         NO_FEATURE,
         "the distance transform's strip edges",
     )?;
-    let mut run = vec![NO_FEATURE; cols];
+    let mut run = filled(cols, NO_FEATURE, "the distance transform's row of sweeps")?;
     for s in (1..strips).rev() {
         for r in (s * strip..((s + 1) * strip).min(rows)).rev() {
             sweep(&mut run, line(r));
@@ -342,10 +356,9 @@ fn transform(
         below[(s - 1) * cols..s * cols].copy_from_slice(&run);
     }
     run.fill(NO_FEATURE);
-    let mut g = vec![0i32; strip * cols];
-    let mut env = Envelope::new(cols);
+    let mut g = filled(strip * cols, 0i32, "the distance transform's strip")?;
+    let mut env = Envelope::new(cols)?;
     let values = Values::new(output, rows, cols);
-    let wide = rows.max(cols) > NARROW_SIDE;
     for (s, up) in below.chunks_exact_mut(cols).enumerate() {
         let r0 = s * strip;
         let g = &mut g[..(strip.min(rows - r0)) * cols];
@@ -485,15 +498,16 @@ struct Envelope {
 }
 
 impl Envelope {
-    fn new(cols: usize) -> Self {
+    fn new(cols: usize) -> Result<Self> {
         // A run's columns and its two bounding features.
         let n = cols + 2;
-        Envelope {
-            v: vec![0; n],
-            f: vec![0; n],
-            zn: vec![0; n],
-            zd: vec![1; n],
-        }
+        let what = "the distance transform's lower envelope";
+        Ok(Envelope {
+            v: filled(n, 0, what)?,
+            f: filled(n, 0, what)?,
+            zn: filled(n, 0, what)?,
+            zd: filled(n, 1, what)?,
+        })
     }
 
     /// The output values of the cells `start..end` of a row with vertical distances `g`, none
@@ -730,6 +744,139 @@ mod tests {
                 assert_eq!(d, e.squared[i]);
             }
         }
+    }
+
+    /// A pseudo-random mask with about `per_mille` features in a thousand cells.
+    fn random_mask(state: &mut u64, n: usize, per_mille: u64) -> Vec<u8> {
+        (0..n)
+            .map(|_| {
+                *state = state
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                ((*state >> 33) % 1000 < per_mille) as u8
+            })
+            .collect()
+    }
+
+    /// The distance-only path with a given strip height and comparison width.
+    fn by(m: &[u8], rows: usize, cols: usize, output: Output, strip: usize, wide: bool) -> Vec<f64> {
+        let mut out = vec![f64::NAN; rows * cols];
+        transform_by(m, rows, cols, output, &mut out, strip, wide).unwrap();
+        out
+    }
+
+    #[test]
+    fn distance_only_path_matches_brute_force_for_every_strip_height() {
+        // Strips of 1, 2, 3 and 7 rows and the whole grid, so strips end at every offset and
+        // the last one is partial; both comparison widths; squared and in metres, bit for bit.
+        let mut state = 777u64;
+        for trial in 0..120 {
+            let rows = 1 + trial % 23;
+            let cols = 1 + (trial * 5) % 29;
+            let m = random_mask(&mut state, rows * cols, [0, 5, 30, 150, 600][trial % 5]);
+            let want = brute(&m, rows, cols);
+            let metres: Vec<f64> = want.iter().map(|d| d.sqrt() * 0.05).collect();
+            for strip in [1, 2, 3, 7, rows] {
+                for wide in [false, true] {
+                    let got = by(&m, rows, cols, Output::Squared, strip.min(rows), wide);
+                    assert_eq!(got, want, "trial {trial} strip {strip} wide {wide}");
+                    let got = by(&m, rows, cols, Output::Metres(0.05), strip.min(rows), wide);
+                    assert_eq!(got, metres, "trial {trial} strip {strip} wide {wide}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn distance_only_path_matches_the_nearest_feature_path_on_large_masks() {
+        // Grids with several strips at their own strip heights (300 columns: strips of 218
+        // rows; 40 columns: 256), sparse to dense; the path with nearest features is the
+        // column pass and RowPass, code that shares nothing with the distance-only path.
+        let mut state = 4242u64;
+        for (rows, cols) in [(300, 300), (700, 40), (20, 3000), (5, 9000)] {
+            for per_mille in [1, 10, 200, 700] {
+                let m = random_mask(&mut state, rows * cols, per_mille);
+                let want = squared_edt(&m, rows, cols, true).unwrap().squared;
+                let got = squared_edt(&m, rows, cols, false).unwrap().squared;
+                assert!(got == want, "{rows} x {cols} at {per_mille} per mille");
+                let d = distance(&m, rows, cols, 0.1).unwrap();
+                assert!(d.iter().zip(&want).all(|(&d, &w)| d == w.sqrt() * 0.1));
+            }
+        }
+    }
+
+    #[test]
+    fn distances_beyond_the_square_root_table() {
+        // One feature at the left end of a 2 x 5000 grid: the squared distance of [r, c] is
+        // r² + c², up to 1 + 4999² (far beyond the 4096 tabulated), and the distance in metres
+        // is computed as sqrt(r² + c²) * 0.25 whichever way it is found.
+        let cols = 5000;
+        let mut m = vec![0u8; 2 * cols];
+        m[0] = 1;
+        let d = distance(&m, 2, cols, 0.25).unwrap();
+        for (i, &x) in d.iter().enumerate() {
+            let (r, c) = ((i / cols) as f64, (i % cols) as f64);
+            assert_eq!(x, (r * r + c * c).sqrt() * 0.25, "cell {i}");
+        }
+    }
+
+    #[test]
+    fn rows_split_at_features_by_hand() {
+        // A 4 x 5 grid, features '#':       squared distances:
+        //   . . # . .                        4 1 0 1 4
+        //   . . . . .                        4 2 1 2 4   ([1, 0]: 2² from [3, 0], not 1 + 2²)
+        //   . . . . .                        1 2 4 2 1   ([2, 1]: 1 + 1 from [3, 0])
+        //   # . . . #                        0 1 4 1 0
+        // Row 3 is one run, columns 1 to 3, between the features at 0 and 4 (span 4): column
+        // 2's vertical distance, 3, is at least half the span, so it is left out, and [3, 2]
+        // is 4 from the features at its ends, as the brute force says.
+        #[rustfmt::skip]
+        let m = [0, 0, 1, 0, 0,
+                 0, 0, 0, 0, 0,
+                 0, 0, 0, 0, 0,
+                 1, 0, 0, 0, 1];
+        #[rustfmt::skip]
+        let want = [4.0, 1.0, 0.0, 1.0, 4.0,
+                    4.0, 2.0, 1.0, 2.0, 4.0,
+                    1.0, 2.0, 4.0, 2.0, 1.0,
+                    0.0, 1.0, 4.0, 1.0, 0.0];
+        assert_eq!(want.as_slice(), brute(&m, 4, 5));
+        assert_eq!(squared_edt(&m, 4, 5, false).unwrap().squared, want);
+    }
+
+    #[test]
+    fn next_byte_reads_across_words() {
+        // Non-zero at 3 and 17 (a byte of 2 counts too) in 20 bytes: two words and a tail.
+        let mut line = [0u8; 20];
+        line[3] = 1;
+        line[17] = 2;
+        assert_eq!(next_byte(&line, 0, true), 3);
+        assert_eq!(next_byte(&line, 4, true), 17);
+        assert_eq!(next_byte(&line, 18, true), 20);
+        assert_eq!(next_byte(&line, 3, false), 4);
+        let ones = [1u8; 20];
+        assert_eq!(next_byte(&ones, 0, false), 20);
+        assert_eq!(next_byte(&ones, 19, true), 19);
+    }
+
+    #[test]
+    fn distance_into_overwrites_every_value() {
+        let mut state = 99u64;
+        let m = random_mask(&mut state, 37 * 61, 20);
+        let mut out = vec![f64::NAN; 37 * 61];
+        distance_into(&m, 37, 61, 0.5, &mut out).unwrap();
+        assert_eq!(out, distance(&m, 37, 61, 0.5).unwrap());
+        // No feature: infinite everywhere; an empty grid: nothing to write.
+        distance_into(&[0; 6], 2, 3, 0.5, &mut out[..6]).unwrap();
+        assert!(out[..6].iter().all(|x| *x == f64::INFINITY));
+        distance_into(&[], 0, 5, 0.5, &mut []).unwrap();
+    }
+
+    #[test]
+    fn sides_beyond_the_limit_are_too_large() {
+        // 2^30 rows of no columns: nothing to allocate, but a side the kernel does not take.
+        let e = distance_into(&[], 1 << 30, 0, 1.0, &mut []).unwrap_err();
+        assert!(matches!(e, Error::TooLarge(m) if m.contains("at most 1073741823 rows")));
     }
 
     #[test]
