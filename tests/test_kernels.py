@@ -45,6 +45,41 @@ def test_edt_equals_scipy_bit_for_bit(obstacles: np.ndarray) -> None:
     np.testing.assert_array_equal(np.sqrt((rr - idx[0]) ** 2 + (cc - idx[1]) ** 2), d)
 
 
+@settings(max_examples=150, deadline=None)
+@given(
+    st.integers(1, 300),
+    st.integers(1, 300),
+    st.sampled_from([0.0, 0.0005, 0.01, 0.2, 0.7]),
+    st.sampled_from([1.0, 0.05, 0.1, 0.3]),
+    st.integers(0, 2**32 - 1),
+)
+def test_edt_distance_only_equals_scipy_bit_for_bit(
+    rows: int, cols: int, density: float, resolution_m: float, seed: int
+) -> None:
+    # The distance-only path (strips of rows, rows split at obstacles, a square-root table)
+    # on random masks of up to 300 x 300 (several strips), from empty to dense, sparse enough
+    # for distances beyond the table: scipy's distances times the cell size, bit for bit.
+    obstacles = np.random.default_rng(seed).random((rows, cols)) < density
+    before = obstacles.copy()
+    d = distance_transform(obstacles, resolution_m=resolution_m)
+    np.testing.assert_array_equal(obstacles, before)  # read in place, not modified
+    if not obstacles.any():
+        assert np.isinf(d).all()
+        return
+    np.testing.assert_array_equal(d, ndimage.distance_transform_edt(~obstacles) * resolution_m)
+
+
+def test_edt_distance_only_counts_every_non_zero_byte() -> None:
+    # A boolean view of bytes other than 0 and 1 (read in place by the distance-only path),
+    # an integer mask and a float mask give the same distances as the 0/1 mask.
+    raw = np.zeros((6, 7), np.uint8)
+    raw[1, 2], raw[4, 5], raw[0, 6] = 1, 2, 255
+    want = distance_transform(raw != 0)
+    np.testing.assert_array_equal(want, ndimage.distance_transform_edt(raw == 0))
+    for mask in (raw.view(np.bool_), raw, raw.astype(np.float32) * 0.5):
+        np.testing.assert_array_equal(distance_transform(mask), want)
+
+
 def test_edt_memory_layout_does_not_matter() -> None:
     rng = np.random.default_rng(3)
     m = rng.random((30, 50)) < 0.1

@@ -495,7 +495,15 @@ struct Envelope {
     /// `z[k] = zn[k] / zd[k]`: where parabola `k` starts to be lowest (`zd > 0`; `k >= 1`).
     zn: Vec<i64>,
     zd: Vec<i64>,
+    /// A short run's squared distances while they are found by [`Envelope::short_run`], and
+    /// the numbers `0, 1, 2, ...` as `f32`, one for each of its cells.
+    best: [f32; SHORT_RUN],
+    iota: [f32; SHORT_RUN],
 }
+
+/// Runs of at most this many cells, bounded by features on both sides, are found by comparing
+/// every cell with every column ([`Envelope::short_run`]) rather than by the envelope.
+const SHORT_RUN: usize = 32;
 
 impl Envelope {
     fn new(cols: usize) -> Result<Self> {
@@ -507,7 +515,40 @@ impl Envelope {
             f: filled(n, 0, what)?,
             zn: filled(n, 0, what)?,
             zd: filled(n, 1, what)?,
+            best: [0.0; SHORT_RUN],
+            iota: std::array::from_fn(|i| i as f32),
         })
+    }
+
+    /// [`Envelope::run`] for a run of at most [`SHORT_RUN`] cells bounded by features on both
+    /// sides, by brute force in the compiler's vector code: each cell's squared distance is the
+    /// smallest of those to the two bounding features and `(c - q)² + g(q)²` over the run's
+    /// columns `q` below `cap` (the others are never strictly lowest). Every one of these
+    /// numbers is a whole number below `2 * SHORT_RUN²` (`g(q) < cap <= SHORT_RUN / 2 + 1`),
+    /// held and compared exactly in `f32`.
+    #[inline]
+    fn short_run(&mut self, g: &[i32], cap: i32, out: &mut [f64], values: &Values) {
+        let n = g.len();
+        let (best, iota) = (&mut self.best[..n], &self.iota[..n]);
+        let span = (n + 1) as f32;
+        for (b, &c) in best.iter_mut().zip(iota) {
+            // To the feature before the run (c + 1 cells) and after it (n - c cells).
+            let (left, right) = (c + 1.0, span - (c + 1.0));
+            *b = if left < right { left * left } else { right * right };
+        }
+        for (q, &gq) in g.iter().enumerate() {
+            if gq < cap {
+                let (q, fq) = (q as f32, (gq * gq) as f32);
+                for (b, &c) in best.iter_mut().zip(iota) {
+                    let x = c - q;
+                    let d = x * x + fq;
+                    *b = if d < *b { d } else { *b };
+                }
+            }
+        }
+        for (o, &b) in out.iter_mut().zip(best.iter()) {
+            *o = values.get(b as i64);
+        }
     }
 
     /// The output values of the cells `start..end` of a row with vertical distances `g`, none
@@ -529,6 +570,9 @@ impl Envelope {
         } else {
             NO_FEATURE
         };
+        if left && right && end - start <= SHORT_RUN {
+            return self.short_run(&g[start..end], cap, out, values);
+        }
         let mut top = usize::MAX;
         if left {
             self.push::<WIDE>(&mut top, start as i64 - 1, 0);
