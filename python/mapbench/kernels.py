@@ -107,9 +107,13 @@ def distance_transform(
 
     Notes
     -----
-    Equals ``scipy.ndimage.distance_transform_edt(~obstacles) * resolution_m`` (bit for bit at
-    ``resolution_m=1``), computed in linear time by the separable algorithm of Felzenszwalb and
-    Huttenlocher.
+    Equals ``scipy.ndimage.distance_transform_edt(~obstacles) * resolution_m`` bit for bit,
+    computed in linear time by the separable algorithm of Felzenszwalb and Huttenlocher: exact
+    vertical distances, then per row the lower envelope of parabolas, here split at the row's
+    obstacles (each run of free cells needs only its own columns and its two bounding
+    obstacles). Without ``return_indices`` a C-contiguous boolean ``obstacles`` is read in
+    place, and the result is allocated by NumPy (which asks for huge pages for large arrays)
+    and written once.
 
     References
     ----------

@@ -223,7 +223,7 @@ impl RowPass {
 ///
 /// # Errors
 /// [`crate::Error::TooLarge`] when the squared distances (8 bytes a cell) or the nearest
-/// features (8 more) cannot be allocated.
+/// features (8 more) cannot be allocated; without nearest features, as [`distance_into`].
 pub fn squared_edt(features: &[u8], rows: usize, cols: usize, want_nearest: bool) -> Result<Edt> {
     assert_eq!(
         features.len(),
@@ -684,7 +684,8 @@ pub fn clear_of_nonfree(
 /// `resolution_m`; `f64::INFINITY` everywhere when there is no feature.
 ///
 /// # Errors
-/// [`crate::Error::TooLarge`] when the distances (8 bytes a cell) cannot be allocated.
+/// [`crate::Error::TooLarge`] when the distances (8 bytes a cell) or the working memory of
+/// [`distance_into`] cannot be allocated, or a side exceeds 2^30 - 1.
 pub fn distance(features: &[u8], rows: usize, cols: usize, resolution_m: f64) -> Result<Vec<f64>> {
     let mut d = zeroed(rows * cols, "the distance transform's distances")?;
     distance_into(features, rows, cols, resolution_m, &mut d)?;
@@ -696,8 +697,10 @@ pub fn distance(features: &[u8], rows: usize, cols: usize, resolution_m: f64) ->
 /// pages).
 ///
 /// # Errors
-/// [`crate::Error::TooLarge`] when the working memory (about `4 * cols * (rows / 16 + 64)`
-/// bytes) cannot be allocated, or a side exceeds 2^30 - 1.
+/// [`crate::Error::TooLarge`] when a side exceeds 2^30 - 1, or the working memory cannot be
+/// allocated: 4 bytes a column for every strip of 16 to 256 rows (a quarter of a byte a cell
+/// at most), a strip of 4-byte vertical distances (256 KiB, or 64 bytes a column for 4096
+/// columns and more) and 32 bytes a column for the envelope.
 pub fn distance_into(
     features: &[u8],
     rows: usize,
