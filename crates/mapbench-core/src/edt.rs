@@ -316,7 +316,11 @@ fn transform(
         rows * cols,
         "mask size does not match rows x cols"
     );
-    assert_eq!(out.len(), rows * cols, "output size does not match rows x cols");
+    assert_eq!(
+        out.len(),
+        rows * cols,
+        "output size does not match rows x cols"
+    );
     if rows > MAX_SIDE || cols > MAX_SIDE {
         return Err(Error::TooLarge(format!(
             "the distance transform takes at most {MAX_SIDE} rows and columns, got {rows} x {cols}"
@@ -465,9 +469,7 @@ impl Values {
                 let (r, c) = ((rows - 1) as f64, (cols - 1) as f64);
                 let len = (r * r + c * c + 1.0).min(TABLE_LEN as f64) as usize;
                 Values {
-                    table: (0..len)
-                        .map(|f| (f as f64).sqrt() * resolution_m)
-                        .collect(),
+                    table: (0..len).map(|f| (f as f64).sqrt() * resolution_m).collect(),
                     resolution_m: Some(resolution_m),
                 }
             }
@@ -534,7 +536,11 @@ impl Envelope {
         for (b, &c) in best.iter_mut().zip(iota) {
             // To the feature before the run (c + 1 cells) and after it (n - c cells).
             let (left, right) = (c + 1.0, span - (c + 1.0));
-            *b = if left < right { left * left } else { right * right };
+            *b = if left < right {
+                left * left
+            } else {
+                right * right
+            };
         }
         for (q, &gq) in g.iter().enumerate() {
             if gq < cap {
@@ -566,7 +572,8 @@ impl Envelope {
         // Columns at least this high are never strictly lowest (see `transform`); with an
         // open side, only the columns without a feature are left out.
         let cap = if left && right {
-            ((end - start + 1) / 2) as i32
+            // Half the span from the feature at start - 1 to the one at end.
+            ((end - (start - 1)) / 2) as i32
         } else {
             NO_FEATURE
         };
@@ -806,7 +813,14 @@ mod tests {
     }
 
     /// The distance-only path with a given strip height and comparison width.
-    fn by(m: &[u8], rows: usize, cols: usize, output: Output, strip: usize, wide: bool) -> Vec<f64> {
+    fn by(
+        m: &[u8],
+        rows: usize,
+        cols: usize,
+        output: Output,
+        strip: usize,
+        wide: bool,
+    ) -> Vec<f64> {
         let mut out = vec![f64::NAN; rows * cols];
         transform_by(m, rows, cols, output, &mut out, strip, wide).unwrap();
         out
