@@ -126,3 +126,32 @@ def test_fast_kernels_are_the_reference_within_tolerance(
         diff = np.abs(fast.astype(np.float64) - ref)
         assert diff.max() <= 1e-6, f"{preset}: {diff.max():.3g}"
         assert (_three_valued(fast) == _three_valued(ref)).all(), preset
+
+
+@pytest.mark.shared_data
+def test_fast_kernels_are_the_reference_on_a_real_sonar_log(
+    shared_data: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The Udacity 8-sonar log (../shared/data/logs): every sonar preset's map from the fast
+    # kernels equals the reference kernel's within 1e-6 with the same three-valued cells
+    # (measured: identical float32 maps).
+    from mapbench import _core
+    from mapbench.builders import presets
+    from mapbench.logs import read_udacity_sonar
+
+    logs = shared_data / "logs"
+    log = read_udacity_sonar(
+        logs / "udacity-sonar-measurement.txt", logs / "udacity-sonar-poses.txt"
+    )
+    for preset in sorted(SONAR_DIGESTS):
+        fast = build_map(log, preset, resolution_m=0.1).data
+        with monkeypatch.context() as m:
+            m.setattr(
+                presets,
+                "_kernel_class",
+                lambda: functools.partial(_core.GridBuilder, reference=True),
+            )
+            ref = build_map(log, preset, resolution_m=0.1).data
+        assert (ref != 0.5).mean() > 0.3, preset
+        assert np.abs(fast.astype(np.float64) - ref).max() <= 1e-6, preset
+        assert (_three_valued(fast) == _three_valued(ref)).all(), preset
