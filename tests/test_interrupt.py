@@ -36,6 +36,15 @@ class Stuck:
 CLI = "import sys; from mapbench.cli import main; sys.exit(main())"
 
 
+def _sigint_by_default() -> None:
+    """SIGINT to its default action in the runner (before it starts Python), as in a
+    terminal's foreground job. A shell without job control starts a background job (``cmd &``)
+    with SIGINT ignored, a test run started that way passes it on, and a Python that starts
+    with SIGINT ignored keeps ignoring it (no KeyboardInterrupt): the test would then time out
+    whatever the CLI does (what the failures of this test in background runs were)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _ok_rows(db: Path) -> int:
     return _count(db, "WHERE status = 'ok'")
 
@@ -62,6 +71,7 @@ def test_ctrl_c_is_one_line_exit_130_and_resumable(
             stdout=out_f,
             stderr=err_f,
             start_new_session=True,
+            preexec_fn=_sigint_by_default,
             env={**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS), *sys.path])},
         )
     try:
