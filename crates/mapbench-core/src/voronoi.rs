@@ -26,6 +26,12 @@
 //! The graph turns the skeleton into nodes (clusters of skeleton cells with other than two
 //! skeleton neighbours: junctions and dead ends) and edges (the chains of cells between them),
 //! then prunes spurs shorter than a given length.
+//!
+//! The thinning keeps its per-cell state in two bit planes (foreground; queueable) over the grid
+//! framed by empty cells, so that a cell's eight neighbours are three reads of a few bits from
+//! memory an eighth the size of a byte a cell, with no bounds tests; the graph keeps one byte a
+//! cell (skeleton, node cluster, walked) over the framed grid, and finds a cluster's number by
+//! binary search in the sorted list of cluster cells.
 
 use crate::alloc::{filled, push, zeroed};
 use crate::edt::{column_pass, RowPass, RowStore};
@@ -91,69 +97,99 @@ fn simple_table() -> [bool; 256] {
     table
 }
 
-/// Bits of the per-cell state of the thinning: foreground, anchor, queued (one byte a cell for
-/// the three).
-const FG: u8 = 1;
-const ANCHOR: u8 = 2;
-const QUEUED: u8 = 4;
+/// Bit of the 3 x 3 window index (see [`Planes::window`]) that holds neighbour `N8[i]`: the
+/// window's bits 0-2 are the row above (dr = +1) from west to east, 3-5 the cell's own row,
+/// 6-8 the row below.
+const WINDOW_BIT: [usize; 8] = [1, 2, 5, 8, 7, 6, 3, 0];
 
-/// The foreground (bit `FG`) configuration of the 8 neighbours of `(r, c)`.
-#[inline]
-fn neighbour_config(mask: &[u8], rows: usize, cols: usize, r: usize, c: usize) -> usize {
-    let mut config = 0usize;
-    for (i, &(dr, dc)) in N8.iter().enumerate() {
-        let (rr, cc) = (r as i64 + dr, c as i64 + dc);
-        if rr >= 0 && cc >= 0 && (rr as usize) < rows && (cc as usize) < cols {
-            config |= ((mask[rr as usize * cols + cc as usize] & FG) as usize) << i;
+/// The neighbour configuration (bit i = neighbour `N8[i]`, as in [`simple_table`]) of each
+/// 3 x 3 window index.
+fn window_configs() -> [u8; 512] {
+    let mut out = [0u8; 512];
+    for (w, o) in out.iter_mut().enumerate() {
+        for (i, &b) in WINDOW_BIT.iter().enumerate() {
+            *o |= ((w >> b & 1) as u8) << i;
         }
     }
-    config
+    out
 }
 
-/// Marks the anchors of row `r`: of each pair of foreground neighbours `p` (in row `r`) and `q`
-/// (right of it, or below it in row `r + 1`, whose nearest obstacles are `below`) whose nearest
-/// obstacles are far apart, the one on the far side of their bisector.
-#[allow(clippy::too_many_arguments)]
-fn mark_anchors(
-    free: &[u8],
-    sq: &SquaredClearance,
-    min_sq: f64,
-    cols: usize,
-    r: usize,
-    here: &[i64],
-    below: Option<&[i64]>,
-    state: &mut [u8],
-) {
-    let fg = |i: usize| free[i] != 0 && sq.get(i) >= min_sq;
-    let coords = |i: i64| (i / cols as i64, i % cols as i64);
-    for c in 0..cols {
-        let p = r * cols + c;
-        let np = here[c];
-        if !fg(p) || np < 0 {
-            continue;
+/// Exact `n / d` and `n % d` for `n, d < 2^32` by one multiplication: `floor(n * m / 2^64)`
+/// with `m = ceil(2^64 / d)` errs by less than `n / 2^64 < 2^-32 <= 1 / d` above `n / d`,
+/// too little to pass the next whole number.
+#[derive(Clone, Copy)]
+struct Divider {
+    d: usize,
+    m: u128,
+}
+
+impl Divider {
+    fn new(d: usize) -> Self {
+        let d = d.max(1);
+        Divider {
+            d,
+            m: (1u128 << 64).div_ceil(d as u128),
         }
-        let right = (c + 1 < cols).then(|| (p + 1, here[c + 1]));
-        let down = below.map(|b| (p + cols, b[c]));
-        for (q, nq) in [right, down].into_iter().flatten() {
-            if !fg(q) || nq == np || nq < 0 {
-                continue;
-            }
-            let (fpr, fpc) = coords(np);
-            let (fqr, fqc) = coords(nq);
-            let (dr, dc) = (fpr - fqr, fpc - fqc);
-            let chord_sq = (dr * dr + dc * dc) as f64;
-            if chord_sq <= 2.0 || chord_sq <= sq.get(p).min(sq.get(q)) {
-                continue;
-            }
-            let (pr, pc) = coords(p as i64);
-            let (qr, qc) = coords(q as i64);
-            let crit = (pr + qr - fpr - fqr) * dr + (pc + qc - fpc - fqc) * dc;
-            if crit > 0 {
-                state[q] |= ANCHOR;
-            } else {
-                state[p] |= ANCHOR;
-            }
+    }
+
+    #[inline]
+    fn div_rem(self, n: usize) -> (usize, usize) {
+        let q = ((n as u128 * self.m) >> 64) as usize;
+        (q, n - q * self.d)
+    }
+}
+
+/// A squared clearance [cells²] as stored: `u32` (`u32::MAX` for none) or `f64`
+/// (`INFINITY` for none); finite values are whole numbers.
+trait Sq: Copy {
+    /// The value for "no non-free cell at all".
+    const NONE: Self;
+    /// The value as `f64` (`INFINITY` for none).
+    fn value(self) -> f64;
+    /// The whole number of cells², `None` for none.
+    fn whole(self) -> Option<u64>;
+    /// From a squared distance of [`RowPass`] (a whole number or `INFINITY`).
+    fn from_f64(d: f64) -> Self;
+}
+
+impl Sq for u32 {
+    const NONE: Self = u32::MAX;
+    #[inline]
+    fn value(self) -> f64 {
+        if self == u32::MAX {
+            f64::INFINITY
+        } else {
+            f64::from(self)
         }
+    }
+    #[inline]
+    fn whole(self) -> Option<u64> {
+        (self != u32::MAX).then_some(u64::from(self))
+    }
+    #[inline]
+    fn from_f64(d: f64) -> Self {
+        // Finite values are whole numbers below the squared diagonal, under u32::MAX.
+        if d.is_finite() {
+            d as u32
+        } else {
+            u32::MAX
+        }
+    }
+}
+
+impl Sq for f64 {
+    const NONE: Self = f64::INFINITY;
+    #[inline]
+    fn value(self) -> f64 {
+        self
+    }
+    #[inline]
+    fn whole(self) -> Option<u64> {
+        self.is_finite().then_some(self as u64)
+    }
+    #[inline]
+    fn from_f64(d: f64) -> Self {
+        d
     }
 }
 
@@ -171,13 +207,7 @@ impl SquaredClearance {
     #[inline]
     pub fn get(&self, i: usize) -> f64 {
         match self {
-            SquaredClearance::Small(v) => {
-                if v[i] == u32::MAX {
-                    f64::INFINITY
-                } else {
-                    f64::from(v[i])
-                }
-            }
+            SquaredClearance::Small(v) => v[i].value(),
             SquaredClearance::Large(v) => v[i],
         }
     }
@@ -191,12 +221,194 @@ pub struct Skeleton {
     pub clearance_sq: SquaredClearance,
 }
 
+/// How many cells ahead in its bucket the thinning asks for a cell's memory.
+const PREFETCH_AHEAD: usize = 16;
+
+/// Asks the processor to bring the cache line of `v[i]` closer (a hint: no effect on results).
+#[inline(always)]
+fn prefetch<T>(v: &[T], i: usize) {
+    #[cfg(target_arch = "x86_64")]
+    if i < v.len() {
+        // SAFETY: a prefetch never faults and changes no memory; the address is in `v`.
+        unsafe {
+            std::arch::x86_64::_mm_prefetch(
+                v.as_ptr().add(i) as *const i8,
+                std::arch::x86_64::_MM_HINT_T0,
+            )
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (v, i);
+}
+
+/// The foreground plane of [`Planes`].
+const FG: usize = 0;
+/// The queueable plane of [`Planes`]: foreground, not an anchor, not in the queue (during the
+/// feature transform, before the thinning starts: the anchors).
+const PUSH: usize = 1;
+
+/// Two bit planes over the grid framed by empty cells: each row of `wr` words per plane starts
+/// with one empty word (the frame on the west: column `c` is bit `64 + c` of its row), ends with
+/// at least one empty bit, and the rows are framed by an empty row above and below (grid row `r`
+/// is plane row `r + 1`). The planes' words are interleaved (foreground, queueable) so that one
+/// cell's bits of both share a cache line.
+struct Planes {
+    wr: usize,
+    bits: Vec<u64>,
+}
+
+impl Planes {
+    fn new(rows: usize, cols: usize) -> Result<Self> {
+        let wr = 1 + (cols + 1).div_ceil(64);
+        // Two words more, read (never used) by the window of the last row's last word.
+        let words = (rows + 2)
+            .checked_mul(2 * wr)
+            .and_then(|w| w.checked_add(2))
+            .ok_or_else(|| Error::TooLarge("the Voronoi skeleton's bit planes".into()))?;
+        Ok(Planes {
+            wr,
+            bits: zeroed(words, "the Voronoi skeleton's bit planes")?,
+        })
+    }
+
+    /// Index of the word of `plane` holding bit `b` of plane row `r1`.
+    #[inline]
+    fn word(&self, plane: usize, r1: usize, b: usize) -> usize {
+        (r1 * self.wr + (b >> 6)) * 2 + plane
+    }
+
+    /// Bits `64 + c - 1 ..= 64 + c + 1` (columns `c - 1 ..= c + 1`) of plane row `r1`.
+    #[inline]
+    fn triple(&self, plane: usize, r1: usize, c: usize) -> usize {
+        let b = 63 + c;
+        let i = self.word(plane, r1, b);
+        let pair = (u128::from(self.bits[i + 2]) << 64) | u128::from(self.bits[i]);
+        (pair >> (b & 63)) as usize & 7
+    }
+
+    /// The 3 x 3 window of `plane` around grid cell `(r, c)`: bits 0-2 the row above (r + 1)
+    /// from west to east, 3-5 the cell's row, 6-8 the row below.
+    #[inline]
+    fn window(&self, plane: usize, r: usize, c: usize) -> usize {
+        self.triple(plane, r + 2, c)
+            | self.triple(plane, r + 1, c) << 3
+            | self.triple(plane, r, c) << 6
+    }
+
+    #[inline]
+    fn set(&mut self, plane: usize, r: usize, c: usize) {
+        let i = self.word(plane, r + 1, 64 + c);
+        self.bits[i] |= 1 << (c & 63);
+    }
+
+    #[inline]
+    fn clear(&mut self, plane: usize, r: usize, c: usize) {
+        let i = self.word(plane, r + 1, 64 + c);
+        self.bits[i] &= !(1 << (c & 63));
+    }
+
+    #[inline]
+    fn get(&self, plane: usize, r: usize, c: usize) -> bool {
+        self.bits[self.word(plane, r + 1, 64 + c)] >> (c & 63) & 1 == 1
+    }
+}
+
+/// The nearest obstacle cell of each cell of a row, as (row, column); (-1, -1) for none.
+#[derive(Clone, Default)]
+struct Nearest {
+    row: Vec<i64>,
+    col: Vec<i64>,
+}
+
+impl Nearest {
+    fn new(cols: usize) -> Self {
+        Nearest {
+            row: vec![-1; cols],
+            col: vec![-1; cols],
+        }
+    }
+
+    /// From the flat indices of [`RowPass::run`] (-1 for none).
+    fn set(&mut self, flat: &[i64], div: Divider) {
+        for ((r, c), &f) in self.row.iter_mut().zip(self.col.iter_mut()).zip(flat) {
+            (*r, *c) = if f < 0 {
+                (-1, -1)
+            } else {
+                let (fr, fc) = div.div_rem(f as usize);
+                (fr as i64, fc as i64)
+            };
+        }
+    }
+}
+
+/// Marks the anchors of row `r` in the `PUSH` plane: of each pair of foreground neighbours `p`
+/// (in row `r`, nearest obstacles `here`) and `q` (right of it, or below it in row `r + 1`,
+/// whose nearest obstacles are `below`) whose nearest obstacles are far apart, the one on the
+/// far side of their bisector.
+fn mark_anchors<T: Sq>(
+    planes: &mut Planes,
+    sq: &[T],
+    cols: usize,
+    r: usize,
+    here: &Nearest,
+    below: Option<&Nearest>,
+) {
+    let ri = r as i64;
+    for c in 0..cols {
+        let (fpr, fpc) = (here.row[c], here.col[c]);
+        if fpr < 0 || !planes.get(FG, r, c) {
+            continue;
+        }
+        let p = r * cols + c;
+        let ci = c as i64;
+        // (q's cell, its row and column, its nearest obstacle).
+        let right = (c + 1 < cols).then(|| (p + 1, ri, ci + 1, here.row[c + 1], here.col[c + 1]));
+        let down = below.map(|b| (p + cols, ri + 1, ci, b.row[c], b.col[c]));
+        for (q, qr, qc, fqr, fqc) in [right, down].into_iter().flatten() {
+            if fqr < 0 || (fqr, fqc) == (fpr, fpc) || !planes.get(FG, qr as usize, qc as usize) {
+                continue;
+            }
+            let (dr, dc) = (fpr - fqr, fpc - fqc);
+            let chord_sq = (dr * dr + dc * dc) as f64;
+            if chord_sq <= 2.0 || chord_sq <= sq[p].value().min(sq[q].value()) {
+                continue;
+            }
+            let crit = (ri + qr - fpr - fqr) * dr + (ci + qc - fpc - fqc) * dc;
+            if crit > 0 {
+                planes.set(PUSH, qr as usize, qc as usize);
+            } else {
+                planes.set(PUSH, r, c);
+            }
+        }
+    }
+}
+
+/// The foreground bits of row `r` (free cells whose squared clearance is at least `min_sq`)
+/// into the `FG` plane; returns the largest finite squared clearance among them.
+fn foreground_row<T: Sq>(planes: &mut Planes, free: &[u8], sq: &[T], min_sq: f64, r: usize) -> u64 {
+    let mut max_sq = 0u64;
+    let first = planes.word(FG, r + 1, 64);
+    for (j, (f, s)) in free.chunks(64).zip(sq.chunks(64)).enumerate() {
+        let mut word = 0u64;
+        for (i, (&fi, &si)) in f.iter().zip(s).enumerate() {
+            let fg = fi != 0 && si.value() >= min_sq;
+            word |= u64::from(fg) << i;
+            if fg {
+                max_sq = max_sq.max(si.whole().unwrap_or(0));
+            }
+        }
+        planes.bits[first + 2 * j] = word;
+    }
+    max_sq
+}
+
 /// The Voronoi skeleton of the traversable space: free cells (`free != 0`) whose clearance, the
 /// distance to the nearest non-free cell, is at least `min_clearance_cells`.
 ///
 /// # Errors
-/// [`Error::TooLarge`] when the clearance (4 or 8 bytes a cell), the state (1) or the thinning's
-/// queue cannot be allocated.
+/// [`Error::TooLarge`] when the grid has `2^32` cells or more, or the clearance (4 or 8 bytes a
+/// cell), the bit planes (1/4 byte), the skeleton (1) or the thinning's queue cannot be
+/// allocated.
 pub fn skeleton(
     free: &[u8],
     rows: usize,
@@ -205,77 +417,95 @@ pub fn skeleton(
 ) -> Result<Skeleton> {
     let n = rows * cols;
     assert_eq!(free.len(), n, "mask size does not match rows x cols");
-    // The squared clearance, with the anchors found row by row as the distance transform's
-    // second pass completes each row: the anchor test of row r needs the nearest obstacles of
-    // rows r and r + 1 only, so two rows of them are kept instead of a full-size array. The
-    // column pass keeps its rows in the clearance buffer, which each row of the second pass
+    if n > u32::MAX as usize {
+        return Err(Error::TooLarge(format!(
+            "the Voronoi skeleton takes grids of fewer than 2^32 cells, not {rows} x {cols}"
+        )));
+    }
+    // The column pass keeps its rows in the clearance buffer, which each row of the second pass
     // reads (through a copy of the row) before overwriting it.
     let diag_sq = (rows.saturating_sub(1) as u128).pow(2) + (cols.saturating_sub(1) as u128).pow(2);
-    let mut sq = if diag_sq < u32::MAX as u128 {
-        let mut v = filled(n, u32::MAX, "the Voronoi skeleton's clearance")?;
+    const CLEARANCE: &str = "the Voronoi skeleton's clearance";
+    if diag_sq < u32::MAX as u128 {
+        let mut v = filled(n, u32::MAX, CLEARANCE)?;
         column_pass(free, rows, cols, |f| f == 0, v.as_mut_slice());
-        SquaredClearance::Small(v)
+        let mask = thinned(free, rows, cols, min_clearance_cells, &mut v)?;
+        Ok(Skeleton {
+            mask,
+            clearance_sq: SquaredClearance::Small(v),
+        })
     } else {
-        let mut v = filled(n, f64::INFINITY, "the Voronoi skeleton's clearance")?;
+        let mut v = filled(n, f64::INFINITY, CLEARANCE)?;
         column_pass(free, rows, cols, |f| f == 0, v.as_mut_slice());
-        SquaredClearance::Large(v)
-    };
+        let mask = thinned(free, rows, cols, min_clearance_cells, &mut v)?;
+        Ok(Skeleton {
+            mask,
+            clearance_sq: SquaredClearance::Large(v),
+        })
+    }
+}
+
+/// The skeleton mask, from the column pass's rows in `sq`, which it turns into the squared
+/// clearances.
+fn thinned<T: Sq>(
+    free: &[u8],
+    rows: usize,
+    cols: usize,
+    min_clearance_cells: f64,
+    sq: &mut [T],
+) -> Result<Vec<u8>>
+where
+    [T]: RowStore,
+{
+    let n = rows * cols;
     let min_sq = min_clearance_cells * min_clearance_cells;
-    let mut state = zeroed(n, "the Voronoi skeleton's state")?;
-    let mut pass = RowPass::new(cols);
-    let mut line_u32 = vec![u32::MAX; cols];
-    let mut line = vec![f64::INFINITY; cols];
-    let mut prev = vec![-1i64; cols];
-    let mut cur = vec![-1i64; cols];
-    for r in 0..rows {
-        let span = r * cols..(r + 1) * cols;
-        match &mut sq {
-            SquaredClearance::Small(v) => {
-                let out = &mut v[span];
-                line_u32.copy_from_slice(out);
-                pass.run(
-                    r,
-                    |c| RowStore::get(line_u32.as_slice(), c),
-                    &mut line,
-                    Some(&mut cur),
-                );
-                for (o, &d) in out.iter_mut().zip(&line) {
-                    // Finite values are whole numbers below diag_sq < u32::MAX.
-                    *o = if d.is_finite() { d as u32 } else { u32::MAX };
-                }
-            }
-            SquaredClearance::Large(v) => {
-                let out = &mut v[span];
-                line.copy_from_slice(out);
-                pass.run(
-                    r,
-                    |c| RowStore::get(line.as_slice(), c),
-                    out,
-                    Some(&mut cur),
-                );
-            }
-        }
-        if r > 0 {
-            mark_anchors(
-                free,
-                &sq,
-                min_sq,
-                cols,
-                r - 1,
-                &prev,
-                Some(&cur),
-                &mut state,
+    let div = Divider::new(cols);
+    let mut planes = Planes::new(rows, cols)?;
+    // The squared clearance, the foreground and the anchors row by row as the distance
+    // transform's second pass completes each row: the anchor test of row r needs the nearest
+    // obstacles of rows r and r + 1 only, so two rows of them are kept instead of a full-size
+    // array.
+    let mut max_sq = 0u64;
+    {
+        let mut pass = RowPass::new(cols);
+        let mut copy = vec![T::NONE; cols];
+        let mut line = vec![f64::INFINITY; cols];
+        let mut flat = vec![-1i64; cols];
+        let mut prev = Nearest::new(cols);
+        let mut cur = Nearest::new(cols);
+        for r in 0..rows {
+            let span = r * cols..(r + 1) * cols;
+            let out = &mut sq[span.clone()];
+            copy.copy_from_slice(out);
+            pass.run(
+                r,
+                |c| RowStore::get(copy.as_slice(), c),
+                &mut line,
+                Some(&mut flat),
             );
+            for (o, &d) in out.iter_mut().zip(&line) {
+                *o = T::from_f64(d);
+            }
+            cur.set(&flat, div);
+            max_sq = max_sq.max(foreground_row(
+                &mut planes,
+                &free[span.clone()],
+                out,
+                min_sq,
+                r,
+            ));
+            if r > 0 {
+                mark_anchors(&mut planes, sq, cols, r - 1, &prev, Some(&cur));
+            }
+            std::mem::swap(&mut prev, &mut cur);
         }
-        std::mem::swap(&mut prev, &mut cur);
-    }
-    if rows > 0 {
-        mark_anchors(free, &sq, min_sq, cols, rows - 1, &prev, None, &mut state);
-    }
-    for (i, s) in state.iter_mut().enumerate() {
-        if free[i] != 0 && sq.get(i) >= min_sq {
-            *s |= FG;
+        if rows > 0 {
+            mark_anchors(&mut planes, sq, cols, rows - 1, &prev, None);
         }
+    }
+    // The queueable plane: foreground cells that are not anchors.
+    for pair in planes.bits.chunks_exact_mut(2) {
+        pair[1] = pair[0] & !pair[1];
     }
 
     // Distance-ordered homotopic thinning with a bucket queue over the squared clearance (whole
@@ -284,20 +514,10 @@ pub fn skeleton(
     // (a neighbour of a removed cell that was not simple before) is taken at the current level,
     // as in Pudney's algorithm. Very open maps (clearance over 1024 cells) share buckets
     // between neighbouring clearances, so the bucket table stays small.
-    let simple = simple_table();
-    let max_sq = (0..n)
-        .filter(|&i| state[i] & FG != 0 && sq.get(i).is_finite())
-        .map(|i| sq.get(i) as u64)
-        .max()
-        .unwrap_or(0);
     const MAX_BUCKETS: u64 = 1 << 20;
     let levels = (max_sq + 2).min(MAX_BUCKETS) as usize;
-    let key = |i: usize| -> usize {
-        let k = if sq.get(i).is_finite() {
-            sq.get(i) as u64
-        } else {
-            max_sq + 1
-        };
+    let key = |v: T| -> usize {
+        let k = v.whole().unwrap_or(max_sq + 1);
         if max_sq + 2 <= MAX_BUCKETS {
             k as usize
         } else {
@@ -306,47 +526,81 @@ pub fn skeleton(
     };
     const QUEUE: &str = "the Voronoi skeleton's thinning queue";
     let mut buckets: Vec<Vec<u32>> = filled(levels, Vec::new(), QUEUE)?;
+    // The first cells queued, in raster order: queueable cells with a neighbour outside the
+    // foreground.
+    let wr = planes.wr;
     for r in 0..rows {
-        for c in 0..cols {
-            let p = r * cols + c;
-            if state[p] & (FG | ANCHOR) == FG && neighbour_config(&state, rows, cols, r, c) != 255 {
-                state[p] |= QUEUED;
-                push(&mut buckets[key(p)], p as u32, QUEUE)?;
+        for j in 1..wr {
+            let w = |dr: usize, dj: usize| planes.bits[planes.word(FG, r + dr, 64 * (j + dj - 1))];
+            // The foreground of a row shifted so that bit i holds column i - 1 (west) / i + 1.
+            let west = |dr: usize| w(dr, 1) << 1 | w(dr, 0) >> 63;
+            let east = |dr: usize| w(dr, 1) >> 1 | w(dr, 2) << 63;
+            let inner = (0..3).fold(!0u64, |acc, dr| acc & west(dr) & east(dr)) & w(0, 1) & w(2, 1);
+            let i = planes.word(PUSH, r + 1, 64 * j);
+            let mut first = planes.bits[i] & !inner;
+            planes.bits[i] &= !first;
+            while first != 0 {
+                let c = 64 * (j - 1) + first.trailing_zeros() as usize;
+                first &= first - 1;
+                let p = r * cols + c;
+                push(&mut buckets[key(sq[p])], p as u32, QUEUE)?;
             }
         }
     }
+    let simple = simple_table();
+    let configs = window_configs();
+    let simple_window: Vec<bool> = configs.iter().map(|&k| simple[k as usize]).collect();
+    // Flat offsets of the neighbours.
+    let step = N8.map(|(dr, dc)| dr as isize * cols as isize + dc as isize);
     for level in 0..levels {
         let mut i = 0;
         while i < buckets[level].len() {
             let p = buckets[level][i] as usize;
+            if let Some(&ahead) = buckets[level].get(i + PREFETCH_AHEAD) {
+                let (ar, ac) = div.div_rem(ahead as usize);
+                for dr in 0..3 {
+                    prefetch(&planes.bits, planes.word(FG, ar + dr, 64 + ac));
+                }
+                let ahead = ahead as usize;
+                prefetch(sq, ahead.saturating_sub(cols));
+                prefetch(sq, ahead);
+                prefetch(sq, ahead + cols);
+            }
             i += 1;
-            state[p] &= !QUEUED;
-            let (r, c) = (p / cols, p % cols);
-            if state[p] & FG == 0 || !simple[neighbour_config(&state, rows, cols, r, c)] {
+            let (r, c) = div.div_rem(p);
+            if !simple_window[planes.window(FG, r, c)] {
+                // Out of the queue, still foreground: queueable again.
+                planes.set(PUSH, r, c);
                 continue;
             }
-            state[p] &= !FG;
-            for &(dr, dc) in &N8 {
-                let (rr, cc) = (r as i64 + dr, c as i64 + dc);
-                if rr < 0 || cc < 0 || rr as usize >= rows || cc as usize >= cols {
-                    continue;
-                }
-                let q = rr as usize * cols + cc as usize;
-                if state[q] & (FG | ANCHOR | QUEUED) == FG {
-                    state[q] |= QUEUED;
-                    push(&mut buckets[key(q).max(level)], q as u32, QUEUE)?;
-                }
+            planes.clear(FG, r, c);
+            let mut around = configs[planes.window(PUSH, r, c)];
+            while around != 0 {
+                let k = around.trailing_zeros() as usize;
+                around &= around - 1;
+                let (dr, dc) = N8[k];
+                let (qr, qc) = ((r as i64 + dr) as usize, (c as i64 + dc) as usize);
+                planes.clear(PUSH, qr, qc);
+                let q = p.wrapping_add_signed(step[k]);
+                push(&mut buckets[key(sq[q]).max(level)], q as u32, QUEUE)?;
             }
         }
         buckets[level] = Vec::new();
     }
-    for s in state.iter_mut() {
-        *s &= FG;
+    drop(buckets);
+    // The skeleton: the foreground left.
+    let mut mask: Vec<u8> = zeroed(n, "the Voronoi skeleton")?;
+    for r in 0..rows {
+        for j in 1..wr {
+            let mut word = planes.bits[planes.word(FG, r + 1, 64 * j)];
+            while word != 0 {
+                let c = 64 * (j - 1) + word.trailing_zeros() as usize;
+                word &= word - 1;
+                mask[r * cols + c] = 1;
+            }
+        }
     }
-    Ok(Skeleton {
-        mask: state,
-        clearance_sq: sq,
-    })
+    Ok(mask)
 }
 
 /// What a graph node is.
@@ -399,102 +653,113 @@ pub struct Graph {
     pub edges: Vec<Edge>,
 }
 
-fn step_length(a: usize, b: usize, cols: usize) -> f64 {
-    let (ar, ac) = ((a / cols) as i64, (a % cols) as i64);
-    let (br, bc) = ((b / cols) as i64, (b % cols) as i64);
-    let d = (ar - br).abs() + (ac - bc).abs();
-    match d {
+/// Length of the step between cells `a` and `b` [cells] (row and column by `div`, dividing by
+/// the grid's columns): 1 along an axis, sqrt(2) diagonally, the Euclidean distance otherwise.
+fn step_length(a: usize, b: usize, div: Divider) -> f64 {
+    let (ar, ac) = div.div_rem(a);
+    let (br, bc) = div.div_rem(b);
+    let (dr, dc) = ((ar as i64 - br as i64).abs(), (ac as i64 - bc as i64).abs());
+    match dr + dc {
         0 => 0.0,
         1 => 1.0,
-        2 if (ar - br).abs() == 1 => std::f64::consts::SQRT_2,
-        _ => (((ar - br).pow(2) + (ac - bc).pow(2)) as f64).sqrt(),
+        2 if dr == 1 => std::f64::consts::SQRT_2,
+        _ => ((dr * dr + dc * dc) as f64).sqrt(),
     }
 }
 
-fn polyline_length(cells: &[usize], cols: usize) -> f64 {
-    cells
-        .windows(2)
-        .map(|w| step_length(w[0], w[1], cols))
-        .sum()
+fn polyline_length(cells: &[usize], div: Divider) -> f64 {
+    cells.windows(2).map(|w| step_length(w[0], w[1], div)).sum()
 }
 
-const NONE: u32 = u32::MAX;
+/// Bits of the graph's per-cell state over the framed grid: skeleton cell, node cluster cell,
+/// walked chain cell; bits 4-7 the number of skeleton neighbours.
+const SKEL: u8 = 1;
+const CLUSTER: u8 = 2;
+const VISITED: u8 = 4;
+const DEGREE_SHIFT: u8 = 4;
 
-/// The node cluster of each cell that is in one (few cells are: a map, not a full-size array).
-#[derive(Default)]
-struct Clusters(std::collections::HashMap<usize, u32>);
-
-impl Clusters {
-    /// The cluster of cell `p`, `NONE` when it is in none.
-    #[inline]
-    fn get(&self, p: usize) -> u32 {
-        self.0.get(&p).copied().unwrap_or(NONE)
-    }
-
-    /// Errors: [`Error::TooLarge`] when the map cannot grow.
-    fn set(&mut self, p: usize, id: usize) -> Result<()> {
-        if self.0.len() == self.0.capacity() {
-            // HashMap::try_reserve(1) at full capacity grows geometrically, as insert would.
-            self.0.try_reserve(1).map_err(|_| {
-                Error::TooLarge(format!(
-                    "the Voronoi graph's node clusters cannot grow beyond {} cells",
-                    self.0.len()
-                ))
-            })?;
-        }
-        self.0.insert(p, id as u32);
-        Ok(())
-    }
+/// A cell as its index in the framed grid (`f`) and in the grid (`p`).
+#[derive(Clone, Copy, PartialEq, Eq)]
+struct Cell {
+    f: usize,
+    p: usize,
 }
 
+/// The skeleton over the framed grid (one empty cell around it, so that every skeleton cell
+/// has 8 neighbours in the grid), with the node cluster of each cluster cell.
 struct Walker<'a> {
-    mask: &'a [u8],
-    rows: usize,
-    cols: usize,
+    state: Vec<u8>,
+    /// Offsets of the neighbours `N8` in the framed grid and in the grid.
+    framed_step: [isize; 8],
+    step: [isize; 8],
+    /// (framed cell, cluster) of every cluster cell, sorted by cell: the first clusters, then the
+    /// loop nodes (made in raster order, so sorted too).
+    clusters: Vec<(u32, u32)>,
+    loops: Vec<(u32, u32)>,
     clearance_sq: &'a SquaredClearance,
+    div: Divider,
 }
 
 impl Walker<'_> {
-    fn neighbours(&self, p: usize) -> impl Iterator<Item = usize> + '_ {
-        let (r, c) = ((p / self.cols) as i64, (p % self.cols) as i64);
-        N8.iter().filter_map(move |&(dr, dc)| {
-            let (rr, cc) = (r + dr, c + dc);
-            if rr < 0 || cc < 0 || rr as usize >= self.rows || cc as usize >= self.cols {
-                return None;
-            }
-            let q = rr as usize * self.cols + cc as usize;
-            (self.mask[q] != 0).then_some(q)
-        })
+    #[inline]
+    fn neighbour(&self, a: Cell, k: usize) -> Cell {
+        Cell {
+            f: a.f.wrapping_add_signed(self.framed_step[k]),
+            p: a.p.wrapping_add_signed(self.step[k]),
+        }
+    }
+
+    /// The skeleton neighbours of `a`, in the order of `N8`.
+    fn neighbours(&self, a: Cell) -> impl Iterator<Item = Cell> + '_ {
+        (0..8)
+            .map(move |k| self.neighbour(a, k))
+            .filter(|q| self.state[q.f] & SKEL != 0)
+    }
+
+    #[inline]
+    fn in_cluster(&self, a: Cell) -> bool {
+        self.state[a.f] & CLUSTER != 0
+    }
+
+    /// The node of cluster cell `a`.
+    fn cluster(&self, a: Cell) -> usize {
+        let f = a.f as u32;
+        let find = |list: &[(u32, u32)]| {
+            list.binary_search_by_key(&f, |&(cell, _)| cell)
+                .ok()
+                .map(|i| list[i].1 as usize)
+        };
+        find(&self.clusters)
+            .or_else(|| find(&self.loops))
+            .expect("a cluster cell is listed")
     }
 
     /// Walks the chain that leaves node `start_node`'s cluster cell `from` through `first`,
     /// until it enters a cluster.
     fn trace(
-        &self,
+        &mut self,
         start_node: usize,
-        first: usize,
-        from: usize,
-        cluster: &Clusters,
+        first: Cell,
+        from: Cell,
         nodes: &[Node],
-        visited: &mut [bool],
     ) -> Result<Edge> {
         const CELLS: &str = "a Voronoi graph edge's cells";
         let mut cells = filled(2, nodes[start_node].cell, CELLS)?;
-        cells[1] = from;
+        cells[1] = from.p;
         let (mut prev, mut cur) = (from, first);
         let end_node;
         loop {
-            push(&mut cells, cur, CELLS)?;
-            if cluster.get(cur) != NONE {
-                end_node = cluster.get(cur) as usize;
+            push(&mut cells, cur.p, CELLS)?;
+            if self.in_cluster(cur) {
+                end_node = self.cluster(cur);
                 break;
             }
-            visited[cur] = true;
+            self.state[cur.f] |= VISITED;
             // A chain cell has exactly two skeleton neighbours: the next one is the one that is
             // neither `prev` nor walked already (nor the start cell).
             match self
                 .neighbours(cur)
-                .find(|&q| q != prev && q != from && !visited[q])
+                .find(|&q| q != prev && q != from && self.state[q.f] & VISITED == 0)
             {
                 Some(q) => {
                     prev = cur;
@@ -504,11 +769,11 @@ impl Walker<'_> {
                     // The chain ends next to a node cell (possibly the one it started from).
                     match self
                         .neighbours(cur)
-                        .find(|&q| cluster.get(q) != NONE && q != prev)
+                        .find(|&q| self.in_cluster(q) && q != prev)
                     {
                         Some(q) => {
-                            push(&mut cells, q, CELLS)?;
-                            end_node = cluster.get(q) as usize;
+                            push(&mut cells, q.p, CELLS)?;
+                            end_node = self.cluster(q);
                         }
                         None => end_node = start_node,
                     }
@@ -520,8 +785,8 @@ impl Walker<'_> {
         // back in one step, when the edge returns to its own node.
         let loop_length_cells = if end_node == start_node {
             let chain = &cells[1..];
-            polyline_length(chain, self.cols)
-                + step_length(*chain.last().unwrap(), chain[0], self.cols)
+            polyline_length(chain, self.div)
+                + step_length(*chain.last().unwrap(), chain[0], self.div)
         } else {
             0.0
         };
@@ -531,7 +796,7 @@ impl Walker<'_> {
             .iter()
             .map(|&i| self.clearance_sq.get(i))
             .fold(f64::INFINITY, f64::min);
-        let length_cells = polyline_length(&cells, self.cols);
+        let length_cells = polyline_length(&cells, self.div);
         Ok(Edge {
             a: start_node,
             b: end_node,
@@ -552,93 +817,146 @@ impl Walker<'_> {
 /// keeps at least two), then nodes left with two edges are merged away.
 ///
 /// # Errors
-/// [`Error::TooLarge`] when the degrees or the visited marks (1 byte a cell each), the node
-/// clusters or an edge's cells cannot be allocated.
+/// [`Error::TooLarge`] when the state of the framed grid (1 byte a cell), the list of skeleton
+/// cells (4 bytes each), the node clusters or an edge's cells cannot be allocated.
 pub fn graph(skel: &Skeleton, rows: usize, cols: usize, min_branch_cells: f64) -> Result<Graph> {
     let n = rows * cols;
     let mask = &skel.mask;
-    let walker0 = Walker {
-        mask,
-        rows,
-        cols,
+    assert_eq!(mask.len(), n, "skeleton size does not match rows x cols");
+    let w = cols + 2;
+    let framed = (rows + 2)
+        .checked_mul(w)
+        .filter(|&f| f <= u32::MAX as usize)
+        .ok_or_else(|| {
+            Error::TooLarge(format!(
+                "the Voronoi graph takes grids of fewer than 2^32 cells, not {rows} x {cols}"
+            ))
+        })?;
+    let framed_step = N8.map(|(dr, dc)| dr as isize * w as isize + dc as isize);
+    let step = N8.map(|(dr, dc)| dr as isize * cols as isize + dc as isize);
+    let mut walker = Walker {
+        state: zeroed(framed, "the Voronoi graph's cell states")?,
+        framed_step,
+        step,
+        clusters: Vec::new(),
+        loops: Vec::new(),
         clearance_sq: &skel.clearance_sq,
+        div: Divider::new(cols),
     };
-    let mut degree: Vec<u8> = zeroed(n, "the Voronoi graph's degrees")?;
-    for (p, d) in degree.iter_mut().enumerate() {
-        if mask[p] != 0 {
-            *d = walker0.neighbours(p).count() as u8;
+    // The skeleton cells in raster order, and their degrees.
+    const SKELETON: &str = "the Voronoi graph's skeleton cells";
+    let mut skeleton: Vec<Cell> = Vec::new();
+    for r in 0..rows {
+        let row = &mask[r * cols..(r + 1) * cols];
+        let mut c0 = 0;
+        for chunk in row.chunks(8) {
+            let mut bytes = [0u8; 8];
+            bytes[..chunk.len()].copy_from_slice(chunk);
+            if u64::from_ne_bytes(bytes) != 0 {
+                for (i, &m) in chunk.iter().enumerate() {
+                    if m != 0 {
+                        let c = c0 + i;
+                        let a = Cell {
+                            f: (r + 1) * w + c + 1,
+                            p: r * cols + c,
+                        };
+                        walker.state[a.f] = SKEL;
+                        push(&mut skeleton, a, SKELETON)?;
+                    }
+                }
+            }
+            c0 += chunk.len();
         }
     }
+    for &a in &skeleton {
+        let degree = walker.neighbours(a).count() as u8;
+        walker.state[a.f] |= degree << DEGREE_SHIFT;
+    }
+    let degree = |state: &[u8], a: Cell| state[a.f] >> DEGREE_SHIFT;
     // Node clusters: 8-connected groups of skeleton cells with a degree other than 2.
-    let mut cluster = Clusters::default();
+    const CLUSTERS: &str = "the Voronoi graph's node clusters";
     let mut nodes: Vec<Node> = Vec::new();
-    for p in 0..n {
-        if mask[p] == 0 || degree[p] == 2 || cluster.get(p) != NONE {
+    let mut stack: Vec<Cell> = Vec::new();
+    let mut clusters: Vec<(u32, u32)> = Vec::new();
+    for &p in &skeleton {
+        if degree(&walker.state, p) == 2 || walker.in_cluster(p) {
             continue;
         }
         let id = nodes.len();
-        let mut stack = vec![p];
-        cluster.set(p, id)?;
-        let mut best = p;
+        walker.state[p.f] |= CLUSTER;
+        push(&mut clusters, (p.f as u32, id as u32), CLUSTERS)?;
+        push(&mut stack, p, "the Voronoi graph's cluster search")?;
+        let mut best = p.p;
         while let Some(a) = stack.pop() {
-            let (ca, cb) = (skel.clearance_sq.get(a), skel.clearance_sq.get(best));
-            if ca > cb || (ca == cb && a < best) {
-                best = a;
+            let (ca, cb) = (skel.clearance_sq.get(a.p), skel.clearance_sq.get(best));
+            if ca > cb || (ca == cb && a.p < best) {
+                best = a.p;
             }
-            for b in walker0.neighbours(a) {
-                if degree[b] != 2 && cluster.get(b) == NONE {
-                    cluster.set(b, id)?;
+            for k in 0..8 {
+                let b = walker.neighbour(a, k);
+                let s = walker.state[b.f];
+                if s & (SKEL | CLUSTER) == SKEL && s >> DEGREE_SHIFT != 2 {
+                    walker.state[b.f] |= CLUSTER;
+                    push(&mut clusters, (b.f as u32, id as u32), CLUSTERS)?;
                     push(&mut stack, b, "the Voronoi graph's cluster search")?;
                 }
             }
         }
-        let kind = if degree[p] == 0 {
+        let kind = if degree(&walker.state, p) == 0 {
             NodeKind::Isolated
         } else {
             NodeKind::Junction
         };
-        nodes.push(Node { cell: best, kind });
+        push(
+            &mut nodes,
+            Node { cell: best, kind },
+            "the Voronoi graph's nodes",
+        )?;
     }
-    drop(degree);
-    let mut visited: Vec<bool> = zeroed(n, "the Voronoi graph's visited cells")?;
+    drop(stack);
+    clusters.sort_unstable();
+    walker.clusters = clusters;
     let mut edges: Vec<Edge> = Vec::new();
-    let walker = walker0;
     // Edges leaving each cluster, in raster order of the cluster cells.
-    let mut cluster_cells = filled(cluster.0.len(), 0usize, "the Voronoi graph's node clusters")?;
-    for (o, &k) in cluster_cells.iter_mut().zip(cluster.0.keys()) {
-        *o = k;
-    }
-    cluster_cells.sort_unstable();
-    for p in cluster_cells {
-        let id = cluster.get(p) as usize;
-        for q in walker.neighbours(p) {
-            if cluster.get(q) == NONE && !visited[q] {
-                let e = walker.trace(id, q, p, &cluster, &nodes, &mut visited)?;
+    let framed_div = Divider::new(w);
+    for i in 0..walker.clusters.len() {
+        let (f, id) = walker.clusters[i];
+        let (f, id) = (f as usize, id as usize);
+        let (r1, c1) = framed_div.div_rem(f);
+        let p = Cell {
+            f,
+            p: (r1 - 1) * cols + c1 - 1,
+        };
+        for k in 0..8 {
+            let q = walker.neighbour(p, k);
+            if walker.state[q.f] & (SKEL | CLUSTER | VISITED) == SKEL {
+                let e = walker.trace(id, q, p, &nodes)?;
                 push(&mut edges, e, "the Voronoi graph's edges")?;
             }
         }
     }
     // Cycles of chain cells with no node: place a loop node on the cycle's first cell.
-    for p in 0..n {
-        if mask[p] != 0 && cluster.get(p) == NONE && !visited[p] {
+    for &p in &skeleton {
+        if walker.state[p.f] & (CLUSTER | VISITED) == 0 {
             let id = nodes.len();
-            nodes.push(Node {
-                cell: p,
+            let node = Node {
+                cell: p.p,
                 kind: NodeKind::Loop,
-            });
-            cluster.set(p, id)?;
-            visited[p] = true;
+            };
+            push(&mut nodes, node, "the Voronoi graph's nodes")?;
+            walker.state[p.f] |= CLUSTER | VISITED;
+            push(&mut walker.loops, (p.f as u32, id as u32), CLUSTERS)?;
             let first = walker
                 .neighbours(p)
                 .next()
                 .expect("a chain cell has two neighbours");
-            let mut e = walker.trace(id, first, p, &cluster, &nodes, &mut visited)?;
+            let mut e = walker.trace(id, first, p, &nodes)?;
             e.b = id;
             push(&mut edges, e, "the Voronoi graph's edges")?;
         }
     }
     let mut g = Graph { nodes, edges };
-    prune(&mut g, cols, min_branch_cells);
+    prune(&mut g, walker.div, min_branch_cells);
     Ok(g)
 }
 
@@ -656,7 +974,7 @@ fn node_degrees(g: &Graph) -> Vec<usize> {
 const MIN_HOLE_CYCLE_CELLS: f64 = 4.0 * std::f64::consts::SQRT_2 - 1e-9;
 
 /// Removes short spurs, merges nodes of degree two, drops unused nodes and sets node kinds.
-fn prune(g: &mut Graph, cols: usize, min_branch_cells: f64) {
+fn prune(g: &mut Graph, div: Divider, min_branch_cells: f64) {
     let deg = node_degrees(g);
     // Spurs per junction, shortest first; keep the junction at degree >= 2.
     let mut remove_edge = vec![false; g.edges.len()];
@@ -751,7 +1069,7 @@ fn prune(g: &mut Graph, cols: usize, min_branch_cells: f64) {
         }
         let mut cells = e1.cells;
         cells.extend_from_slice(&e2.cells[1..]);
-        let length_cells = polyline_length(&cells, cols);
+        let length_cells = polyline_length(&cells, div);
         let k = slots.len();
         let (a, b) = (e1.a, e2.b);
         slots.push(Some(Edge {
