@@ -313,71 +313,57 @@ impl Planes {
     }
 }
 
-/// The nearest obstacle cell of each cell of a row, as (row, column); (-1, -1) for none.
-#[derive(Clone, Default)]
-struct Nearest {
-    row: Vec<i64>,
-    col: Vec<i64>,
-}
-
-impl Nearest {
-    fn new(cols: usize) -> Self {
-        Nearest {
-            row: vec![-1; cols],
-            col: vec![-1; cols],
-        }
-    }
-
-    /// From the flat indices of [`RowPass::run`] (-1 for none).
-    fn set(&mut self, flat: &[i64], div: Divider) {
-        for ((r, c), &f) in self.row.iter_mut().zip(self.col.iter_mut()).zip(flat) {
-            (*r, *c) = if f < 0 {
-                (-1, -1)
-            } else {
-                let (fr, fc) = div.div_rem(f as usize);
-                (fr as i64, fc as i64)
-            };
-        }
-    }
-}
-
 /// Marks the anchors of row `r` in the `PUSH` plane: of each pair of foreground neighbours `p`
-/// (in row `r`, nearest obstacles `here`) and `q` (right of it, or below it in row `r + 1`,
-/// whose nearest obstacles are `below`) whose nearest obstacles are far apart, the one on the
-/// far side of their bisector.
+/// (in row `r`, flat nearest obstacles `here`, -1 for none) and `q` (right of it, or below it in
+/// row `r + 1`, whose nearest obstacles are `below`) whose nearest obstacles are far apart, the
+/// one on the far side of their bisector.
 fn mark_anchors<T: Sq>(
     planes: &mut Planes,
     sq: &[T],
-    cols: usize,
+    div: Divider,
     r: usize,
-    here: &Nearest,
-    below: Option<&Nearest>,
+    here: &[i64],
+    below: Option<&[i64]>,
 ) {
+    let cols = div.d;
     let ri = r as i64;
-    for c in 0..cols {
-        let (fpr, fpc) = (here.row[c], here.col[c]);
-        if fpr < 0 || !planes.get(FG, r, c) {
-            continue;
+    let mark = |planes: &mut Planes, c: usize, qr: usize, qc: usize, np: i64, nq: i64| {
+        let (fpr, fpc) = div.div_rem(np as usize);
+        let (fqr, fqc) = div.div_rem(nq as usize);
+        let (fpr, fpc, fqr, fqc) = (fpr as i64, fpc as i64, fqr as i64, fqc as i64);
+        let (dr, dc) = (fpr - fqr, fpc - fqc);
+        let chord_sq = (dr * dr + dc * dc) as f64;
+        let (p, q) = (r * cols + c, qr * cols + qc);
+        if chord_sq <= 2.0 || chord_sq <= sq[p].value().min(sq[q].value()) {
+            return;
         }
-        let p = r * cols + c;
-        let ci = c as i64;
-        // (q's cell, its row and column, its nearest obstacle).
-        let right = (c + 1 < cols).then(|| (p + 1, ri, ci + 1, here.row[c + 1], here.col[c + 1]));
-        let down = below.map(|b| (p + cols, ri + 1, ci, b.row[c], b.col[c]));
-        for (q, qr, qc, fqr, fqc) in [right, down].into_iter().flatten() {
-            if fqr < 0 || (fqr, fqc) == (fpr, fpc) || !planes.get(FG, qr as usize, qc as usize) {
+        let crit = (ri + qr as i64 - fpr - fqr) * dr + (c as i64 + qc as i64 - fpc - fqc) * dc;
+        if crit > 0 {
+            planes.set(PUSH, qr, qc);
+        } else {
+            planes.set(PUSH, r, c);
+        }
+    };
+    for j in 1..planes.wr {
+        let mut word = planes.bits[planes.word(FG, r + 1, 64 * j)];
+        while word != 0 {
+            let c = 64 * (j - 1) + word.trailing_zeros() as usize;
+            word &= word - 1;
+            let np = here[c];
+            if np < 0 {
                 continue;
             }
-            let (dr, dc) = (fpr - fqr, fpc - fqc);
-            let chord_sq = (dr * dr + dc * dc) as f64;
-            if chord_sq <= 2.0 || chord_sq <= sq[p].value().min(sq[q].value()) {
-                continue;
+            if c + 1 < cols {
+                let nq = here[c + 1];
+                if nq >= 0 && nq != np && planes.get(FG, r, c + 1) {
+                    mark(planes, c, r, c + 1, np, nq);
+                }
             }
-            let crit = (ri + qr - fpr - fqr) * dr + (ci + qc - fpc - fqc) * dc;
-            if crit > 0 {
-                planes.set(PUSH, qr as usize, qc as usize);
-            } else {
-                planes.set(PUSH, r, c);
+            if let Some(below) = below {
+                let nq = below[c];
+                if nq >= 0 && nq != np && planes.get(FG, r + 1, c) {
+                    mark(planes, c, r + 1, c, np, nq);
+                }
             }
         }
     }
@@ -386,16 +372,29 @@ fn mark_anchors<T: Sq>(
 /// The foreground bits of row `r` (free cells whose squared clearance is at least `min_sq`)
 /// into the `FG` plane; returns the largest finite squared clearance among them.
 fn foreground_row<T: Sq>(planes: &mut Planes, free: &[u8], sq: &[T], min_sq: f64, r: usize) -> u64 {
+    // For whole numbers v, v >= min_sq exactly when v >= ceil(min_sq).
+    let least = if min_sq.is_nan() {
+        u64::MAX
+    } else if min_sq <= 0.0 {
+        0
+    } else {
+        min_sq.ceil() as u64
+    };
+    let none_fg = f64::INFINITY >= min_sq;
     let mut max_sq = 0u64;
     let first = planes.word(FG, r + 1, 64);
     for (j, (f, s)) in free.chunks(64).zip(sq.chunks(64)).enumerate() {
         let mut word = 0u64;
         for (i, (&fi, &si)) in f.iter().zip(s).enumerate() {
-            let fg = fi != 0 && si.value() >= min_sq;
+            let fg = fi != 0
+                && match si.whole() {
+                    Some(v) => {
+                        max_sq = max_sq.max(if v >= least { v } else { 0 });
+                        v >= least
+                    }
+                    None => none_fg,
+                };
             word |= u64::from(fg) << i;
-            if fg {
-                max_sq = max_sq.max(si.whole().unwrap_or(0));
-            }
         }
         planes.bits[first + 2 * j] = word;
     }
@@ -470,9 +469,8 @@ where
         let mut pass = RowPass::new(cols);
         let mut copy = vec![T::NONE; cols];
         let mut line = vec![f64::INFINITY; cols];
-        let mut flat = vec![-1i64; cols];
-        let mut prev = Nearest::new(cols);
-        let mut cur = Nearest::new(cols);
+        let mut prev = vec![-1i64; cols];
+        let mut cur = vec![-1i64; cols];
         for r in 0..rows {
             let span = r * cols..(r + 1) * cols;
             let out = &mut sq[span.clone()];
@@ -481,12 +479,11 @@ where
                 r,
                 |c| RowStore::get(copy.as_slice(), c),
                 &mut line,
-                Some(&mut flat),
+                Some(&mut cur),
             );
             for (o, &d) in out.iter_mut().zip(&line) {
                 *o = T::from_f64(d);
             }
-            cur.set(&flat, div);
             max_sq = max_sq.max(foreground_row(
                 &mut planes,
                 &free[span.clone()],
@@ -495,12 +492,12 @@ where
                 r,
             ));
             if r > 0 {
-                mark_anchors(&mut planes, sq, cols, r - 1, &prev, Some(&cur));
+                mark_anchors(&mut planes, sq, div, r - 1, &prev, Some(&cur));
             }
             std::mem::swap(&mut prev, &mut cur);
         }
         if rows > 0 {
-            mark_anchors(&mut planes, sq, cols, rows - 1, &prev, None);
+            mark_anchors(&mut planes, sq, div, rows - 1, &prev, None);
         }
     }
     // The queueable plane: foreground cells that are not anchors.
