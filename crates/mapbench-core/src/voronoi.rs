@@ -976,7 +976,8 @@ fn prune(g: &mut Graph, div: Divider, min_branch_cells: f64) {
     // Spurs per junction, shortest first; keep the junction at degree >= 2.
     let mut remove_edge = vec![false; g.edges.len()];
     let mut remove_node = vec![false; g.nodes.len()];
-    let mut spurs: Vec<Vec<(f64, usize, usize)>> = vec![Vec::new(); g.nodes.len()];
+    // (junction, length, edge, dead end) of each spur.
+    let mut spurs: Vec<(usize, f64, usize, usize)> = Vec::new();
     for (i, e) in g.edges.iter().enumerate() {
         if e.a == e.b && e.loop_length_cells < min_branch_cells.max(MIN_HOLE_CYCLE_CELLS) {
             // A cycle shorter than a branch, or too short to enclose even one cell, goes
@@ -995,11 +996,11 @@ fn prune(g: &mut Graph, div: Divider, min_branch_cells: f64) {
         } else {
             continue;
         };
-        spurs[hub].push((e.length_cells, i, end));
+        spurs.push((hub, e.length_cells, i, end));
     }
     // Two edges between the same two nodes whose cycle is too short to enclose a cell: a
     // bubble in a thick cluster; the longer one goes.
-    let mut by_pair: std::collections::HashMap<(usize, usize), usize> = Default::default();
+    let mut by_pair: PairMap = Default::default();
     for (i, e) in g.edges.iter().enumerate() {
         if e.a == e.b || remove_edge[i] {
             continue;
@@ -1020,12 +1021,18 @@ fn prune(g: &mut Graph, div: Divider, min_branch_cells: f64) {
         }
         by_pair.insert(key, i);
     }
-    for (hub, list) in spurs.iter_mut().enumerate() {
-        list.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+    drop(by_pair);
+    // Each junction's spurs, shortest first (ties by edge).
+    spurs.sort_by(|x, y| x.0.cmp(&y.0).then(x.1.total_cmp(&y.1)).then(x.2.cmp(&y.2)));
+    let mut at = 0;
+    while at < spurs.len() {
+        let hub = spurs[at].0;
         let mut d = deg[hub];
-        for &(_, i, end) in list.iter() {
+        while at < spurs.len() && spurs[at].0 == hub {
+            let (_, _, i, end) = spurs[at];
+            at += 1;
             if d <= 2 {
-                break;
+                continue;
             }
             remove_edge[i] = true;
             remove_node[end] = true;
@@ -1041,19 +1048,34 @@ fn prune(g: &mut Graph, div: Divider, min_branch_cells: f64) {
         .collect();
     // Merge nodes of degree two (not loop nodes on their own cycle). Merging a node leaves the
     // degree of every other node as it was, so one pass in node order does them all; the
-    // incidence lists make each merge cost the degree of the two far ends, not the graph.
+    // incidence lists (one flat array, node v's at `start[v]..start[v] + count[v]`) make each
+    // merge cost the degree of the two far ends, not the graph.
     let mut slots: Vec<Option<Edge>> = kept.into_iter().map(Some).collect();
-    let mut incident: Vec<Vec<usize>> = vec![Vec::new(); g.nodes.len()];
+    let mut count = vec![0usize; g.nodes.len()];
+    for e in slots.iter().flatten() {
+        count[e.a] += 1;
+        count[e.b] += 1;
+    }
+    let mut start = vec![0usize; g.nodes.len() + 1];
+    for v in 0..g.nodes.len() {
+        start[v + 1] = start[v] + count[v];
+    }
+    let mut incident = vec![0usize; start[g.nodes.len()]];
+    let mut fill = start.clone();
     for (i, e) in slots.iter().enumerate() {
         let e = e.as_ref().expect("all slots are filled here");
-        incident[e.a].push(i);
-        incident[e.b].push(i);
+        for end in [e.a, e.b] {
+            incident[fill[end]] = i;
+            fill[end] += 1;
+        }
     }
+    drop(fill);
     for v in 0..g.nodes.len() {
-        if remove_node[v] || incident[v].len() != 2 || incident[v][0] == incident[v][1] {
+        let at = start[v];
+        if remove_node[v] || count[v] != 2 || incident[at] == incident[at + 1] {
             continue;
         }
-        let (i, j) = (incident[v][0], incident[v][1]);
+        let (i, j) = (incident[at], incident[at + 1]);
         let mut e1 = slots[i].take().expect("incident edges are alive");
         let mut e2 = slots[j].take().expect("incident edges are alive");
         if e1.b != v {
@@ -1079,11 +1101,12 @@ fn prune(g: &mut Graph, div: Divider, min_branch_cells: f64) {
         }));
         // The far ends now hold the merged edge where they held i and j.
         for end in [a, b] {
-            if let Some(slot) = incident[end].iter_mut().find(|x| **x == i || **x == j) {
+            let list = &mut incident[start[end]..start[end] + count[end]];
+            if let Some(slot) = list.iter_mut().find(|x| **x == i || **x == j) {
                 *slot = k;
             }
         }
-        incident[v].clear();
+        count[v] = 0;
         remove_node[v] = true;
     }
     let mut edges: Vec<Edge> = slots.into_iter().flatten().collect();
@@ -1113,13 +1136,55 @@ fn prune(g: &mut Graph, div: Divider, min_branch_cells: f64) {
             _ => NodeKind::Junction,
         };
     }
-    // Deterministic order: edges by their endpoints and first cells.
-    edges.sort_by(|x, y| {
-        (x.a.min(x.b), x.a.max(x.b), &x.cells).cmp(&(y.a.min(y.b), y.a.max(y.b), &y.cells))
+    // Deterministic order: edges by their endpoints and first cells (a stable sort of the
+    // edges' numbers, so that equal edges keep their order).
+    let ends = |e: &Edge| (e.a.min(e.b), e.a.max(e.b));
+    let mut order: Vec<usize> = (0..edges.len()).collect();
+    order.sort_by(|&x, &y| {
+        let (ex, ey) = (&edges[x], &edges[y]);
+        ends(ex)
+            .cmp(&ends(ey))
+            .then_with(|| ex.cells.cmp(&ey.cells))
     });
+    let mut taken: Vec<Option<Edge>> = edges.drain(..).map(Some).collect();
+    edges.extend(
+        order
+            .iter()
+            .map(|&i| taken[i].take().expect("each edge once")),
+    );
     g.nodes = nodes;
     g.edges = edges;
 }
+
+/// Multiplicative hashing of node pairs (the "Fx" hash of the Rust compiler): the pairs are not
+/// chosen by an adversary, so the standard library's keyed SipHash buys nothing here.
+#[derive(Default)]
+struct PairHasher(u64);
+
+impl std::hash::Hasher for PairHasher {
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(u64::from(b));
+        }
+    }
+
+    #[inline]
+    fn write_u64(&mut self, x: u64) {
+        self.0 = (self.0.rotate_left(5) ^ x).wrapping_mul(0x517c_c1b7_2722_0a95);
+    }
+
+    #[inline]
+    fn write_usize(&mut self, x: usize) {
+        self.write_u64(x as u64);
+    }
+
+    fn finish(&self) -> u64 {
+        self.0
+    }
+}
+
+type PairMap =
+    std::collections::HashMap<(usize, usize), usize, std::hash::BuildHasherDefault<PairHasher>>;
 
 #[cfg(test)]
 mod tests {
