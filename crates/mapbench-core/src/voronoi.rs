@@ -277,22 +277,20 @@ impl Planes {
         (r1 * self.wr + (b >> 6)) * 2 + plane
     }
 
-    /// Bits `64 + c - 1 ..= 64 + c + 1` (columns `c - 1 ..= c + 1`) of plane row `r1`.
-    #[inline]
-    fn triple(&self, plane: usize, r1: usize, c: usize) -> usize {
-        let b = 63 + c;
-        let i = self.word(plane, r1, b);
-        let pair = (u128::from(self.bits[i + 2]) << 64) | u128::from(self.bits[i]);
-        (pair >> (b & 63)) as usize & 7
-    }
-
     /// The 3 x 3 window of `plane` around grid cell `(r, c)`: bits 0-2 the row above (r + 1)
     /// from west to east, 3-5 the cell's row, 6-8 the row below.
     #[inline]
     fn window(&self, plane: usize, r: usize, c: usize) -> usize {
-        self.triple(plane, r + 2, c)
-            | self.triple(plane, r + 1, c) << 3
-            | self.triple(plane, r, c) << 6
+        // Bits 64 + c - 1 ..= 64 + c + 1 of each row, from the word holding the first and the
+        // next (which the planes' two spare words give the last word of the last row).
+        let b = 63 + c;
+        let mid = self.word(plane, r + 1, b);
+        let row = 2 * self.wr;
+        let triple = |i: usize| {
+            let pair = (u128::from(self.bits[i + 2]) << 64) | u128::from(self.bits[i]);
+            (pair >> (b & 63)) as usize & 7
+        };
+        triple(mid + row) | triple(mid) << 3 | triple(mid - row) << 6
     }
 
     #[inline]
@@ -426,7 +424,8 @@ pub fn skeleton(
     let diag_sq = (rows.saturating_sub(1) as u128).pow(2) + (cols.saturating_sub(1) as u128).pow(2);
     const CLEARANCE: &str = "the Voronoi skeleton's clearance";
     if diag_sq < u32::MAX as u128 {
-        let mut v = filled(n, u32::MAX, CLEARANCE)?;
+        // The column pass writes every cell before it reads any.
+        let mut v = zeroed(n, CLEARANCE)?;
         column_pass(free, rows, cols, |f| f == 0, v.as_mut_slice());
         let mask = thinned(free, rows, cols, min_clearance_cells, &mut v)?;
         Ok(Skeleton {
@@ -434,7 +433,7 @@ pub fn skeleton(
             clearance_sq: SquaredClearance::Small(v),
         })
     } else {
-        let mut v = filled(n, f64::INFINITY, CLEARANCE)?;
+        let mut v = zeroed(n, CLEARANCE)?;
         column_pass(free, rows, cols, |f| f == 0, v.as_mut_slice());
         let mask = thinned(free, rows, cols, min_clearance_cells, &mut v)?;
         Ok(Skeleton {
