@@ -694,6 +694,8 @@ struct Walker<'a> {
     loops: Vec<(u32, u32)>,
     clearance_sq: &'a SquaredClearance,
     div: Divider,
+    /// The cells of the edge being walked.
+    scratch: Vec<usize>,
 }
 
 impl Walker<'_> {
@@ -740,8 +742,11 @@ impl Walker<'_> {
         nodes: &[Node],
     ) -> Result<Edge> {
         const CELLS: &str = "a Voronoi graph edge's cells";
-        let mut cells = filled(2, nodes[start_node].cell, CELLS)?;
-        cells[1] = from.p;
+        // Walked in the walker's scratch vector, copied out at its final length.
+        let mut cells = std::mem::take(&mut self.scratch);
+        cells.clear();
+        push(&mut cells, nodes[start_node].cell, CELLS)?;
+        push(&mut cells, from.p, CELLS)?;
         let (mut prev, mut cur) = (from, first);
         let end_node;
         loop {
@@ -793,6 +798,12 @@ impl Walker<'_> {
             .map(|&i| self.clearance_sq.get(i))
             .fold(f64::INFINITY, f64::min);
         let length_cells = polyline_length(&cells, self.div);
+        let walked = cells;
+        let cells = filled(walked.len(), 0usize, CELLS).map(|mut v| {
+            v.copy_from_slice(&walked);
+            v
+        })?;
+        self.scratch = walked;
         Ok(Edge {
             a: start_node,
             b: end_node,
@@ -838,6 +849,7 @@ pub fn graph(skel: &Skeleton, rows: usize, cols: usize, min_branch_cells: f64) -
         loops: Vec::new(),
         clearance_sq: &skel.clearance_sq,
         div: Divider::new(cols),
+        scratch: Vec::new(),
     };
     // The skeleton cells in raster order, and their degrees.
     const SKELETON: &str = "the Voronoi graph's skeleton cells";
