@@ -1050,18 +1050,17 @@ fn prune(g: &mut Graph, div: Divider, min_branch_cells: f64) {
             d -= 1;
         }
     }
-    let kept: Vec<Edge> = g
-        .edges
-        .drain(..)
-        .zip(remove_edge)
-        .filter(|(_, r)| !r)
-        .map(|(e, _)| e)
-        .collect();
     // Merge nodes of degree two (not loop nodes on their own cycle). Merging a node leaves the
     // degree of every other node as it was, so one pass in node order does them all; the
     // incidence lists (one flat array, node v's at `start[v]..start[v] + count[v]`) make each
     // merge cost the degree of the two far ends, not the graph.
-    let mut slots: Vec<Option<Edge>> = kept.into_iter().map(Some).collect();
+    // The edges kept, in their order; a removed edge leaves an empty slot.
+    let mut slots: Vec<Option<Edge>> = g
+        .edges
+        .drain(..)
+        .zip(remove_edge)
+        .map(|(e, removed)| (!removed).then_some(e))
+        .collect();
     let mut count = vec![0usize; g.nodes.len()];
     for e in slots.iter().flatten() {
         count[e.a] += 1;
@@ -1074,7 +1073,7 @@ fn prune(g: &mut Graph, div: Divider, min_branch_cells: f64) {
     let mut incident = vec![0usize; start[g.nodes.len()]];
     let mut fill = start.clone();
     for (i, e) in slots.iter().enumerate() {
-        let e = e.as_ref().expect("all slots are filled here");
+        let Some(e) = e else { continue };
         for end in [e.a, e.b] {
             incident[fill[end]] = i;
             fill[end] += 1;
@@ -1149,19 +1148,18 @@ fn prune(g: &mut Graph, div: Divider, min_branch_cells: f64) {
     }
     // Deterministic order: edges by their endpoints and first cells (a stable sort of the
     // edges' numbers, so that equal edges keep their order).
-    let ends = |e: &Edge| (e.a.min(e.b), e.a.max(e.b));
-    let mut order: Vec<usize> = (0..edges.len()).collect();
-    order.sort_by(|&x, &y| {
-        let (ex, ey) = (&edges[x], &edges[y]);
-        ends(ex)
-            .cmp(&ends(ey))
-            .then_with(|| ex.cells.cmp(&ey.cells))
+    // The ends (fewer than 2^32 nodes: fewer than the grid's cells) packed in one number.
+    let ends = |e: &Edge| ((e.a.min(e.b) as u64) << 32) | e.a.max(e.b) as u64;
+    let mut order: Vec<(u64, usize)> = edges.iter().map(ends).zip(0..).collect();
+    order.sort_by(|x, y| {
+        x.0.cmp(&y.0)
+            .then_with(|| edges[x.1].cells.cmp(&edges[y.1].cells))
     });
     let mut taken: Vec<Option<Edge>> = edges.drain(..).map(Some).collect();
     edges.extend(
         order
             .iter()
-            .map(|&i| taken[i].take().expect("each edge once")),
+            .map(|&(_, i)| taken[i].take().expect("each edge once")),
     );
     g.nodes = nodes;
     g.edges = edges;
