@@ -858,9 +858,11 @@ pub fn graph(skel: &Skeleton, rows: usize, cols: usize, min_branch_cells: f64) -
         let row = &mask[r * cols..(r + 1) * cols];
         let mut c0 = 0;
         for chunk in row.chunks(8) {
-            let mut bytes = [0u8; 8];
-            bytes[..chunk.len()].copy_from_slice(chunk);
-            if u64::from_ne_bytes(bytes) != 0 {
+            let any = match <[u8; 8]>::try_from(chunk) {
+                Ok(bytes) => u64::from_ne_bytes(bytes) != 0,
+                Err(_) => chunk.iter().any(|&m| m != 0),
+            };
+            if any {
                 for (i, &m) in chunk.iter().enumerate() {
                     if m != 0 {
                         let c = c0 + i;
@@ -1088,7 +1090,8 @@ fn prune(g: &mut Graph, div: Divider, min_branch_cells: f64) {
         let (i, j) = (incident[at], incident[at + 1]);
         let mut e1 = slots[i].take().expect("incident edges are alive");
         let mut e2 = slots[j].take().expect("incident edges are alive");
-        if e1.b != v {
+        let e1_turned = e1.b != v;
+        if e1_turned {
             e1.cells.reverse();
             std::mem::swap(&mut e1.a, &mut e1.b);
         }
@@ -1097,8 +1100,18 @@ fn prune(g: &mut Graph, div: Divider, min_branch_cells: f64) {
             std::mem::swap(&mut e2.a, &mut e2.b);
         }
         let mut cells = e1.cells;
+        let joint = cells.len() - 1;
         cells.extend_from_slice(&e2.cells[1..]);
-        let length_cells = polyline_length(&cells, div);
+        // The length is the sum of the steps in order (`polyline_length`): when e1 kept its
+        // direction, its length is that sum over its own cells, to be continued over e2's.
+        let length_cells = if e1_turned {
+            polyline_length(&cells, div)
+        } else {
+            cells[joint..]
+                .windows(2)
+                .map(|w| step_length(w[0], w[1], div))
+                .fold(e1.length_cells, |sum, x| sum + x)
+        };
         let k = slots.len();
         let (a, b) = (e1.a, e2.b);
         slots.push(Some(Edge {
