@@ -1275,6 +1275,390 @@ mod tests {
         count
     }
 
+    /// The thinning as it was before its state moved to bit planes (commit 90acffe: one byte a
+    /// cell, bounds-tested neighbours), kept as the reference the bit planes must equal.
+    mod reference {
+        use super::super::*;
+
+        /// Bits of the per-cell state of the thinning: foreground, anchor, queued (one byte a cell for
+        /// the three).
+        const FG: u8 = 1;
+        const ANCHOR: u8 = 2;
+        const QUEUED: u8 = 4;
+
+        /// The foreground (bit `FG`) configuration of the 8 neighbours of `(r, c)`.
+        #[inline]
+        fn neighbour_config(mask: &[u8], rows: usize, cols: usize, r: usize, c: usize) -> usize {
+            let mut config = 0usize;
+            for (i, &(dr, dc)) in N8.iter().enumerate() {
+                let (rr, cc) = (r as i64 + dr, c as i64 + dc);
+                if rr >= 0 && cc >= 0 && (rr as usize) < rows && (cc as usize) < cols {
+                    config |= ((mask[rr as usize * cols + cc as usize] & FG) as usize) << i;
+                }
+            }
+            config
+        }
+
+        /// Marks the anchors of row `r`: of each pair of foreground neighbours `p` (in row `r`) and `q`
+        /// (right of it, or below it in row `r + 1`, whose nearest obstacles are `below`) whose nearest
+        /// obstacles are far apart, the one on the far side of their bisector.
+        #[allow(clippy::too_many_arguments)]
+        fn mark_anchors(
+            free: &[u8],
+            sq: &SquaredClearance,
+            min_sq: f64,
+            cols: usize,
+            r: usize,
+            here: &[i64],
+            below: Option<&[i64]>,
+            state: &mut [u8],
+        ) {
+            let fg = |i: usize| free[i] != 0 && sq.get(i) >= min_sq;
+            let coords = |i: i64| (i / cols as i64, i % cols as i64);
+            for c in 0..cols {
+                let p = r * cols + c;
+                let np = here[c];
+                if !fg(p) || np < 0 {
+                    continue;
+                }
+                let right = (c + 1 < cols).then(|| (p + 1, here[c + 1]));
+                let down = below.map(|b| (p + cols, b[c]));
+                for (q, nq) in [right, down].into_iter().flatten() {
+                    if !fg(q) || nq == np || nq < 0 {
+                        continue;
+                    }
+                    let (fpr, fpc) = coords(np);
+                    let (fqr, fqc) = coords(nq);
+                    let (dr, dc) = (fpr - fqr, fpc - fqc);
+                    let chord_sq = (dr * dr + dc * dc) as f64;
+                    if chord_sq <= 2.0 || chord_sq <= sq.get(p).min(sq.get(q)) {
+                        continue;
+                    }
+                    let (pr, pc) = coords(p as i64);
+                    let (qr, qc) = coords(q as i64);
+                    let crit = (pr + qr - fpr - fqr) * dr + (pc + qc - fpc - fqc) * dc;
+                    if crit > 0 {
+                        state[q] |= ANCHOR;
+                    } else {
+                        state[p] |= ANCHOR;
+                    }
+                }
+            }
+        }
+
+        /// Squared clearances [cells²], whole numbers, one per cell: 4 bytes a cell when every finite
+
+        pub fn skeleton(
+            free: &[u8],
+            rows: usize,
+            cols: usize,
+            min_clearance_cells: f64,
+        ) -> Result<Skeleton> {
+            let n = rows * cols;
+            assert_eq!(free.len(), n, "mask size does not match rows x cols");
+            // The squared clearance, with the anchors found row by row as the distance transform's
+            // second pass completes each row: the anchor test of row r needs the nearest obstacles of
+            // rows r and r + 1 only, so two rows of them are kept instead of a full-size array. The
+            // column pass keeps its rows in the clearance buffer, which each row of the second pass
+            // reads (through a copy of the row) before overwriting it.
+            let diag_sq =
+                (rows.saturating_sub(1) as u128).pow(2) + (cols.saturating_sub(1) as u128).pow(2);
+            let mut sq = if diag_sq < u32::MAX as u128 {
+                let mut v = filled(n, u32::MAX, "the Voronoi skeleton's clearance")?;
+                column_pass(free, rows, cols, |f| f == 0, v.as_mut_slice());
+                SquaredClearance::Small(v)
+            } else {
+                let mut v = filled(n, f64::INFINITY, "the Voronoi skeleton's clearance")?;
+                column_pass(free, rows, cols, |f| f == 0, v.as_mut_slice());
+                SquaredClearance::Large(v)
+            };
+            let min_sq = min_clearance_cells * min_clearance_cells;
+            let mut state = zeroed(n, "the Voronoi skeleton's state")?;
+            let mut pass = RowPass::new(cols);
+            let mut line_u32 = vec![u32::MAX; cols];
+            let mut line = vec![f64::INFINITY; cols];
+            let mut prev = vec![-1i64; cols];
+            let mut cur = vec![-1i64; cols];
+            for r in 0..rows {
+                let span = r * cols..(r + 1) * cols;
+                match &mut sq {
+                    SquaredClearance::Small(v) => {
+                        let out = &mut v[span];
+                        line_u32.copy_from_slice(out);
+                        pass.run(
+                            r,
+                            |c| RowStore::get(line_u32.as_slice(), c),
+                            &mut line,
+                            Some(&mut cur),
+                        );
+                        for (o, &d) in out.iter_mut().zip(&line) {
+                            // Finite values are whole numbers below diag_sq < u32::MAX.
+                            *o = if d.is_finite() { d as u32 } else { u32::MAX };
+                        }
+                    }
+                    SquaredClearance::Large(v) => {
+                        let out = &mut v[span];
+                        line.copy_from_slice(out);
+                        pass.run(
+                            r,
+                            |c| RowStore::get(line.as_slice(), c),
+                            out,
+                            Some(&mut cur),
+                        );
+                    }
+                }
+                if r > 0 {
+                    mark_anchors(
+                        free,
+                        &sq,
+                        min_sq,
+                        cols,
+                        r - 1,
+                        &prev,
+                        Some(&cur),
+                        &mut state,
+                    );
+                }
+                std::mem::swap(&mut prev, &mut cur);
+            }
+            if rows > 0 {
+                mark_anchors(free, &sq, min_sq, cols, rows - 1, &prev, None, &mut state);
+            }
+            for (i, s) in state.iter_mut().enumerate() {
+                if free[i] != 0 && sq.get(i) >= min_sq {
+                    *s |= FG;
+                }
+            }
+
+            // Distance-ordered homotopic thinning with a bucket queue over the squared clearance (whole
+            // numbers of cells², so the order is exact); cells within a bucket go in the order they were
+            // queued, which keeps the result deterministic. A cell re-queued below the current level
+            // (a neighbour of a removed cell that was not simple before) is taken at the current level,
+            // as in Pudney's algorithm. Very open maps (clearance over 1024 cells) share buckets
+            // between neighbouring clearances, so the bucket table stays small.
+            let simple = simple_table();
+            let max_sq = (0..n)
+                .filter(|&i| state[i] & FG != 0 && sq.get(i).is_finite())
+                .map(|i| sq.get(i) as u64)
+                .max()
+                .unwrap_or(0);
+            const MAX_BUCKETS: u64 = 1 << 20;
+            let levels = (max_sq + 2).min(MAX_BUCKETS) as usize;
+            let key = |i: usize| -> usize {
+                let k = if sq.get(i).is_finite() {
+                    sq.get(i) as u64
+                } else {
+                    max_sq + 1
+                };
+                if max_sq + 2 <= MAX_BUCKETS {
+                    k as usize
+                } else {
+                    (k as u128 * (MAX_BUCKETS - 1) as u128 / (max_sq + 1) as u128) as usize
+                }
+            };
+            const QUEUE: &str = "the Voronoi skeleton's thinning queue";
+            let mut buckets: Vec<Vec<u32>> = filled(levels, Vec::new(), QUEUE)?;
+            for r in 0..rows {
+                for c in 0..cols {
+                    let p = r * cols + c;
+                    if state[p] & (FG | ANCHOR) == FG
+                        && neighbour_config(&state, rows, cols, r, c) != 255
+                    {
+                        state[p] |= QUEUED;
+                        push(&mut buckets[key(p)], p as u32, QUEUE)?;
+                    }
+                }
+            }
+            for level in 0..levels {
+                let mut i = 0;
+                while i < buckets[level].len() {
+                    let p = buckets[level][i] as usize;
+                    i += 1;
+                    state[p] &= !QUEUED;
+                    let (r, c) = (p / cols, p % cols);
+                    if state[p] & FG == 0 || !simple[neighbour_config(&state, rows, cols, r, c)] {
+                        continue;
+                    }
+                    state[p] &= !FG;
+                    for &(dr, dc) in &N8 {
+                        let (rr, cc) = (r as i64 + dr, c as i64 + dc);
+                        if rr < 0 || cc < 0 || rr as usize >= rows || cc as usize >= cols {
+                            continue;
+                        }
+                        let q = rr as usize * cols + cc as usize;
+                        if state[q] & (FG | ANCHOR | QUEUED) == FG {
+                            state[q] |= QUEUED;
+                            push(&mut buckets[key(q).max(level)], q as u32, QUEUE)?;
+                        }
+                    }
+                }
+                buckets[level] = Vec::new();
+            }
+            for s in state.iter_mut() {
+                *s &= FG;
+            }
+            Ok(Skeleton {
+                mask: state,
+                clearance_sq: sq,
+            })
+        }
+    }
+
+    /// A small deterministic generator (64-bit LCG, Knuth's constants) for the random grids.
+    struct Lcg(u64);
+
+    impl Lcg {
+        fn below(&mut self, n: u64) -> u64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (self.0 >> 33) % n.max(1)
+        }
+    }
+
+    /// Random rooms: free rectangles carved in obstacles, then obstacle blocks and single
+    /// cells dropped in, with the border free on some grids (no frame: cells outside the grid
+    /// are then not foreground, as in the reference).
+    fn random_grid(rng: &mut Lcg) -> (Vec<u8>, usize, usize) {
+        let (rows, cols) = (1 + rng.below(40) as usize, 1 + rng.below(48) as usize);
+        let mut free = vec![0u8; rows * cols];
+        let open = rng.below(3) == 0;
+        for _ in 0..1 + rng.below(5) {
+            let (r0, c0) = (
+                rng.below(rows as u64) as usize,
+                rng.below(cols as u64) as usize,
+            );
+            let (h, w) = (1 + rng.below(30) as usize, 1 + rng.below(30) as usize);
+            for r in r0..(r0 + h).min(rows) {
+                for c in c0..(c0 + w).min(cols) {
+                    free[r * cols + c] = 1;
+                }
+            }
+        }
+        if open {
+            free.fill(1);
+        }
+        for _ in 0..rng.below(8) {
+            let (r0, c0) = (
+                rng.below(rows as u64) as usize,
+                rng.below(cols as u64) as usize,
+            );
+            let (h, w) = (1 + rng.below(4) as usize, 1 + rng.below(4) as usize);
+            for r in r0..(r0 + h).min(rows) {
+                for c in c0..(c0 + w).min(cols) {
+                    free[r * cols + c] = 0;
+                }
+            }
+        }
+        for _ in 0..rng.below(20) {
+            free[rng.below((rows * cols) as u64) as usize] = 0;
+        }
+        (free, rows, cols)
+    }
+
+    #[test]
+    fn bit_plane_thinning_equals_the_byte_state_reference() {
+        // 600 random grids (free borders on a third of them, some all free, single rows and
+        // columns) at four clearance thresholds: the same skeleton and clearance, cell for cell.
+        let mut rng = Lcg(17);
+        for case in 0..600 {
+            let (free, rows, cols) = random_grid(&mut rng);
+            for min_clearance in [0.0, 1.0, 1.5, 2.6] {
+                let ours = skeleton(&free, rows, cols, min_clearance).unwrap();
+                let theirs = reference::skeleton(&free, rows, cols, min_clearance).unwrap();
+                let at = format!("case {case}, {rows} x {cols}, clearance {min_clearance}");
+                assert_eq!(
+                    ours.mask,
+                    theirs.mask,
+                    "{at}\nours:\n{}reference:\n{}",
+                    draw(&ours.mask, &free, rows, cols),
+                    draw(&theirs.mask, &free, rows, cols)
+                );
+                for i in 0..rows * cols {
+                    assert_eq!(
+                        ours.clearance_sq.get(i).to_bits(),
+                        theirs.clearance_sq.get(i).to_bits(),
+                        "{at}, cell {i}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn empty_and_thin_grids() {
+        for (rows, cols) in [(0, 0), (0, 5), (5, 0), (1, 1), (1, 7), (7, 1), (2, 2)] {
+            let free = vec![1u8; rows * cols];
+            let ours = skeleton(&free, rows, cols, 0.0).unwrap();
+            let theirs = reference::skeleton(&free, rows, cols, 0.0).unwrap();
+            assert_eq!(ours.mask, theirs.mask, "{rows} x {cols}");
+            let g = graph(&ours, rows, cols, 0.0).unwrap();
+            assert_eq!(
+                g.nodes.len(),
+                usize::from(rows * cols > 0),
+                "{rows} x {cols}"
+            );
+        }
+    }
+
+    #[test]
+    fn division_by_multiplication_is_exact() {
+        // Near the divisor's multiples and at the ends of the range, for small, odd, even,
+        // power-of-two and large divisors.
+        for d in [
+            1usize,
+            2,
+            3,
+            7,
+            64,
+            1000,
+            4098,
+            65537,
+            (1 << 31) + 11,
+            u32::MAX as usize,
+        ] {
+            let div = Divider::new(d);
+            let mut rng = Lcg(d as u64);
+            let near = (1..2000u64).map(|k| (k * d as u64).saturating_sub(1 + k % 3));
+            let far = (0..2000).map(|_| rng.below(u32::MAX as u64 + 1));
+            for n in near
+                .chain(far)
+                .chain([0, 1, u32::MAX as u64 - 1, u32::MAX as u64])
+            {
+                let n = n.min(u32::MAX as u64) as usize;
+                assert_eq!(div.div_rem(n), (n / d, n % d), "{n} / {d}");
+            }
+        }
+    }
+
+    #[test]
+    fn windows_read_the_eight_neighbours() {
+        // A random foreground in the planes: each cell's window configuration equals the
+        // configuration read neighbour by neighbour (cells outside the grid not foreground).
+        let mut rng = Lcg(5);
+        let (rows, cols) = (9, 131);
+        let fg: Vec<bool> = (0..rows * cols).map(|_| rng.below(2) == 1).collect();
+        let mut planes = Planes::new(rows, cols).unwrap();
+        for (i, _) in fg.iter().enumerate().filter(|(_, &f)| f) {
+            planes.set(FG, i / cols, i % cols);
+        }
+        let configs = window_configs();
+        for r in 0..rows {
+            for c in 0..cols {
+                let mut want = 0u8;
+                for (k, &(dr, dc)) in N8.iter().enumerate() {
+                    let (rr, cc) = (r as i64 + dr, c as i64 + dc);
+                    if rr >= 0 && cc >= 0 && (rr as usize) < rows && (cc as usize) < cols {
+                        want |= u8::from(fg[rr as usize * cols + cc as usize]) << k;
+                    }
+                }
+                assert_eq!(configs[planes.window(FG, r, c)], want, "({r}, {c})");
+                assert_eq!(planes.get(FG, r, c), fg[r * cols + c]);
+            }
+        }
+    }
+
     #[test]
     fn simple_points() {
         let t = simple_table();
