@@ -896,12 +896,7 @@ pub fn graph(skel: &Skeleton, rows: usize, cols: usize, min_branch_cells: f64) -
         walker.state[p.f] |= CLUSTER;
         push(&mut clusters, (p.f as u32, id as u32), CLUSTERS)?;
         push(&mut stack, p, "the Voronoi graph's cluster search")?;
-        let mut best = p.p;
         while let Some(a) = stack.pop() {
-            let (ca, cb) = (skel.clearance_sq.get(a.p), skel.clearance_sq.get(best));
-            if ca > cb || (ca == cb && a.p < best) {
-                best = a.p;
-            }
             for k in 0..8 {
                 let b = walker.neighbour(a, k);
                 let s = walker.state[b.f];
@@ -917,26 +912,37 @@ pub fn graph(skel: &Skeleton, rows: usize, cols: usize, min_branch_cells: f64) -
         } else {
             NodeKind::Junction
         };
+        // The node's cell, its cluster's cell of largest clearance, is set below.
         push(
             &mut nodes,
-            Node { cell: best, kind },
+            Node { cell: p.p, kind },
             "the Voronoi graph's nodes",
         )?;
     }
     drop(stack);
     clusters.sort_unstable();
     walker.clusters = clusters;
+    // Each cluster's cell of largest clearance (the smallest such cell on a tie: an order of
+    // the cells that does not depend on the order they are visited in), visiting the cluster
+    // cells in raster order, so that the clearances are read in order of address.
+    let framed_div = Divider::new(w);
+    let unframed = |f: usize| {
+        let (r1, c1) = framed_div.div_rem(f);
+        (r1 - 1) * cols + c1 - 1
+    };
+    for &(f, id) in &walker.clusters {
+        let (a, node) = (unframed(f as usize), &mut nodes[id as usize]);
+        let (ca, cb) = (skel.clearance_sq.get(a), skel.clearance_sq.get(node.cell));
+        if ca > cb || (ca == cb && a < node.cell) {
+            node.cell = a;
+        }
+    }
     let mut edges: Vec<Edge> = Vec::new();
     // Edges leaving each cluster, in raster order of the cluster cells.
-    let framed_div = Divider::new(w);
     for i in 0..walker.clusters.len() {
         let (f, id) = walker.clusters[i];
         let (f, id) = (f as usize, id as usize);
-        let (r1, c1) = framed_div.div_rem(f);
-        let p = Cell {
-            f,
-            p: (r1 - 1) * cols + c1 - 1,
-        };
+        let p = Cell { f, p: unframed(f) };
         for k in 0..8 {
             let q = walker.neighbour(p, k);
             if walker.state[q.f] & (SKEL | CLUSTER | VISITED) == SKEL {
