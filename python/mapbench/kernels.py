@@ -674,15 +674,29 @@ def voronoi_graph(
     return VoronoiGraph(
         spec=spec,
         skeleton=np.ascontiguousarray(skel[1:-1, 1:-1]).view(np.bool_),
-        node_cells=np.stack([node_cells // wide - 1, node_cells % wide - 1], axis=1),
-        node_kinds=tuple(NODE_KINDS[k] for k in kinds),
+        node_cells=_unframed(node_cells, wide),
+        node_kinds=tuple(_NODE_KIND_NAMES[kinds]),
         edges=pairs,
         edge_lengths_m=lengths * res,
         edge_min_clearance_m=min_clear * res,
-        edge_cells_flat=np.stack([cells // wide - 1, cells % wide - 1], axis=1).reshape(-1, 2),
+        edge_cells_flat=_unframed(cells, wide),
         edge_offsets=offsets,
         traversable_bits=bits,
     )
+
+
+#: The kinds' names as an array, to name many nodes in one indexing.
+_NODE_KIND_NAMES = np.array(NODE_KINDS, dtype=object)
+
+
+def _unframed(flat: NDArray[np.int64], wide: int) -> NDArray[np.int64]:
+    """``[row, col]`` in the grid of flat indices into the grid framed by one cell (``wide``
+    columns), as an ``(N, 2)`` array."""
+    rows, cols = np.divmod(flat, wide)
+    out = np.empty((len(flat), 2), np.int64)
+    np.subtract(rows, 1, out=out[:, 0])
+    np.subtract(cols, 1, out=out[:, 1])
+    return out
 
 
 @dataclass(frozen=True)
