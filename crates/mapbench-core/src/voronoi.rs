@@ -1352,8 +1352,7 @@ mod tests {
             }
         }
 
-        /// Squared clearances [cells²], whole numbers, one per cell: 4 bytes a cell when every finite
-
+        /// The skeleton as the old kernel computed it.
         pub fn skeleton(
             free: &[u8],
             rows: usize,
