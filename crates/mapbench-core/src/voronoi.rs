@@ -1593,11 +1593,16 @@ mod tests {
 
     #[test]
     fn empty_and_thin_grids() {
+        // All free, no obstacle: the clearance is infinite everywhere, so there is no anchor
+        // and the thinning peels the grid (one piece, no hole) down to a single cell: one
+        // isolated node (none for an empty grid), as in the reference.
         for (rows, cols) in [(0, 0), (0, 5), (5, 0), (1, 1), (1, 7), (7, 1), (2, 2)] {
             let free = vec![1u8; rows * cols];
             let ours = skeleton(&free, rows, cols, 0.0).unwrap();
             let theirs = reference::skeleton(&free, rows, cols, 0.0).unwrap();
             assert_eq!(ours.mask, theirs.mask, "{rows} x {cols}");
+            let cells = ours.mask.iter().filter(|&&m| m != 0).count();
+            assert_eq!(cells, usize::from(rows * cols > 0), "{rows} x {cols}");
             let g = graph(&ours, rows, cols, 0.0).unwrap();
             assert_eq!(
                 g.nodes.len(),
