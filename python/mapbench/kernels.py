@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from mapbench import _core, checks
-from mapbench.errors import InvalidInputError
+from mapbench.errors import InvalidInputError, ResourceLimitError
 from mapbench.grid import MAX_RESOLUTION_M, MIN_RESOLUTION_M, GridSpec, OccupancyGrid
 
 if TYPE_CHECKING:
@@ -48,14 +48,21 @@ NODE_KINDS = ("dead_end", "junction", "loop", "isolated")
 MAX_LENGTH_M = 1e9
 
 
-def _as_mask(mask: ArrayLike, name: str, bytes_per_cell: int = 1) -> NDArray[np.uint8]:
+def _as_mask(
+    mask: ArrayLike, name: str, bytes_per_cell: int = 1, *, in_place: bool = False
+) -> NDArray[np.uint8]:
     """``mask`` as C-contiguous 0/1 bytes, after checking that the copy and the kernel's
     ``bytes_per_cell`` of working memory fit: a broadcast view claims any shape in a few
-    bytes, and its copy would be made before any kernel could refuse it."""
+    bytes, and its copy would be made before any kernel could refuse it. With ``in_place``,
+    for a kernel that only tests its bytes for zero, a C-contiguous boolean array is its own
+    bytes, not copied (a boolean holds 0 or 1, or any non-zero byte where it is a view of
+    other bytes)."""
     arr = checks.as_array(mask, name)
     if arr.ndim != 2:
         raise InvalidInputError(f"{name} must be a 2-D array, got shape {arr.shape}")
     checks.check_allocation(arr.size * (1 + bytes_per_cell), name)
+    if in_place and arr.dtype == np.bool_ and arr.flags.c_contiguous:
+        return arr.view(np.uint8)
     if arr.dtype != np.bool_:
         if not np.issubdtype(arr.dtype, np.number):
             raise InvalidInputError(f"{name} must be boolean, got dtype {arr.dtype}")
@@ -63,6 +70,17 @@ def _as_mask(mask: ArrayLike, name: str, bytes_per_cell: int = 1) -> NDArray[np.
             raise InvalidInputError(f"{name} holds non-finite values")
         arr = arr != 0
     return np.ascontiguousarray(arr, dtype=np.uint8)
+
+
+def _empty(shape: tuple[int, ...], what: str) -> NDArray[np.float64]:
+    """``np.empty(shape)`` of float64, its failure a ResourceLimitError naming ``what``."""
+    try:
+        return np.empty(shape, dtype=np.float64)
+    except MemoryError as e:
+        n = math.prod(shape)
+        raise ResourceLimitError(
+            f"{what} needs {n * 8 / (1 << 30):.1f} GiB ({n} elements), more than can be allocated"
+        ) from e
 
 
 def distance_transform(
@@ -89,9 +107,13 @@ def distance_transform(
 
     Notes
     -----
-    Equals ``scipy.ndimage.distance_transform_edt(~obstacles) * resolution_m`` (bit for bit at
-    ``resolution_m=1``), computed in linear time by the separable algorithm of Felzenszwalb and
-    Huttenlocher.
+    Equals ``scipy.ndimage.distance_transform_edt(~obstacles) * resolution_m`` bit for bit,
+    computed in linear time by the separable algorithm of Felzenszwalb and Huttenlocher: exact
+    vertical distances, then per row the lower envelope of parabolas, here split at the row's
+    obstacles (each run of free cells needs only its own columns and its two bounding
+    obstacles). Without ``return_indices`` a C-contiguous boolean ``obstacles`` is read in
+    place, and the result is allocated by NumPy (which asks for huge pages for large arrays)
+    and written once.
 
     References
     ----------
@@ -105,10 +127,14 @@ def distance_transform(
     [[0.0, 0.5, 1.0], [0.5, 0.707, 1.118]]
     """
     res = check_resolution(resolution_m, "resolution_m")
-    m = _as_mask(obstacles, "obstacles", 24 if return_indices else 8)
-    dist, flat = _core.distance_transform(m, res, bool(return_indices))
     if not return_indices:
-        return dist
+        m = _as_mask(obstacles, "obstacles", 8, in_place=True)
+        # Allocated by NumPy, which gives a large array huge pages (see the kernel's note).
+        out = _empty(m.shape, "the distance transform's distances")
+        _core.distance_transform_into(m, res, out)
+        return out
+    m = _as_mask(obstacles, "obstacles", 24)
+    dist, flat = _core.distance_transform(m, res, True)
     assert flat is not None
     cols = m.shape[1]
     idx = np.where(flat >= 0, np.stack([flat // max(cols, 1), flat % max(cols, 1)]), -1)

@@ -94,6 +94,17 @@
 //! The occupancy of the log-odds paradigms is `logistic(clamp(L, -l_max, l_max))`; untouched
 //! cells are 0.5.
 //!
+//! # Fast and reference kernels
+//!
+//! [`GridBuilder`] runs a fast kernel that changes roundings only; [`GridBuilder::reference`]
+//! runs the formulas above as written for every cell (the kernels before the fast one), and
+//! the fast kernel is tested against it: the angle of a cell clearly inside the cone by
+//! [`atan_small`] (the membership test is unchanged, so are the cells), reciprocals instead of
+//! divisions per cell ([`models::moravec_elfes_fast`], [`models::konolige_first_return_fast`]),
+//! Matthies and Elfes's terms from [`tables::MatthiesTables`], Konolige's density dropped beyond
+//! [`models::KONOLIGE_DENSITY_NEGLIGIBLE`] spreads, and Konolige's cells without density updated
+//! in the first pass over the cone (their ratio does not depend on the others').
+//!
 //! # Parameters
 //!
 //! In cells and radians (the caller converts metres with the resolution; the defaults assume
@@ -131,6 +142,7 @@
 //! | `l_max` | 4.6 (p = 0.990) | log-odds, > 0 | all but moravec-elfes |
 
 pub mod models;
+pub mod tables;
 
 use crate::alloc::{mapped, zeroed};
 use crate::error::{Error, Result};
@@ -518,11 +530,17 @@ impl Params {
 /// with the two half-planes of its edges), widened by a small slack; the cells of the span are
 /// then tested exactly, so the cells and their `(d, a)` do not depend on the span.
 ///
-/// With `ANGLE = false` the caller does not need the angle: `a` is passed as 0, and the
-/// membership test `|a| <= half` is decided without `atan2` wherever `|cross| / dot` is
+/// The membership test `|a| <= half` is decided without `atan2` wherever `|cross| / dot` is
 /// clearly (by a relative margin of 1e-9) on one side of `tan(half)`, with `atan2` only for
-/// the cells in between, so exactly the same cells are visited.
-fn cone_cells<const ANGLE: bool>(
+/// the cells in between, so exactly the same cells are visited whatever the mode.
+///
+/// With `ANGLE = false` the caller does not need the angle: `a` is passed as 0. With `ANGLE =
+/// true` and `FAST = true` (the builders' kernel) a cell clearly inside the cone takes `a =`
+/// [`atan_small`]`(cross / dot)` when `tan(half) <= 0.66` (every sonar narrower than 66
+/// degrees), within a few units in the last place of `atan2(cross, dot)` (tested); with
+/// `FAST = false` (the reference kernel, [`GridBuilder::reference`]) every cell takes `atan2`,
+/// as the kernel did before.
+fn cone_cells<const ANGLE: bool, const FAST: bool>(
     rows: usize,
     cols: usize,
     pose: (f64, f64, f64),
@@ -545,6 +563,8 @@ fn cone_cells<const ANGLE: bool>(
     let fast_test = half < FRAC_PI_2 - 1e-6;
     let tan_half = half.tan();
     let (tan_in, tan_out) = (tan_half * (1.0 - 1e-9), tan_half * (1.0 + 1e-9));
+    // The rational approximation holds for |t| <= 0.66; inside the cone |t| <= tan_in.
+    let poly = fast_test && tan_out <= ATAN_SMALL_MAX;
     for r in r0..=r1 {
         let dy = r as f64 + 0.5 - v;
         let reach2 = e2 - dy * dy;
@@ -574,6 +594,20 @@ fn cone_cells<const ANGLE: bool>(
         let Some((c0, c1)) = span(u + x0 - SLACK, u + x1 + SLACK, cols) else {
             continue;
         };
+        if ANGLE && FAST && poly {
+            let geometry = Geometry {
+                u,
+                dy,
+                c,
+                s,
+                e2,
+                cos_half,
+                tan_in,
+                tan_out,
+            };
+            row_fast(&geometry, r * cols, c0, c1, half, &mut f);
+            continue;
+        }
         for col in c0..=c1 {
             let dx = col as f64 + 0.5 - u;
             let d2 = dx * dx + dy * dy;
@@ -591,10 +625,11 @@ fn cone_cells<const ANGLE: bool>(
                 continue;
             }
             let cross = c * dy - s * dx;
-            if !ANGLE && fast_test {
+            if (!ANGLE || (FAST && poly)) && fast_test {
                 let reach = cross.abs();
                 if dot > 0.0 && reach <= dot * tan_in {
-                    f(r * cols + col, d, 0.0, dx, dy);
+                    let a = if ANGLE { atan_small(cross / dot) } else { 0.0 };
+                    f(r * cols + col, d, a, dx, dy);
                     continue;
                 }
                 if dot <= 0.0 || reach >= dot * tan_out {
@@ -607,6 +642,118 @@ fn cone_cells<const ANGLE: bool>(
             }
         }
     }
+}
+
+/// What [`row_fast`] needs of a row of a cone.
+struct Geometry {
+    u: f64,
+    dy: f64,
+    c: f64,
+    s: f64,
+    e2: f64,
+    cos_half: f64,
+    tan_in: f64,
+    tan_out: f64,
+}
+
+/// The cells of a cone's row `c0..=c1` (indices from `base`), as [`cone_cells`] visits them
+/// with `ANGLE` and `FAST` where [`atan_small`] holds, in two passes per block of cells: a
+/// pass without branches works out every cell's distance, angle and class (outside, inside,
+/// at the sensor, or undecided), which the compiler can vectorise; then the cells inside are
+/// visited and the undecided ones (within a relative 1e-9 of the cone's edge) take `atan2`
+/// as in [`cone_cells`]. The same cells with the same `d` and `a` as [`cone_cells`]'s loop
+/// (the expressions are the same; tested).
+#[inline(always)]
+fn row_fast(
+    g: &Geometry,
+    base: usize,
+    c0: usize,
+    c1: usize,
+    half: f64,
+    f: &mut impl FnMut(usize, f64, f64, f64, f64),
+) {
+    const BLOCK: usize = 64;
+    let mut dist = [0.0f64; BLOCK];
+    let mut angle = [0.0f64; BLOCK];
+    let mut dxs = [0.0f64; BLOCK];
+    let mut class = [0u8; BLOCK];
+    let mut start = c0;
+    while start <= c1 {
+        let n = (c1 + 1 - start).min(BLOCK);
+        for k in 0..n {
+            let dx = (start + k) as f64 + 0.5 - g.u;
+            let d2 = dx * dx + g.dy * g.dy;
+            let dot = dx * g.c + g.dy * g.s;
+            let d = d2.sqrt();
+            let cross = g.c * g.dy - g.s * dx;
+            let reach = cross.abs();
+            let candidate = (d2 <= g.e2) & (dot >= g.cos_half * d - 1e-9);
+            let centre = d2 == 0.0;
+            let inside = (dot > 0.0) & (reach <= dot * g.tan_in);
+            let outside = (dot <= 0.0) | (reach >= dot * g.tan_out);
+            // 0 outside, 1 inside, 2 the sensor's own cell, 3 undecided.
+            let code = if centre {
+                2
+            } else if inside {
+                1
+            } else if outside {
+                0
+            } else {
+                3
+            };
+            class[k] = if candidate { code } else { 0 };
+            dist[k] = d;
+            dxs[k] = dx;
+            angle[k] = atan_small(cross / dot);
+        }
+        for k in 0..n {
+            let code = class[k];
+            if code == 0 {
+                continue;
+            }
+            let (index, d, dx) = (base + start + k, dist[k], dxs[k]);
+            match code {
+                1 => f(index, d, angle[k], dx, g.dy),
+                2 => f(index, d, 0.0, dx, g.dy),
+                _ => {
+                    let cross = g.c * g.dy - g.s * dx;
+                    let dot = dx * g.c + g.dy * g.s;
+                    let a = cross.atan2(dot);
+                    if a.abs() <= half {
+                        f(index, d, a, dx, g.dy);
+                    }
+                }
+            }
+        }
+        start += n;
+    }
+}
+
+/// The largest `|t|` for which [`atan_small`] holds.
+const ATAN_SMALL_MAX: f64 = 0.66;
+
+/// `atan(t)` for `|t| <= 0.66`, by the rational approximation of S. L. Moshier's Cephes Math
+/// Library (`atan.c`, 1984-2000): `atan(t) = t + t^3 P(t^2) / Q(t^2)` with `P` of degree 4 and
+/// `Q` of degree 5 (monic), peak relative error 2.6e-18 in exact arithmetic; in `f64` it is
+/// within a few units in the last place of `f64::atan` (test `atan_small_is_atan`) and costs a
+/// fraction of `atan2`. Not for `|t| > 0.66` (Cephes reduces those first; the cone never needs
+/// it).
+#[inline(always)]
+fn atan_small(t: f64) -> f64 {
+    let z = t * t;
+    let p = (((-8.750_608_600_031_904e-1 * z - 1.615_753_718_733_365e1) * z
+        - 7.500_855_792_314_705e1)
+        * z
+        - 1.228_866_684_490_136e2)
+        * z
+        - 6.485_021_904_942_025e1;
+    let q = ((((z + 2.485_846_490_142_306e1) * z + 1.650_270_098_316_988_5e2) * z
+        + 4.328_810_604_912_903e2)
+        * z
+        + 4.853_903_996_359_137e2)
+        * z
+        + 1.945_506_571_482_614e2;
+    t + t * z * (p / q)
 }
 
 /// The cells whose centres lie in `[lo, hi]` along an axis of `n` cells, or `None`.
@@ -744,7 +891,8 @@ enum State {
     },
     Konolige {
         l: Vec<f64>,
-        /// The pose buckets, `pose_buckets x range_bands` values per cell; empty when off.
+        /// The pose buckets, `pose_buckets x range_bands` values per cell, bin-major (bin `b`
+        /// of cell `i` at `b n + i`, `n` cells); empty when off.
         buckets: Vec<f32>,
         /// Scratch: the cells of the current reading's cone.
         cone: Vec<ArcCell>,
@@ -772,6 +920,10 @@ pub struct GridBuilder {
     cols: usize,
     params: Params,
     state: State,
+    /// Whether the reference kernel runs ([`GridBuilder::reference`]).
+    reference: bool,
+    /// The fast kernel's tables of Matthies and Elfes's model.
+    matthies: Option<Box<tables::MatthiesTables>>,
 }
 
 impl GridBuilder {
@@ -816,7 +968,18 @@ impl GridBuilder {
             cols,
             params,
             state,
+            reference: false,
+            matthies: (kind == Paradigm::MatthiesElfes)
+                .then(|| Box::new(tables::MatthiesTables::new(&params))),
         })
+    }
+
+    /// This builder with the reference kernel: the closed-form models and libm's `atan2` for
+    /// every cell, as the kernels were before the fast path (issue 13). Slower; the fast
+    /// kernel is tested against it (within the tolerances the tests state).
+    pub fn reference(mut self) -> Self {
+        self.reference = true;
+        self
     }
 
     /// The paradigm.
@@ -886,27 +1049,47 @@ impl GridBuilder {
                 r.min(self.params.max_range)
             };
             if c > 0.0 {
-                self.reading(pose, r, !none, c);
+                if self.reference {
+                    self.reading::<false>(pose, r, !none, c);
+                } else {
+                    self.reading::<true>(pose, r, !none, c);
+                }
             }
         }
     }
 
-    fn reading(&mut self, pose: (f64, f64, f64), r: f64, echo: bool, c: f64) {
+    fn reading<const FAST: bool>(&mut self, pose: (f64, f64, f64), r: f64, echo: bool, c: f64) {
         let (rows, cols, kind) = (self.rows, self.cols, self.kind);
         let p = self.params;
         let half = p.beam_width / 2.0;
+        let matthies = self.matthies.as_deref();
         match &mut self.state {
             State::MoravecElfes { emp, occ, front } => {
                 let extent = (r + p.range_error).min(p.max_range);
                 front.clear();
                 let mut sum = 0.0;
-                cone_cells::<true>(rows, cols, pose, half, extent, |i, d, a, _, _| {
-                    let pe = c * models::moravec_elfes_empty(d, a, r, &p);
+                let inv = (
+                    1.0 / (r - p.range_error - p.min_range),
+                    1.0 / p.range_error,
+                    1.0 / (half * half),
+                );
+                cone_cells::<true, FAST>(rows, cols, pose, half, extent, |i, d, a, _, _| {
+                    let (pe, po) = if FAST {
+                        models::moravec_elfes_fast(d, a, r, &p, inv)
+                    } else {
+                        let po = if echo {
+                            models::moravec_elfes_occupied(d, a, r, &p)
+                        } else {
+                            0.0
+                        };
+                        (models::moravec_elfes_empty(d, a, r, &p), po)
+                    };
+                    let pe = c * pe;
                     if pe > 0.0 {
                         emp[i] += pe - emp[i] * pe;
                     }
                     if echo {
-                        let po = models::moravec_elfes_occupied(d, a, r, &p) * (1.0 - emp[i]);
+                        let po = po * (1.0 - emp[i]);
                         if po > 0.0 {
                             front.push((i, po));
                             sum += po;
@@ -940,29 +1123,51 @@ impl GridBuilder {
                         // The model is clamped to [p_min, p_max] on much of the cone: the
                         // logits of the two ends are worked out once.
                         let (logit_lo, logit_hi) = (logit(p.p_min), logit(p.p_max));
-                        cone_cells::<true>(rows, cols, pose, half, extent, |i, d, a, _, _| {
-                            let pm = models::matthies_elfes(d, a, r, echo, &p);
-                            let inc = if pm == p.p_min {
-                                logit_lo
-                            } else if pm == p.p_max {
-                                logit_hi
-                            } else {
-                                logit(pm)
-                            };
-                            let inc = if blind > 0.0 {
-                                ((1.0 - blind) * inc.exp() + blind).ln()
-                            } else {
-                                inc
-                            };
-                            l[i] = clamp(l[i] + c * inc);
-                        });
+                        cone_cells::<true, FAST>(
+                            rows,
+                            cols,
+                            pose,
+                            half,
+                            extent,
+                            |i, d, a, _, _| {
+                                let inc = if let (true, Some(t)) = (FAST, matthies) {
+                                    if d < p.min_range {
+                                        0.0 // the model's 0.5: no evidence
+                                    } else {
+                                        t.increment(d, a, r, echo, &p, (logit_lo, logit_hi))
+                                    }
+                                } else {
+                                    let pm = models::matthies_elfes(d, a, r, echo, &p);
+                                    if pm == p.p_min {
+                                        logit_lo
+                                    } else if pm == p.p_max {
+                                        logit_hi
+                                    } else {
+                                        logit(pm)
+                                    }
+                                };
+                                let inc = if blind > 0.0 {
+                                    ((1.0 - blind) * inc.exp() + blind).ln()
+                                } else {
+                                    inc
+                                };
+                                l[i] = clamp(l[i] + c * inc);
+                            },
+                        );
                     }
                     Paradigm::LogOddsSonar => {
                         let extent = (r + p.thickness / 2.0).min(p.max_range);
-                        cone_cells::<false>(rows, cols, pose, half, extent, |i, d, a, _, _| {
-                            let inc = models::inverse_range_sensor_model(d, a, r, echo, &p);
-                            l[i] = clamp(l[i] + c * inc);
-                        });
+                        cone_cells::<false, FAST>(
+                            rows,
+                            cols,
+                            pose,
+                            half,
+                            extent,
+                            |i, d, a, _, _| {
+                                let inc = models::inverse_range_sensor_model(d, a, r, echo, &p);
+                                l[i] = clamp(l[i] + c * inc);
+                            },
+                        );
                     }
                     Paradigm::LogOddsLaser => {
                         let extent = (r + p.thickness / 2.0).min(p.max_range);
@@ -977,7 +1182,7 @@ impl GridBuilder {
                 }
             }
             State::Konolige { l, buckets, cone } => {
-                konolige_reading(l, buckets, cone, (rows, cols), pose, r, echo, c, &p);
+                konolige_reading::<FAST>(l, buckets, cone, (rows, cols), pose, r, echo, c, &p);
             }
         }
     }
@@ -1039,7 +1244,7 @@ fn blind_zone_occupancy(
 /// from the map, then two passes over the cone, the first-return terms and hazards of every
 /// cell under the map before the reading, then the updates.
 #[allow(clippy::too_many_arguments)]
-fn konolige_reading(
+fn konolige_reading<const FAST: bool>(
     l: &mut [f64],
     buckets: &mut [f32],
     cone: &mut Vec<ArcCell>,
@@ -1073,12 +1278,57 @@ fn konolige_reading(
     cone.clear();
     let mut total = 0.0;
     let sectors = BearingBins::new(bearings, pose.2, half);
+    let inv_half2 = 1.0 / (half * half);
+    let band_scale = bands as f64 / p.max_range;
+    let n = l.len();
+    // The update of cell `i` (its bucket `bin`) by the ratio `lambda`.
+    let update = |l: &mut [f64], buckets: &mut [f32], i: usize, bin: usize, lambda: f64| {
+        if lambda == 1.0 {
+            return; // no evidence: the cell (and its bucket) stays as it is
+        }
+        if bins == 0 {
+            let inc = models::konolige_mixture(lambda, w, 0.0);
+            l[i] = (l[i] + inc).clamp(-p.l_max, p.l_max);
+        } else {
+            // Bin-major: a reading's cells mostly share a bin, so its slots lie along the
+            // rows as its cells do (cell-major put every cell's 64 bytes on its own line).
+            let slot = &mut buckets[bin * n + i];
+            let old = *slot as f64;
+            let new = models::konolige_mixture(lambda, w, old) as f32;
+            l[i] += new as f64 - old;
+            *slot = new;
+        }
+    };
     {
-        let l = &*l;
         let mut visit = |index: usize, d: f64, a: f64, dx: f64, dy: f64| {
-            let (f, dens) = models::konolige_first_return(d, a, r, echo, p);
+            let (f, dens) = if FAST {
+                models::konolige_first_return_fast(d, a, r, echo, p, inv_half2)
+            } else {
+                models::konolige_first_return(d, a, r, echo, p)
+            };
             if f == 0.0 && dens == 0.0 {
                 return; // Lambda = 1: no evidence
+            }
+            let bin = if bins == 0 {
+                0
+            } else {
+                let b = sectors.bin(dx, dy, d);
+                // The fast kernel multiplies by `bands / max_range` (a band changes only for a
+                // cell within a unit in the last place of a band's edge).
+                let x = if FAST {
+                    d * band_scale
+                } else {
+                    d / p.max_range * bands as f64
+                };
+                let band = (x as usize).min(bands - 1);
+                b * bands + band
+            };
+            if FAST && dens == 0.0 {
+                // Without a density the cell's hazard is 0 and its ratio `(1 - F) + 0 / (h +
+                // others)` is `1 - F` whatever the others: the fast kernel updates it now
+                // (each cell's update touches only its own values, so the order is free).
+                update(l, buckets, index, bin, 1.0 - f);
+                return;
             }
             let hazard = if arc {
                 let occ = logistic(l[index].clamp(-p.l_max, p.l_max));
@@ -1087,13 +1337,6 @@ fn konolige_reading(
                 0.0
             };
             total += hazard;
-            let bin = if bins == 0 {
-                0
-            } else {
-                let b = sectors.bin(dx, dy, d);
-                let band = ((d / p.max_range * bands as f64) as usize).min(bands - 1);
-                b * bands + band
-            };
             cone.push(ArcCell {
                 index,
                 bin,
@@ -1103,9 +1346,9 @@ fn konolige_reading(
             });
         };
         if p.angle_falloff > 0.0 {
-            cone_cells::<true>(rows, cols, pose, half, extent, &mut visit);
+            cone_cells::<true, FAST>(rows, cols, pose, half, extent, &mut visit);
         } else {
-            cone_cells::<false>(rows, cols, pose, half, extent, &mut visit);
+            cone_cells::<false, FAST>(rows, cols, pose, half, extent, &mut visit);
         }
     }
     for cell in cone.iter() {
@@ -1116,20 +1359,7 @@ fn konolige_reading(
             0.0
         };
         let lambda = models::konolige_ratio(cell.f, cell.dens, others, echo, p.hazard);
-        if lambda == 1.0 {
-            continue; // no evidence: the cell (and its bucket) stays as it is
-        }
-        let i = cell.index;
-        if bins == 0 {
-            let inc = models::konolige_mixture(lambda, w, 0.0);
-            l[i] = (l[i] + inc).clamp(-p.l_max, p.l_max);
-        } else {
-            let slot = &mut buckets[i * bins + cell.bin];
-            let old = *slot as f64;
-            let new = models::konolige_mixture(lambda, w, old) as f32;
-            l[i] += new as f64 - old;
-            *slot = new;
-        }
+        update(l, buckets, cell.index, cell.bin, lambda);
     }
 }
 
