@@ -83,15 +83,16 @@ def _mrpt_flags() -> list[str] | None:
     return [f"-I{p}" for p in incs] + [f"-l{m}" for m in mods]
 
 
-def build_peer(scratch: Path) -> tuple[Path | None, str]:
-    """Compiles the MRPT harness into ``scratch``: (the program, "") or (None, why not)."""
+def build_peer(scratch: Path, harness: Path = HARNESS) -> tuple[Path | None, str]:
+    """Compiles an MRPT harness of ``benchmarks/peers`` (default ``mrpt_insert.cpp``) into
+    ``scratch``: (the program, MRPT's version) or (None, why not)."""
     if shutil.which("g++") is None:
         return None, "g++ is absent"
     flags = _mrpt_flags()
     if flags is None:
         return None, "MRPT is absent (apt-get install libmrpt-dev)"
-    exe = scratch / "mrpt_insert"
-    cmd = ["g++", "-O2", "-std=c++17", str(HARNESS), "-o", str(exe), *flags]
+    exe = scratch / harness.stem
+    cmd = ["g++", "-O2", "-std=c++17", str(harness), "-o", str(exe), *flags]
     got = subprocess.run(cmd, capture_output=True, text=True)
     if got.returncode != 0:
         return None, "the MRPT harness did not compile: " + got.stderr.strip()[-300:]

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import math
 import os
-import shutil
 import struct
 import subprocess
 import tempfile
@@ -34,29 +33,10 @@ import mapbench.sim
 from mapbench import _core, worlds
 from mapbench.sim.simulate import SonarModel, transducer_poses
 
-from .paradigms import _mrpt_flags
+from .paradigms import build_peer
 
 REPEATS = 3
 HARNESS = Path(__file__).parent / "peers" / "mrpt_sonar.cpp"
-
-
-def build_peer(scratch: Path) -> tuple[Path | None, str]:
-    """Compiles the MRPT harness into ``scratch``: (the program, its MRPT version) or (None,
-    why not)."""
-    if shutil.which("g++") is None:
-        return None, "g++ is absent"
-    flags = _mrpt_flags()
-    if flags is None:
-        return None, "MRPT is absent (apt-get install libmrpt-dev)"
-    exe = scratch / "mrpt_sonar"
-    cmd = ["g++", "-O2", "-std=c++17", str(HARNESS), "-o", str(exe), *flags]
-    got = subprocess.run(cmd, capture_output=True, text=True)
-    if got.returncode != 0:
-        return None, "the MRPT harness did not compile: " + got.stderr.strip()[-300:]
-    version = subprocess.run(
-        ["dpkg-query", "-W", "-f", "${Version}", "libmrpt-dev"], capture_output=True, text=True
-    )
-    return exe, version.stdout.strip() if version.returncode == 0 else "version unknown"
 
 
 def main() -> None:
@@ -88,7 +68,7 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory(prefix="mapbench-mrpt-sonar-") as tmp:
         scratch = Path(tmp)
-        exe, why = build_peer(scratch)
+        exe, why = build_peer(scratch, HARNESS)
         if exe is None:
             print(f"- MRPT: skipped, {why}")
         else:

@@ -23,23 +23,12 @@
 #include <chrono>
 #include <cstdint>
 #include <cstdio>
-#include <fstream>
-#include <iostream>
-#include <stdexcept>
 #include <string>
 #include <vector>
 
-namespace
-{
-template <typename T>
-T take(std::ifstream& in)
-{
-	T v{};
-	in.read(reinterpret_cast<char*>(&v), sizeof(T));
-	if (!in) throw std::runtime_error("readings file ends early");
-	return v;
-}
-}  // namespace
+#include "harness.hpp"
+
+using harness::take;
 
 int main(int argc, char** argv)
 {
@@ -48,12 +37,7 @@ int main(int argc, char** argv)
 		std::cerr << "usage: mrpt_insert READINGS REPEATS\n";
 		return 2;
 	}
-	std::ifstream in(argv[1], std::ios::binary);
-	if (!in)
-	{
-		std::cerr << "cannot open " << argv[1] << "\n";
-		return 2;
-	}
+	std::ifstream in = harness::open_input(argv[1]);
 	const int repeats = std::stoi(argv[2]);
 	const auto kind = take<int32_t>(in);
 	const auto steps = take<int32_t>(in);

@@ -22,23 +22,12 @@
 #include <chrono>
 #include <cstdint>
 #include <cstdio>
-#include <fstream>
-#include <iostream>
-#include <stdexcept>
 #include <string>
 #include <vector>
 
-namespace
-{
-template <typename T>
-T take(std::ifstream& in)
-{
-	T v{};
-	in.read(reinterpret_cast<char*>(&v), sizeof(T));
-	if (!in) throw std::runtime_error("input file ends early");
-	return v;
-}
-}  // namespace
+#include "harness.hpp"
+
+using harness::take;
 
 int main(int argc, char** argv)
 {
@@ -47,12 +36,7 @@ int main(int argc, char** argv)
 		std::cerr << "usage: mrpt_sonar INPUT REPEATS OUTPUT\n";
 		return 2;
 	}
-	std::ifstream in(argv[1], std::ios::binary);
-	if (!in)
-	{
-		std::cerr << "cannot open " << argv[1] << "\n";
-		return 2;
-	}
+	std::ifstream in = harness::open_input(argv[1]);
 	const int repeats = std::stoi(argv[2]);
 	const auto rows = take<int32_t>(in), cols = take<int32_t>(in);
 	const auto steps = take<int32_t>(in), per_step = take<int32_t>(in);
@@ -61,7 +45,11 @@ int main(int argc, char** argv)
 				 max_range = take<double>(in);
 	std::vector<uint8_t> cells(static_cast<size_t>(rows) * cols);
 	in.read(reinterpret_cast<char*>(cells.data()), static_cast<std::streamsize>(cells.size()));
-	if (!in) throw std::runtime_error("input file ends early");
+	if (!in)
+	{
+		std::cerr << "input file ends early\n";
+		return 2;
+	}
 	std::vector<mrpt::poses::CPose2D> robot;
 	std::vector<mrpt::math::TPose3D> mounts;
 	for (int32_t k = 0; k < steps; k++)

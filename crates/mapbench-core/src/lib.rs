@@ -17,6 +17,8 @@ pub mod pursuit;
 pub mod raster;
 pub mod raycast;
 pub mod sonar;
+#[cfg(test)]
+mod testing;
 pub mod visibility;
 pub mod voronoi;
 

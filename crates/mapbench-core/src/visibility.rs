@@ -406,18 +406,7 @@ pub fn seen_from(
 mod tests {
     use super::*;
 
-    /// A small linear congruential generator keeps the tests free of dependencies.
-    struct Lcg(u64);
-
-    impl Lcg {
-        fn below(&mut self, n: u64) -> u64 {
-            self.0 = self
-                .0
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (self.0 >> 33) % n
-        }
-    }
+    use crate::testing::Lcg;
 
     /// The definition, pair by pair: region cells, and cells within range of a region cell with
     /// a line of sight to it.

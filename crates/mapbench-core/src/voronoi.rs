@@ -1509,18 +1509,7 @@ mod tests {
         }
     }
 
-    /// A small deterministic generator (64-bit LCG, Knuth's constants) for the random grids.
-    struct Lcg(u64);
-
-    impl Lcg {
-        fn below(&mut self, n: u64) -> u64 {
-            self.0 = self
-                .0
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (self.0 >> 33) % n.max(1)
-        }
-    }
+    use crate::testing::Lcg;
 
     /// Random rooms: free rectangles carved in obstacles, then obstacle blocks and single
     /// cells dropped in, with the border free on some grids (no frame: cells outside the grid
