@@ -75,17 +75,21 @@ def test_laser_log_odds_is_the_old_kernel_on_the_intel_log(shared_data: Path) ->
     assert digest(grid.data) == "234aa4abb31ad578202d3a14c016d64e6562872dcdf0e57322c87451a23f2d2d"
 
 
-@pytest.fixture
-def reference_kernels(monkeypatch: pytest.MonkeyPatch) -> None:
+def _use_reference_kernels(patch: pytest.MonkeyPatch) -> None:
     """Every preset built with the reference kernel (``_core.GridBuilder(reference=True)``:
     the closed-form models and libm's ``atan2`` for every cell, the kernels before the fast
-    path)."""
+    path) while ``patch`` holds."""
     from mapbench import _core
     from mapbench.builders import presets
 
-    monkeypatch.setattr(
+    patch.setattr(
         presets, "_kernel_class", lambda: functools.partial(_core.GridBuilder, reference=True)
     )
+
+
+@pytest.fixture
+def reference_kernels(monkeypatch: pytest.MonkeyPatch) -> None:
+    _use_reference_kernels(monkeypatch)
 
 
 @pytest.mark.parametrize("preset", sorted(SONAR_DIGESTS))
@@ -109,18 +113,11 @@ def test_fast_kernels_are_the_reference_within_tolerance(
     # 6.2e-19 / delta; see crates/mapbench-core/src/mapping): over a whole run of another world
     # (odometry poses, every preset) the maps stay within 1e-6 in probability of the reference
     # kernel's, and every cell's three-valued class (free / unknown / occupied) is the same.
-    from mapbench import _core
-    from mapbench.builders import presets
-
     log = mapbench.sim.simulate(world, duration_s=90.0, seed=1)
     for preset in sorted(SONAR_DIGESTS):
         fast = build_map(log, preset, resolution_m=0.05, pose="odometry").data
         with monkeypatch.context() as m:
-            m.setattr(
-                presets,
-                "_kernel_class",
-                lambda: functools.partial(_core.GridBuilder, reference=True),
-            )
+            _use_reference_kernels(m)
             ref = build_map(log, preset, resolution_m=0.05, pose="odometry").data
         assert (ref != 0.5).mean() > 0.1, preset  # a map, not a blank grid
         diff = np.abs(fast.astype(np.float64) - ref)
@@ -135,8 +132,6 @@ def test_fast_kernels_are_the_reference_on_a_real_sonar_log(
     # The Udacity 8-sonar log (../shared/data/logs): every sonar preset's map from the fast
     # kernels equals the reference kernel's within 1e-6 with the same three-valued cells
     # (measured: identical float32 maps).
-    from mapbench import _core
-    from mapbench.builders import presets
     from mapbench.logs import read_udacity_sonar
 
     logs = shared_data / "logs"
@@ -146,11 +141,7 @@ def test_fast_kernels_are_the_reference_on_a_real_sonar_log(
     for preset in sorted(SONAR_DIGESTS):
         fast = build_map(log, preset, resolution_m=0.1).data
         with monkeypatch.context() as m:
-            m.setattr(
-                presets,
-                "_kernel_class",
-                lambda: functools.partial(_core.GridBuilder, reference=True),
-            )
+            _use_reference_kernels(m)
             ref = build_map(log, preset, resolution_m=0.1).data
         assert (ref != 0.5).mean() > 0.3, preset
         assert np.abs(fast.astype(np.float64) - ref).max() <= 1e-6, preset

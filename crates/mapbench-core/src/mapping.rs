@@ -625,11 +625,11 @@ fn cone_cells<const ANGLE: bool, const FAST: bool>(
                 continue;
             }
             let cross = c * dy - s * dx;
-            if (!ANGLE || (FAST && poly)) && fast_test {
+            // (With ANGLE, FAST and `poly` the row went to `row_fast` above.)
+            if !ANGLE && fast_test {
                 let reach = cross.abs();
                 if dot > 0.0 && reach <= dot * tan_in {
-                    let a = if ANGLE { atan_small(cross / dot) } else { 0.0 };
-                    f(r * cols + col, d, a, dx, dy);
+                    f(r * cols + col, d, 0.0, dx, dy);
                     continue;
                 }
                 if dot <= 0.0 || reach >= dot * tan_out {

@@ -665,17 +665,33 @@ pub(crate) fn cast_dir_exact(
     let Some(dda) = Dda::new(origin, dir, rows, cols) else {
         return Hit::miss(max_range);
     };
-    match start(&dda, max_range) {
+    traverse(occ, &dda, max_range, |i, b_in, origin| {
+        finish(occ, &dda, i, b_in, origin, max_range)
+    })
+}
+
+/// The hit of the ray `dda` on `occ` within `max_range`, from where [`start`] puts it: the
+/// column walk ([`walk_columns`]) when the ray's start is not inside the grid, else
+/// `from_inside(i, b_in, origin)` (the traversal with a fast path: [`finish`] or
+/// [`RayCaster`]'s).
+#[inline(always)]
+fn traverse<M: Mask + ?Sized>(
+    occ: &M,
+    dda: &Dda,
+    max_range: f64,
+    from_inside: impl FnOnce(i64, f64, bool) -> Hit,
+) -> Hit {
+    match start(dda, max_range) {
         Start::Done(hit) => hit,
         Start::At {
             i,
             b_in,
             origin,
             inside: false,
-        } => walk_columns(occ, &dda, i, b_in, origin, max_range),
+        } => walk_columns(occ, dda, i, b_in, origin, max_range),
         Start::At {
             i, b_in, origin, ..
-        } => finish(occ, &dda, i, b_in, origin, max_range),
+        } => from_inside(i, b_in, origin),
     }
 }
 
@@ -1026,18 +1042,9 @@ impl RayCaster {
         let Some(dda) = Dda::new(origin, dir, rows, cols) else {
             return Hit::miss(max_range);
         };
-        match start(&dda, max_range) {
-            Start::Done(hit) => hit,
-            Start::At {
-                i,
-                b_in,
-                origin,
-                inside: false,
-            } => walk_columns(occ, &dda, i, b_in, origin, max_range),
-            Start::At {
-                i, b_in, origin, ..
-            } => self.finish(&dda, i, b_in, origin, max_range),
-        }
+        traverse(occ, &dda, max_range, |i, b_in, origin| {
+            self.finish(&dda, i, b_in, origin, max_range)
+        })
     }
 
     /// [`finish`] with the coarse fast path first at every block.

@@ -864,7 +864,11 @@ mod tests {
         };
         let n = 4000usize;
         let salts: Vec<u64> = (0..n as u64).map(|i| i * 7919 + 1).collect();
-        let toward = |deg_: f64| vec![(100.5, 100.5, deg(deg_)); n];
+        // The n readings (salted) of a transducer at (100.5, 100.5) looking at `heading` [deg].
+        let scan = |heading: f64, p0: f64, m: Option<&Materials>| {
+            let poses = vec![(100.5, 100.5, deg(heading)); n];
+            sonar_scan(&occ, None, rows, cols, &poses, &p(p0), m, Some(&salts))
+        };
         let hits = |scan: &[Echo]| scan.iter().filter(|e| e.kind == DIRECT).count() as f64;
         let within_law = |h: f64, p0: f64| {
             let q = diffuse_probability(p0, deg(60.0).cos());
@@ -878,28 +882,10 @@ mod tests {
             diffuse: &[0.9],
         };
         let m = Some(&rough_box);
-        let a = sonar_scan(
-            &occ,
-            None,
-            rows,
-            cols,
-            &toward(60.0),
-            &p(0.0),
-            m,
-            Some(&salts),
-        );
+        let a = scan(60.0, 0.0, m);
         assert!(within_law(hits(&a), 0.9), "{}", hits(&a));
         assert!((a.iter().find(|e| e.kind == DIRECT).unwrap().range - 79.0).abs() < 0.5);
-        let w = sonar_scan(
-            &occ,
-            None,
-            rows,
-            cols,
-            &toward(120.0),
-            &p(0.0),
-            m,
-            Some(&salts),
-        );
+        let w = scan(120.0, 0.0, m);
         assert!(w.iter().all(|e| e.kind == NO_ECHO));
         // A mirror wall (index 1, p0 0) in a rough world (default 0.9): the mirror keeps the
         // mirror law, the other wall follows the default's.
@@ -908,39 +894,12 @@ mod tests {
             diffuse: &[0.0],
         };
         let m = Some(&mirror_wall);
-        let a = sonar_scan(
-            &occ,
-            None,
-            rows,
-            cols,
-            &toward(60.0),
-            &p(0.9),
-            m,
-            Some(&salts),
-        );
+        let a = scan(60.0, 0.9, m);
         assert!(a.iter().all(|e| e.kind == NO_ECHO));
-        let w = sonar_scan(
-            &occ,
-            None,
-            rows,
-            cols,
-            &toward(120.0),
-            &p(0.9),
-            m,
-            Some(&salts),
-        );
+        let w = scan(120.0, 0.9, m);
         assert!(within_law(hits(&w), 0.9), "{}", hits(&w));
         // The same wall W without a material map: the same draws, the same readings.
-        let plain = sonar_scan(
-            &occ,
-            None,
-            rows,
-            cols,
-            &toward(120.0),
-            &p(0.9),
-            None,
-            Some(&salts),
-        );
+        let plain = scan(120.0, 0.9, None);
         assert_eq!(w, plain);
     }
 

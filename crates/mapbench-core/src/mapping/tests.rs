@@ -521,6 +521,30 @@ fn cone_cells_reference(
     out
 }
 
+/// `x` snapped to a multiple of half a cell in one case `k` of three (where boundary cases
+/// live), else as it is.
+fn snap_half(k: usize, x: f64) -> f64 {
+    if k % 3 == 0 {
+        (x * 2.0).round() / 2.0
+    } else {
+        x
+    }
+}
+
+/// A random sensor pose `(u, v, heading)` on and off a 40 x 50 grid for case `k`: positions
+/// snapped by [`snap_half`], and in one case of four a heading on one of `steps` directions
+/// evenly spaced around the circle (on the axes and diagonals), else anywhere in (-2 pi, 2 pi).
+fn random_sensor(next: &mut impl FnMut() -> f64, k: usize, steps: f64) -> (f64, f64, f64) {
+    let u = snap_half(k, -10.0 + 70.0 * next());
+    let v = snap_half(k, -10.0 + 60.0 * next());
+    let h = if k % 4 == 0 {
+        (next() * steps).floor() * (TAU / steps)
+    } else {
+        (next() - 0.5) * 4.0 * PI
+    };
+    (u, v, h)
+}
+
 #[test]
 fn cone_cells_equal_brute_force() {
     // Random sensors on and off a 40 x 50 grid, at cell centres, corners and edges (where
@@ -528,20 +552,8 @@ fn cone_cells_equal_brute_force() {
     let mut next = uniforms(11);
     let (rows, cols) = (40, 50);
     for k in 0..3000 {
-        let snap = |x: f64| {
-            if k % 3 == 0 {
-                (x * 2.0).round() / 2.0
-            } else {
-                x
-            }
-        };
-        let u = snap(-10.0 + 70.0 * next());
-        let v = snap(-10.0 + 60.0 * next());
-        let h = if k % 4 == 0 {
-            (next() * 8.0).floor() * std::f64::consts::FRAC_PI_4
-        } else {
-            (next() - 0.5) * 4.0 * PI
-        };
+        let snap = |x: f64| snap_half(k, x);
+        let (u, v, h) = random_sensor(&mut next, k, 8.0);
         let half = match k % 5 {
             0 => FRAC_PI_2,
             1 => std::f64::consts::FRAC_PI_4,
@@ -646,20 +658,8 @@ fn ray_cells_equal_the_box_test() {
     let mut next = uniforms(17);
     let (rows, cols) = (40, 50);
     for k in 0..20_000 {
-        let snap = |x: f64| {
-            if k % 3 == 0 {
-                (x * 2.0).round() / 2.0
-            } else {
-                x
-            }
-        };
-        let u = snap(-10.0 + 70.0 * next());
-        let v = snap(-10.0 + 60.0 * next());
-        let h = if k % 4 == 0 {
-            (next() * 16.0).floor() * std::f64::consts::FRAC_PI_8
-        } else {
-            (next() - 0.5) * 4.0 * PI
-        };
+        let snap = |x: f64| snap_half(k, x);
+        let (u, v, h) = random_sensor(&mut next, k, 16.0);
         let width = match k % 5 {
             0 => 1.0,
             1 => snap(next() * 6.0),
