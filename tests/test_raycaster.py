@@ -121,6 +121,67 @@ def test_the_api_path_equals_the_old_kernel_on_real_maps(path: Path, shared_data
         np.testing.assert_array_equal(new.normals, old.normals)
 
 
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    resolution=st.sampled_from([0.05, 0.1, 0.3, 1.0, 0.07]),
+    yaw=st.one_of(st.just(0.0), st.floats(-4.0, 4.0, allow_nan=False)),
+    origin=st.tuples(st.floats(-50.0, 50.0), st.floats(-50.0, 50.0)),
+)
+def test_the_world_frame_cast_is_the_python_conversion(
+    seed: int, resolution: float, yaw: float, origin: tuple[float, float]
+) -> None:
+    # RayCaster.cast converts poses and hits in the kernel (cast_world); cast_rays still does it
+    # in Python (_local_poses, _hits): the same ranges, cells and normals to the bit, on grids
+    # with any resolution, origin and yaw (the normals turned by it).
+    rng = np.random.default_rng(seed)
+    occ = rng.random((37, 53)) < 0.08
+    spec = GridSpec(resolution, origin[0], origin[1], yaw, rows=37, cols=53)
+    grid = OccupancyGrid(occ.astype(np.float32), spec)
+    n = 400
+    local = _poses(rng, occ.shape, n)
+    lx, ly = local[:, 0] * resolution, local[:, 1] * resolution
+    x = origin[0] + math.cos(yaw) * lx - math.sin(yaw) * ly
+    y = origin[1] + math.sin(yaw) * lx + math.cos(yaw) * ly
+    origins = np.stack([x, y], axis=1)
+    angles = local[:, 2] + yaw
+    max_range = float(rng.uniform(0.0, 60.0)) * resolution
+    want = cast_rays(grid, origins, angles, max_range_m=max_range)
+    for threads in (1, 0):
+        got = RayCaster(grid).cast(origins, angles, max_range_m=max_range, threads=threads)
+        np.testing.assert_array_equal(got.ranges_m, want.ranges_m)
+        np.testing.assert_array_equal(got.cells, want.cells)
+        np.testing.assert_array_equal(got.normals, want.normals)
+    # Inputs are not modified.
+    np.testing.assert_array_equal(origins, np.stack([x, y], axis=1))
+
+
+def test_the_world_frame_cast_on_two_threads_is_the_same() -> None:
+    # 20 000 rays: two chunks of 10 000 on two threads, in input order, the same as on one.
+    rng = np.random.default_rng(5)
+    occ = rng.random((200, 300)) < 0.02
+    spec = GridSpec(0.05, -3.0, 1.5, 0.3, rows=200, cols=300)
+    caster = RayCaster(OccupancyGrid(occ.astype(np.float32), spec))
+    origins = np.stack([rng.uniform(-5, 15, 20_000), rng.uniform(-2, 12, 20_000)], axis=1)
+    angles = rng.uniform(-math.pi, math.pi, 20_000)
+    one = caster.cast(origins, angles, max_range_m=6.0, threads=1)
+    two = caster.cast(origins, angles, max_range_m=6.0, threads=2)
+    for a, b in zip(
+        (one.ranges_m, one.cells, one.normals), (two.ranges_m, two.cells, two.normals), strict=True
+    ):
+        np.testing.assert_array_equal(a, b)
+    assert (one.cells[:, 0] >= 0).mean() > 0.3  # most rays hit something
+
+
+def test_world_frame_overflow_is_named() -> None:
+    # A point whose grid coordinates overflow (1e308 m on 1e-4 m cells) is refused, naming the
+    # conversion, before any ray is cast; as cast_rays refuses it.
+    grid = OccupancyGrid([[0, 1]], GridSpec(1e-4, rows=1, cols=2))
+    for cast in (RayCaster(grid).cast, lambda o, a, **k: cast_rays(grid, o, a, **k)):
+        with pytest.raises(InvalidInputError, match="world_to_local"):
+            cast([(1e308, 0.0)], [0.0], max_range_m=1.0)
+
+
 def test_the_caster_keeps_its_own_copy() -> None:
     p = np.zeros((4, 8), np.float32)
     p[:, 6] = 1.0

@@ -812,20 +812,28 @@ class RayCaster:
         rng = check_length(max_range_m, "max_range_m")
         if isinstance(threads, bool) or not isinstance(threads, int | np.integer) or threads < 0:
             raise InvalidInputError(f"threads must be a whole number >= 0, got {threads!r}")
-        poses = _local_poses(spec, origins, angles)
-        d, cells, normal = self._caster.cast(poses, rng / spec.resolution_m, int(threads))
-        return _hits(spec, d, cells, normal, rng)
+        o, a = _rays(origins, angles)
+        # The world-to-grid conversion of the poses and the hits' conversion back happen in the
+        # kernel, per ray (the same arithmetic as _local_poses and _hits, bit for bit).
+        return RayHits(*self._caster.cast_world(spec._tuple(), o, a, rng, int(threads)))
+
+
+def _rays(origins: ArrayLike, angles: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """World origins as a C-contiguous ``(N, 2)`` array and headings as ``(N,)``, their shapes
+    checked (not their values)."""
+    o = checks.as_array(origins, "origins", np.float64)
+    if o.size % 2:
+        raise InvalidInputError(f"origins must be (N, 2) points (x_m, y_m), got shape {o.shape}")
+    o = np.ascontiguousarray(o.reshape(-1, 2))
+    a = np.ascontiguousarray(checks.as_array(angles, "angles", np.float64).ravel())
+    if len(o) != len(a):
+        raise InvalidInputError(f"{len(o)} origins but {len(a)} angles")
+    return o, a
 
 
 def _local_poses(spec: GridSpec, origins: ArrayLike, angles: ArrayLike) -> NDArray[np.float64]:
     """Checked world origins and headings as grid-local ``(u, v, angle)`` rows."""
-    o = checks.as_array(origins, "origins", np.float64)
-    if o.size % 2:
-        raise InvalidInputError(f"origins must be (N, 2) points (x_m, y_m), got shape {o.shape}")
-    o = o.reshape(-1, 2)
-    a = checks.as_array(angles, "angles", np.float64).ravel()
-    if len(o) != len(a):
-        raise InvalidInputError(f"{len(o)} origins but {len(a)} angles")
+    o, a = _rays(origins, angles)
     if not (np.isfinite(o).all() and np.isfinite(a).all()):
         raise InvalidInputError("origins and angles must be finite")
     poses = np.empty((len(a), 3))

@@ -1168,16 +1168,119 @@ impl RayCaster {
         normal: &mut [f64],
     ) {
         check_range(max_range);
+        assert!(
+            poses.len() == 3 * distance.len(),
+            "poses and outputs differ in length"
+        );
+        self.write_hits(max_threads, distance, cell, normal, |k| {
+            let p = &poses[3 * k..3 * k + 3];
+            self.cast_dir((p[0], p[1]), unit(p[2]), max_range)
+        });
+    }
+
+    /// [`RayCaster::cast_into`] in the world frame of `spec` (the grid this caster was made
+    /// for): ray `k` from world point `(origins[2k], origins[2k + 1])` [m] at world heading
+    /// `angles[k]` [rad], within `max_range_m` [m]. `distance[k]` is the hit's range in metres,
+    /// at most `max_range_m`, and `normal` is in the world frame; the cells are the grid's.
+    /// Exactly the hits of [`RayCaster::cast_into`] for the poses `spec.world_to_local` of the
+    /// origins and the headings less the grid's yaw, with the range taken as `max_range_m /
+    /// resolution` cells, the distances multiplied by the resolution and the normals turned
+    /// by the yaw (the operations of the API's conversion in Python, in the same order, so the
+    /// same numbers to the bit), without building the poses or converting the hits in separate
+    /// passes.
+    ///
+    /// # Errors
+    ///
+    /// [`crate::error::Error::InvalidArgument`] when `spec` is not this caster's shape, an
+    /// origin or heading is not finite, or a pose in the grid's frame is not finite (a point or heading too large for the grid's
+    /// origin and resolution); checked before any ray is cast.
+    ///
+    /// # Panics
+    ///
+    /// When the slices' lengths do not match or `max_range_m` is negative or NaN.
+    #[allow(clippy::too_many_arguments)]
+    pub fn cast_world_into(
+        &self,
+        spec: &crate::grid::GridSpec,
+        origins: &[f64],
+        angles: &[f64],
+        max_range_m: f64,
+        max_threads: usize,
+        distance: &mut [f64],
+        cell: &mut [i64],
+        normal: &mut [f64],
+    ) -> crate::error::Result<()> {
+        check_range(max_range_m);
+        assert!(
+            origins.len() == 2 * angles.len() && angles.len() == distance.len(),
+            "origins, angles and outputs differ in length"
+        );
+        if (spec.rows, spec.cols) != (self.rows, self.cols) {
+            return Err(crate::error::Error::InvalidArgument(format!(
+                "grid of {} x {} cells for a ray caster of {} x {}",
+                spec.rows, spec.cols, self.rows, self.cols
+            )));
+        }
+        if !(origins.iter().all(|x| x.is_finite()) && angles.iter().all(|x| x.is_finite())) {
+            return Err(crate::error::Error::InvalidArgument(
+                "origins and angles must be finite".into(),
+            ));
+        }
+        let (res, yaw) = (spec.resolution_m, spec.origin_yaw_rad);
+        let pose = |k: usize| {
+            let (u, v) = spec.world_to_local(origins[2 * k], origins[2 * k + 1]);
+            (u, v, angles[k] - yaw)
+        };
+        if let Some((u, v, a)) = (0..angles.len())
+            .map(pose)
+            .find(|&(u, v, a)| !(u.is_finite() && v.is_finite() && a.is_finite()))
+        {
+            let shown = if u.is_finite() { v } else { u };
+            return Err(crate::error::Error::InvalidArgument(if shown.is_finite() {
+                format!("the headings in the grid's frame are not finite ({a})")
+            } else {
+                format!(
+                    "world_to_local: the points in cells of the grid is not finite ({shown}): \
+                     the numbers are too large or too small for each other"
+                )
+            }));
+        }
+        let max_range = max_range_m / res;
+        let (c, s) = (yaw.cos(), yaw.sin());
+        self.write_hits(max_threads, distance, cell, normal, |k| {
+            let (u, v, a) = pose(k);
+            let mut h = self.cast_dir((u, v), unit(a), max_range);
+            h.distance = (h.distance * res).min(max_range_m);
+            if yaw != 0.0 {
+                let (x, y) = h.normal;
+                h.normal = (c * x - s * y, s * x + c * y);
+            }
+            h
+        });
+        Ok(())
+    }
+
+    /// Writes `hit(k)` for every `k < distance.len()` as [`RayCaster::cast_into`] describes, on
+    /// up to `max_threads` threads (0: all cores) in contiguous chunks when there are at least
+    /// 8192 rays a thread.
+    fn write_hits(
+        &self,
+        max_threads: usize,
+        distance: &mut [f64],
+        cell: &mut [i64],
+        normal: &mut [f64],
+        hit: impl Fn(usize) -> Hit + Sync,
+    ) {
         let n = distance.len();
         assert!(
-            poses.len() == 3 * n && cell.len() == 2 * n && normal.len() == 2 * n,
+            cell.len() == 2 * n && normal.len() == 2 * n,
             "poses and outputs differ in length"
         );
         let cols = self.cols;
-        let run = |poses: &[f64], distance: &mut [f64], cell: &mut [i64], normal: &mut [f64]| {
-            for (k, p) in poses.chunks_exact(3).enumerate() {
-                let h = self.cast_dir((p[0], p[1]), unit(p[2]), max_range);
-                distance[k] = h.distance;
+        let run = |lo: usize, distance: &mut [f64], cell: &mut [i64], normal: &mut [f64]| {
+            for (k, d) in distance.iter_mut().enumerate() {
+                let h = hit(lo + k);
+                *d = h.distance;
                 let (r, c) = h
                     .cell
                     .map_or((-1, -1), |i| ((i / cols) as i64, (i % cols) as i64));
@@ -1194,18 +1297,18 @@ impl RayCaster {
         };
         let threads = cores.min(n / RAYS_PER_THREAD).max(1);
         if threads == 1 {
-            run(poses, distance, cell, normal);
+            run(0, distance, cell, normal);
             return;
         }
         let chunk = n.div_ceil(threads);
         std::thread::scope(|s| {
-            let parts = poses
-                .chunks(3 * chunk)
-                .zip(distance.chunks_mut(chunk))
+            let parts = distance
+                .chunks_mut(chunk)
                 .zip(cell.chunks_mut(2 * chunk))
                 .zip(normal.chunks_mut(2 * chunk));
-            for (((p, d), c), nm) in parts {
-                s.spawn(|| run(p, d, c, nm));
+            for (t, ((d, c), nm)) in parts.enumerate() {
+                let run = &run;
+                s.spawn(move || run(t * chunk, d, c, nm));
             }
         });
     }
@@ -1935,6 +2038,49 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn world_frame_casts_by_hand() {
+        // A 2 x 4 grid of 0.5 m cells at (1, 2) turned by 90 degrees: grid +u is world +y, so a
+        // ray from world (0.75, 2.25) (grid (0.5, 0.5), the centre of cell [0, 0]) heading
+        // world +y runs along row 0 to the wall at column 3, which it enters at u = 3: 2.5
+        // cells, 1.25 m; the face's normal, grid (-1, 0), is world (0, -1).
+        let mut occ = vec![0u8; 8];
+        occ[3] = 1;
+        let caster = RayCaster::new(&occ, 2, 4).unwrap();
+        let spec =
+            crate::grid::GridSpec::new(0.5, 1.0, 2.0, std::f64::consts::FRAC_PI_2, 2, 4).unwrap();
+        let (mut d, mut c, mut n) = ([0.0; 2], [0i64; 4], [0.0; 4]);
+        let origins = [0.75, 2.25, 0.75, 2.25];
+        let angles = [std::f64::consts::FRAC_PI_2, std::f64::consts::FRAC_PI_2];
+        caster
+            .cast_world_into(&spec, &origins, &angles, 5.0, 1, &mut d, &mut c, &mut n)
+            .unwrap();
+        assert!((d[0] - 1.25).abs() < 1e-12, "{d:?}");
+        assert_eq!(&c[..2], &[0, 3]);
+        assert!(n[0].abs() < 1e-12 && (n[1] + 1.0).abs() < 1e-12, "{n:?}");
+        // Short of the wall: the range, no cell, no normal.
+        caster
+            .cast_world_into(&spec, &origins, &angles, 1.0, 1, &mut d, &mut c, &mut n)
+            .unwrap();
+        assert_eq!(
+            (d[0], &c[..2], &n[..2]),
+            (1.0, &[-1i64, -1][..], &[0.0, 0.0][..])
+        );
+        // Refused before casting: another grid's shape, a non-finite input, an overflow.
+        let other = crate::grid::GridSpec::new(0.5, 1.0, 2.0, 0.0, 4, 2).unwrap();
+        let err = |spec: &crate::grid::GridSpec, o: &[f64]| {
+            let (mut d, mut c, mut n) = ([0.0; 1], [0i64; 2], [0.0; 2]);
+            caster
+                .cast_world_into(spec, o, &[0.0], 5.0, 1, &mut d, &mut c, &mut n)
+                .unwrap_err()
+                .to_string()
+        };
+        assert!(err(&other, &[0.0, 0.0]).contains("4 x 2"));
+        assert!(err(&spec, &[f64::NAN, 0.0]).contains("must be finite"));
+        let tiny = crate::grid::GridSpec::new(1e-300, 0.0, 0.0, 0.0, 2, 4).unwrap();
+        assert!(err(&tiny, &[1e300, 0.0]).contains("world_to_local"));
     }
 
     #[test]

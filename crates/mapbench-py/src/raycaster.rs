@@ -1,9 +1,11 @@
 //! The prepared ray caster, `mapbench._core.RayCaster`: a mask copied and indexed once, cast on
 //! many times (the per-call cost of a batch is then its rays only).
 
-use crate::{slice, to_py_err};
+use crate::{slice, spec_from, to_py_err, SpecTuple};
 use mapbench_core::raycast;
-use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{
+    PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
+};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
@@ -78,6 +80,62 @@ impl PyRayCaster {
             );
             // Written in place: no per-ray arrays besides the three outputs.
             py.detach(|| self.inner.cast_into(p, max_range, threads, ds, cs, ns));
+        }
+        Ok((distance, cell, normal))
+    }
+
+    /// One ray per world origin row (x_m, y_m) at each world heading [rad] on the grid of
+    /// `spec` (this caster's), on up to `threads` threads (0: all cores): (range [m], at most
+    /// `max_range_m`; hit cell (row, col) or (-1, -1) as (N, 2); face normal in the world frame
+    /// (N, 2)). The hits of `cast` on the grid-local poses, converted as `mapbench.kernels`
+    /// did in Python (bit for bit), in one pass without the poses array.
+    #[pyo3(signature = (spec, origins, angles, max_range_m, threads=0))]
+    #[allow(clippy::type_complexity)]
+    fn cast_world<'py>(
+        &self,
+        py: Python<'py>,
+        spec: SpecTuple,
+        origins: PyReadonlyArray2<'py, f64>,
+        angles: PyReadonlyArray1<'py, f64>,
+        max_range_m: f64,
+        threads: usize,
+    ) -> PyResult<(
+        Bound<'py, PyArray1<f64>>,
+        Bound<'py, PyArray2<i64>>,
+        Bound<'py, PyArray2<f64>>,
+    )> {
+        let g = spec_from(spec)?;
+        if origins.shape()[1] != 2 || origins.shape()[0] != angles.len() {
+            return Err(PyValueError::new_err(
+                "origins must be an (N, 2) array of (x_m, y_m) and angles an (N,) array",
+            ));
+        }
+        if !(max_range_m.is_finite() && max_range_m >= 0.0) {
+            return Err(PyValueError::new_err(format!(
+                "max range must be finite and >= 0, got {max_range_m}"
+            )));
+        }
+        let (o, a) = (slice(&origins, "origins")?, slice(&angles, "angles")?);
+        let n = a.len();
+        let distance = PyArray1::<f64>::zeros(py, n, false);
+        let cell = PyArray2::<i64>::zeros(py, [n, 2], false);
+        let normal = PyArray2::<f64>::zeros(py, [n, 2], false);
+        {
+            let (mut dw, mut cw, mut nw) =
+                (distance.readwrite(), cell.readwrite(), normal.readwrite());
+            let (ds, cs, ns) = (
+                dw.as_slice_mut()
+                    .map_err(|_| PyValueError::new_err("distance buffer"))?,
+                cw.as_slice_mut()
+                    .map_err(|_| PyValueError::new_err("cell buffer"))?,
+                nw.as_slice_mut()
+                    .map_err(|_| PyValueError::new_err("normal buffer"))?,
+            );
+            py.detach(|| {
+                self.inner
+                    .cast_world_into(&g, o, a, max_range_m, threads, ds, cs, ns)
+            })
+            .map_err(to_py_err)?;
         }
         Ok((distance, cell, normal))
     }
