@@ -409,6 +409,42 @@ def test_lfp_weaken_gives_the_builder_the_confidences() -> None:
     assert (grid.data > 0.5).any() and (grid.data < 0.5).any()
 
 
+@pytest.mark.parametrize("action", ["discard", "clip", "weaken"])
+@pytest.mark.parametrize("paradigm", ["moravec-elfes+lfp", "konolige+lfp"])
+def test_lfp_in_blocks_gives_the_step_by_step_map(paradigm: str, action: str) -> None:
+    # Lfp.integrate_steps filters step by step and hands the kernel whole blocks (what
+    # build_map does): the map of one Lfp.integrate per step, to the bit, and the same count of
+    # readings judged specular; the inputs are not modified. A wrapped builder without
+    # integrate_steps is fed step by step.
+    log = simulate("office", seed=2, duration_s=40)
+    spec = GridSpec(0.05, -1.0, -1.0, rows=300, cols=360)
+    poses = np.asarray(log.true_poses, np.float64)
+    ranges = np.asarray(log.ranges_m, np.float64)
+    kept = (poses.copy(), ranges.copy())
+    params = {"action": action, "step_s": 0.1}
+    one, blocks = make(paradigm, spec, log.rig, **params), make(paradigm, spec, log.rig, **params)
+    assert isinstance(one, Lfp) and isinstance(blocks, Lfp)
+    for (x, y, th), r in zip(poses.tolist(), ranges, strict=True):
+        one.integrate((x, y, th), r)
+    for k in range(0, len(poses), 37):
+        blocks.integrate_steps(poses[k : k + 37], ranges[k : k + 37])
+    np.testing.assert_array_equal(blocks.occupancy(), one.occupancy())
+    assert blocks.discarded == one.discarded > 0  # some readings were judged specular
+    np.testing.assert_array_equal(poses, kept[0])
+    np.testing.assert_array_equal(ranges, kept[1])
+    if action != "weaken":
+        calls: list[int] = []
+
+        class Stepper(MyBuilder):
+            def integrate(self, pose, ranges_m):  # type: ignore[no-untyped-def]
+                calls.append(len(ranges_m))
+
+        Lfp(Stepper(spec, log.rig), log.rig, **params).integrate_steps(poses[:10], ranges[:10])
+        assert calls == [log.rig.n] * 10
+    with pytest.raises(InvalidInputError, match="expected"):
+        blocks.integrate_steps(poses[:3], ranges[:2])
+
+
 def test_lfp_is_deterministic() -> None:
     log = simulate("star", seed=5, duration_s=20)
     outs = []

@@ -437,6 +437,38 @@ class Lfp:
         else:
             self.inner.integrate(pose, ranges)
 
+    def integrate_steps(self, poses: np.ndarray, ranges_m: np.ndarray) -> None:
+        """:meth:`integrate` for many steps in order: ``poses`` ``(T, 3)`` world robot poses,
+        ``ranges_m`` ``(T, n)`` readings. The filter sees the steps one by one, as it must (its
+        line features follow the readings); a wrapped builder with ``integrate_steps`` (the
+        built-in kernels) then takes the filtered block in one call, which gives the map of
+        step-by-step integration (the kernels' batch contract) without a kernel call per
+        step."""
+        poses = np.asarray(poses, np.float64).reshape(-1, 3)
+        r = np.asarray(ranges_m, np.float64)
+        if r.shape != (len(poses), self.filter.rig.n):
+            raise InvalidInputError(
+                f"lfp: expected ({len(poses)}, {self.filter.rig.n}) readings, got {r.shape}"
+            )
+        batch = getattr(self.inner, "integrate_steps", None)
+        if batch is None:
+            for (x, y, th), step in zip(poses.tolist(), r, strict=True):
+                self.integrate((x, y, th), step)
+            return
+        weaken = self.filter.params.action == "weaken"
+        filtered = np.empty_like(r)
+        weights = np.empty_like(r) if weaken else None
+        for k, (x, y, th) in enumerate(poses.tolist()):
+            filtered[k], keep = self.filter.filter((x, y, th), r[k])
+            self.discarded += int((~keep).sum())
+            if weights is not None:
+                assert self.filter.last is not None
+                weights[k] = self.filter.last.confidence
+        if weights is None:
+            batch(poses, filtered)
+        else:
+            batch(poses, filtered, weights)
+
     def occupancy(self) -> np.ndarray:
         """The wrapped builder's map."""
         return self.inner.occupancy()
