@@ -9,6 +9,13 @@ use numpy::{
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
+/// What a cast returns: distance, hit cell (row, col) or (-1, -1) as (N, 2), normal (N, 2).
+type Hits<'py> = (
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray2<i64>>,
+    Bound<'py, PyArray2<f64>>,
+);
+
 #[pyclass(name = "RayCaster", module = "mapbench._core", frozen)]
 pub struct PyRayCaster {
     inner: raycast::RayCaster,
@@ -37,18 +44,13 @@ impl PyRayCaster {
     /// threads (0: all cores): (distance [cells], hit cell (row, col) or (-1, -1) as (N, 2),
     /// face normal in the grid frame (N, 2)). The hits of `cast_rays` without a field.
     #[pyo3(signature = (poses, max_range, threads=0))]
-    #[allow(clippy::type_complexity)]
     fn cast<'py>(
         &self,
         py: Python<'py>,
         poses: PyReadonlyArray2<'py, f64>,
         max_range: f64,
         threads: usize,
-    ) -> PyResult<(
-        Bound<'py, PyArray1<f64>>,
-        Bound<'py, PyArray2<i64>>,
-        Bound<'py, PyArray2<f64>>,
-    )> {
+    ) -> PyResult<Hits<'py>> {
         if poses.shape()[1] != 3 {
             return Err(PyValueError::new_err(
                 "poses must be an (N, 3) array of (u, v, angle)",
@@ -63,25 +65,10 @@ impl PyRayCaster {
         if p.iter().any(|x| !x.is_finite()) {
             return Err(PyValueError::new_err("poses must be finite"));
         }
-        let n = p.len() / 3;
-        let distance = PyArray1::<f64>::zeros(py, n, false);
-        let cell = PyArray2::<i64>::zeros(py, [n, 2], false);
-        let normal = PyArray2::<f64>::zeros(py, [n, 2], false);
-        {
-            let (mut dw, mut cw, mut nw) =
-                (distance.readwrite(), cell.readwrite(), normal.readwrite());
-            let (ds, cs, ns) = (
-                dw.as_slice_mut()
-                    .map_err(|_| PyValueError::new_err("distance buffer"))?,
-                cw.as_slice_mut()
-                    .map_err(|_| PyValueError::new_err("cell buffer"))?,
-                nw.as_slice_mut()
-                    .map_err(|_| PyValueError::new_err("normal buffer"))?,
-            );
-            // Written in place: no per-ray arrays besides the three outputs.
-            py.detach(|| self.inner.cast_into(p, max_range, threads, ds, cs, ns));
-        }
-        Ok((distance, cell, normal))
+        hits(py, p.len() / 3, |ds, cs, ns| {
+            self.inner.cast_into(p, max_range, threads, ds, cs, ns);
+            Ok(())
+        })
     }
 
     /// One ray per world origin row (x_m, y_m) at each world heading [rad] on the grid of
@@ -90,7 +77,6 @@ impl PyRayCaster {
     /// (N, 2)). The hits of `cast` on the grid-local poses, converted as `mapbench.kernels`
     /// did in Python (bit for bit), in one pass without the poses array.
     #[pyo3(signature = (spec, origins, angles, max_range_m, threads=0))]
-    #[allow(clippy::type_complexity)]
     fn cast_world<'py>(
         &self,
         py: Python<'py>,
@@ -99,11 +85,7 @@ impl PyRayCaster {
         angles: PyReadonlyArray1<'py, f64>,
         max_range_m: f64,
         threads: usize,
-    ) -> PyResult<(
-        Bound<'py, PyArray1<f64>>,
-        Bound<'py, PyArray2<i64>>,
-        Bound<'py, PyArray2<f64>>,
-    )> {
+    ) -> PyResult<Hits<'py>> {
         let g = spec_from(spec)?;
         if origins.shape()[1] != 2 || origins.shape()[0] != angles.len() {
             return Err(PyValueError::new_err(
@@ -116,29 +98,37 @@ impl PyRayCaster {
             )));
         }
         let (o, a) = (slice(&origins, "origins")?, slice(&angles, "angles")?);
-        let n = a.len();
-        let distance = PyArray1::<f64>::zeros(py, n, false);
-        let cell = PyArray2::<i64>::zeros(py, [n, 2], false);
-        let normal = PyArray2::<f64>::zeros(py, [n, 2], false);
-        {
-            let (mut dw, mut cw, mut nw) =
-                (distance.readwrite(), cell.readwrite(), normal.readwrite());
-            let (ds, cs, ns) = (
-                dw.as_slice_mut()
-                    .map_err(|_| PyValueError::new_err("distance buffer"))?,
-                cw.as_slice_mut()
-                    .map_err(|_| PyValueError::new_err("cell buffer"))?,
-                nw.as_slice_mut()
-                    .map_err(|_| PyValueError::new_err("normal buffer"))?,
-            );
-            py.detach(|| {
-                self.inner
-                    .cast_world_into(&g, o, a, max_range_m, threads, ds, cs, ns)
-            })
-            .map_err(to_py_err)?;
-        }
-        Ok((distance, cell, normal))
+        hits(py, a.len(), |ds, cs, ns| {
+            self.inner
+                .cast_world_into(&g, o, a, max_range_m, threads, ds, cs, ns)
+                .map_err(to_py_err)
+        })
     }
+}
+
+/// The three output arrays of `n` rays (distance, cell, normal), filled in place by `fill`
+/// with the GIL released: no per-ray arrays besides the outputs.
+fn hits<'py>(
+    py: Python<'py>,
+    n: usize,
+    fill: impl FnOnce(&mut [f64], &mut [i64], &mut [f64]) -> PyResult<()> + Send,
+) -> PyResult<Hits<'py>> {
+    let distance = PyArray1::<f64>::zeros(py, n, false);
+    let cell = PyArray2::<i64>::zeros(py, [n, 2], false);
+    let normal = PyArray2::<f64>::zeros(py, [n, 2], false);
+    {
+        let (mut dw, mut cw, mut nw) = (distance.readwrite(), cell.readwrite(), normal.readwrite());
+        let (ds, cs, ns) = (
+            dw.as_slice_mut()
+                .map_err(|_| PyValueError::new_err("distance buffer"))?,
+            cw.as_slice_mut()
+                .map_err(|_| PyValueError::new_err("cell buffer"))?,
+            nw.as_slice_mut()
+                .map_err(|_| PyValueError::new_err("normal buffer"))?,
+        );
+        py.detach(|| fill(ds, cs, ns))?;
+    }
+    Ok((distance, cell, normal))
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
