@@ -609,7 +609,8 @@ fn cone_cells<const ANGLE: bool, const FAST: bool>(
             continue;
         }
         for col in c0..=c1 {
-            let dx = col as f64 + 0.5 - u;
+            // (Through i64: one conversion instruction; the same value, exactly.)
+            let dx = col as i64 as f64 + 0.5 - u;
             let d2 = dx * dx + dy * dy;
             if d2 > e2 {
                 continue;
@@ -677,11 +678,24 @@ fn row_fast(
     let mut angle = [0.0f64; BLOCK];
     let mut dxs = [0.0f64; BLOCK];
     let mut class = [0u8; BLOCK];
+    // `(start + k) as f64` as `start as f64 + k as f64` from a table (both are whole numbers
+    // below 2^53, so the sum is exact and the same value): no conversion in the loop, which
+    // the compiler can then vectorise with baseline instructions.
+    const OFFSETS: [f64; BLOCK] = {
+        let mut t = [0.0; BLOCK];
+        let mut k = 0;
+        while k < BLOCK {
+            t[k] = k as f64;
+            k += 1;
+        }
+        t
+    };
     let mut start = c0;
     while start <= c1 {
         let n = (c1 + 1 - start).min(BLOCK);
+        let first = start as i64 as f64;
         for k in 0..n {
-            let dx = (start + k) as f64 + 0.5 - g.u;
+            let dx = (first + OFFSETS[k]) + 0.5 - g.u;
             let d2 = dx * dx + g.dy * g.dy;
             let dot = dx * g.c + g.dy * g.s;
             let d = d2.sqrt();
@@ -758,8 +772,10 @@ fn atan_small(t: f64) -> f64 {
 
 /// The cells whose centres lie in `[lo, hi]` along an axis of `n` cells, or `None`.
 fn span(lo: f64, hi: f64, n: usize) -> Option<(usize, usize)> {
-    let a = (lo - 0.5).ceil().max(0.0);
-    let b = (hi - 0.5).floor().min(n as f64 - 1.0);
+    // Rounding without a call into libm (baseline x86-64 has no rounding instruction); the
+    // same whole numbers (at most the sign of a zero differs, which the conversion drops).
+    let a = crate::raycast::ceil(lo - 0.5).max(0.0);
+    let b = crate::raycast::floor(hi - 0.5).min(n as f64 - 1.0);
     (a <= b).then_some((a as usize, b as usize))
 }
 

@@ -37,7 +37,7 @@ use std::f64::consts::SQRT_2;
 
 /// `floor(x)` without a call into libm (baseline x86-64 has no rounding instruction).
 #[inline(always)]
-fn floor(x: f64) -> f64 {
+pub(crate) fn floor(x: f64) -> f64 {
     if x.abs() < 4503599627370496.0 {
         let t = x as i64 as f64;
         t - (t > x) as i64 as f64
@@ -48,7 +48,7 @@ fn floor(x: f64) -> f64 {
 
 /// `ceil(x)`, as [`floor`].
 #[inline(always)]
-fn ceil(x: f64) -> f64 {
+pub(crate) fn ceil(x: f64) -> f64 {
     -floor(-x)
 }
 
