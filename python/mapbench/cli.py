@@ -93,12 +93,6 @@ def _cmd_worlds(args: argparse.Namespace) -> int:
     return 0
 
 
-def _load_ideal(name_or_path: str):  # type: ignore[no-untyped-def]
-    from mapbench import worlds
-
-    return worlds.load(name_or_path).rasterise()
-
-
 def _fmt(value: object, digits: int = 4) -> str:
     if value is None:
         return "n/a"
@@ -179,6 +173,7 @@ def _cmd_score(args: argparse.Namespace) -> int:
     import json
     import warnings
 
+    from mapbench import worlds
     from mapbench.mapfiles import read_map
     from mapbench.metrics import MetricWarning, baselines, score
 
@@ -192,7 +187,9 @@ def _cmd_score(args: argparse.Namespace) -> int:
             raise MapbenchError(
                 f"--plot {args.plot}: unknown figure format {suffix!r}; use .png, .pdf or .svg"
             )
-    ideal = _load_ideal(args.ideal)
+    # The API's conversion to an ideal map, so that `score(worlds.ideal_map(IDEAL), ...)`
+    # gives the figures printed here.
+    ideal = worlds.ideal_map(args.ideal)
     settings = {
         "robot_radius_m": args.robot_radius,
         "detect_range_m": args.detect_range,
@@ -502,7 +499,12 @@ def _parser() -> argparse.ArgumentParser:
     w.set_defaults(func=_cmd_worlds)
 
     sc = sub.add_parser("score", help="score a generated map against the ideal map")
-    sc.add_argument("ideal", metavar="IDEAL", help="ideal map file (.yaml/.npz) or world name")
+    sc.add_argument(
+        "ideal",
+        metavar="IDEAL",
+        help="ideal map file (.yaml/.npz; thresholded at 0.5 into free, unknown and occupied, "
+        "as mapbench.worlds.ideal_map reads it) or world name",
+    )
     sc.add_argument(
         "generated",
         metavar="GENERATED",

@@ -345,7 +345,17 @@ class OccupancyGrid:
         return OccupancyGrid(data, self._spec)
 
     def trinary(self) -> OccupancyGrid:
-        """A copy thresholded at 0.5 into {0, 0.5, 1}: occupied above, free below."""
+        """A copy thresholded at 0.5 into {0, 0.5, 1}: ``p > 0.5`` occupied (1), ``p < 0.5``
+        free (0), exactly 0.5 unknown: an ideal map, as the metrics require
+        (:func:`mapbench.metrics.check_ideal`), made the way ``mapbench score`` and
+        :func:`mapbench.worlds.ideal_map` make one of a map file.
+
+        Examples
+        --------
+        >>> g = OccupancyGrid([[0.3, 0.5, 0.9]], GridSpec(0.1))
+        >>> g.is_trinary, g.trinary().data.tolist()
+        (False, [[0.0, 0.5, 1.0]])
+        """
         d = np.full(self.shape, UNKNOWN, np.float32)
         d[self.occupied] = 1.0
         d[self.free] = 0.0

@@ -4,6 +4,11 @@ Three families (DESIGN section 8): Baron's cross correlation, Martin & Moravec's
 (raw, normalised, occupied-only), and path analysis over Voronoi graphs; plus the environment
 difficulty of the ideal map alone. :func:`score` computes them all; :func:`prepare` analyses an
 ideal map once, for many scores.
+
+An ideal map holds only 0 (free), 0.5 (unknown) and 1 (occupied) (DESIGN section 4); every
+function here that takes one refuses any other value (:func:`check_ideal`). A map of
+probabilities becomes one with ``grid.trinary()``, a map file with
+:func:`mapbench.worlds.ideal_map`: the conversion ``mapbench score`` makes of its first map.
 """
 
 from mapbench.metrics.align import Alignment, align_to, transform_onto
@@ -17,9 +22,11 @@ from mapbench.metrics.cellwise import (
     worst_map,
 )
 from mapbench.metrics.common import (
+    IDEAL_VALUES,
     ROBOT_RADIUS_M,
     MetricWarning,
     Reachable,
+    check_ideal,
     on_ideal_grid,
     reachable_space,
 )
@@ -32,6 +39,7 @@ __all__ = [
     "BASELINES",
     "DEFAULT_MIN_BRANCH_M",
     "DETECT_RANGE_M",
+    "IDEAL_VALUES",
     "ROBOT_RADIUS_M",
     "Alignment",
     "Difficulty",
@@ -43,6 +51,7 @@ __all__ = [
     "ScoreResult",
     "align_to",
     "baselines",
+    "check_ideal",
     "cross_correlation",
     "environment_difficulty",
     "free_space_geometry",

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from mapbench.grid import UNKNOWN, OccupancyGrid
-from mapbench.metrics.common import MetricWarning
+from mapbench.metrics.common import MetricWarning, check_ideal
 
 if TYPE_CHECKING:
     from numpy.typing import NDArray
@@ -63,7 +63,16 @@ def trivial_maps(ideal: OccupancyGrid) -> dict[str, OccupancyGrid]:
     30
     >>> int(maps["ideal_eroded"].occupied.sum())         # 30 - 2 free - the 10 walls around
     18
+
+    Raises
+    ------
+    InvalidInputError
+        ``ideal`` is not an ideal map (:func:`~mapbench.metrics.check_ideal`).
     """
+    return _trivial_maps(check_ideal(ideal))
+
+
+def _trivial_maps(ideal: OccupancyGrid) -> dict[str, OccupancyGrid]:
     d = ideal.data
     spec = ideal.spec
     occ = ideal.occupied
@@ -88,8 +97,9 @@ def baselines(ideal: OccupancyGrid | IdealAnalysis, **settings: Any) -> dict[str
     Parameters
     ----------
     ideal : OccupancyGrid or IdealAnalysis
-        The ideal map, or its analysis (:func:`mapbench.metrics.prepare`); a map is analysed
-        once for all the trivial maps.
+        The ideal map (only 0, 0.5 and 1: :func:`~mapbench.metrics.check_ideal`), or its
+        analysis (:func:`mapbench.metrics.prepare`); a map is analysed once for all the
+        trivial maps.
     **settings
         The settings of :func:`mapbench.metrics.score` (``robot_radius_m``,
         ``detect_range_m``, ...), so that the baselines are scored as the maps they are shown
@@ -116,7 +126,7 @@ def baselines(ideal: OccupancyGrid | IdealAnalysis, **settings: Any) -> dict[str
             **{k: v for k, v in settings.items() if k in IDEAL_SETTINGS and v is not None},
         )
     out = {}
-    for name, grid in trivial_maps(ideal.ideal).items():
+    for name, grid in _trivial_maps(ideal.ideal).items():
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", MetricWarning)
             out[name] = score(ideal, grid, **settings)

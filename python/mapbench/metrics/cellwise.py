@@ -14,9 +14,10 @@ from mapbench.kernels import seen_from
 from mapbench.metrics.common import (
     ROBOT_RADIUS_M,
     Reachable,
+    _reachable_space,
+    check_ideal,
     check_length,
     on_ideal_grid,
-    reachable_space,
     warn_undefined,
 )
 
@@ -116,7 +117,8 @@ def cross_correlation(
     Parameters
     ----------
     ideal, generated : OccupancyGrid
-        The generated map is put on the ideal grid first (:func:`on_ideal_grid`).
+        The ideal map holds only 0, 0.5 and 1 (:func:`~mapbench.metrics.check_ideal`); the
+        generated map is put on the ideal grid first (:func:`on_ideal_grid`).
     known_only : bool, optional
         Only the cells that are known (not 0.5) in the ideal map.
 
@@ -140,6 +142,7 @@ def cross_correlation(
     >>> cross_correlation(ideal, ideal)
     1.0
     """
+    check_ideal(ideal)
     gen = on_ideal_grid(ideal, generated)
     return correlate(ideal, gen, known_only, ideal_statistics(ideal, known_only=known_only))
 
@@ -195,8 +198,19 @@ def worst_map(
     1; an occupied or unknown cell becomes 0 when it lies within ``detect_range_m`` of a cell of
     R with an unobstructed straight line of sight (blocked only by ideal occupied cells before
     it; see :func:`mapbench.kernels.seen_from`); all other cells keep the ideal value.
+
+    Raises
+    ------
+    InvalidInputError
+        ``ideal`` is not an ideal map (:func:`~mapbench.metrics.check_ideal`).
     """
-    reach = reachable or reachable_space(ideal, robot_radius_m=robot_radius_m, start=start)
+    check_ideal(ideal)
+    reach = reachable or _reachable_space(ideal, robot_radius_m=robot_radius_m, start=start)
+    return _worst_map(ideal, reach, detect_range_m)
+
+
+def _worst_map(ideal: OccupancyGrid, reach: Reachable, detect_range_m: float) -> OccupancyGrid:
+    """:func:`worst_map` of an ideal map already checked, with its R."""
     rng = check_length(detect_range_m, "detect_range_m")
     seen = seen_from(reach.mask, ideal.occupied, range_m=rng, resolution_m=ideal.resolution_m)
     w = ideal.data.copy()
@@ -297,17 +311,14 @@ def _score(
     reachable: Reachable | None,
     worst: OccupancyGrid | None,
 ) -> MapScore:
+    check_ideal(ideal)
     gen = on_ideal_grid(ideal, generated)
-    w = worst or worst_map(
-        ideal,
-        robot_radius_m=robot_radius_m,
-        detect_range_m=detect_range_m,
-        start=start,
-        reachable=reachable,
-    )
-    worst_s, blank = ideal_sums(ideal, w, occupied_only=occupied_only)
+    if worst is None:
+        reach = reachable or _reachable_space(ideal, robot_radius_m=robot_radius_m, start=start)
+        worst = _worst_map(ideal, reach, detect_range_m)
+    worst_s, blank = ideal_sums(ideal, worst, occupied_only=occupied_only)
     return score_against(
-        ideal, gen, occupied_only, worst_s, blank, worst_map=w if return_worst else None
+        ideal, gen, occupied_only, worst_s, blank, worst_map=worst if return_worst else None
     )
 
 
@@ -377,7 +388,8 @@ def map_score(
     Parameters
     ----------
     ideal, generated : OccupancyGrid
-        The generated map is put on the ideal grid first (:func:`on_ideal_grid`).
+        The ideal map holds only 0, 0.5 and 1 (:func:`~mapbench.metrics.check_ideal`); the
+        generated map is put on the ideal grid first (:func:`on_ideal_grid`).
     robot_radius_m, detect_range_m, start
         Define R and W (see :func:`worst_map`).
     return_worst : bool

@@ -18,13 +18,24 @@ from mapbench.kernels import check_length, clear_of_nonfree, clearance, label_u3
 if TYPE_CHECKING:
     from numpy.typing import NDArray
 
-__all__ = ["MetricWarning", "Reachable", "check_length", "on_ideal_grid", "reachable_space"]
+__all__ = [
+    "IDEAL_VALUES",
+    "MetricWarning",
+    "Reachable",
+    "check_ideal",
+    "check_length",
+    "on_ideal_grid",
+    "reachable_space",
+]
 
 #: Default robot radius [m]: the Pioneer 3-DX.
 ROBOT_RADIUS_M = 0.26
 
 #: Rows per block where a full-map temporary is computed a block at a time.
 _BLOCK_ROWS = 256
+
+#: The only values of an ideal map (DESIGN section 4): free, unknown, occupied.
+IDEAL_VALUES = (0.0, UNKNOWN, 1.0)
 
 
 class MetricWarning(UserWarning):
@@ -39,13 +50,67 @@ def _check_grid(grid: object, name: str) -> OccupancyGrid:
     return grid
 
 
+def check_ideal(ideal: object, name: str = "ideal") -> OccupancyGrid:
+    """``ideal``, once checked to be an ideal map: an :class:`~mapbench.grid.OccupancyGrid`
+    holding only the :data:`IDEAL_VALUES` 0 (free), 0.5 (unknown) and 1 (occupied).
+
+    Every metric takes the ideal map as the ground truth of each cell, and the figures of a
+    map of probabilities would not be those of any ideal: its cross correlation, for one, is
+    that of the generated map with a blurred reference. A map of probabilities becomes an
+    ideal map with :meth:`OccupancyGrid.trinary() <mapbench.grid.OccupancyGrid.trinary>`
+    (thresholded at 0.5), and a map file with :func:`mapbench.worlds.ideal_map`, which is
+    what ``mapbench score IDEAL GENERATED`` does with its first map.
+
+    The check is one pass over the cells, a block of rows at a time: no full-size copy.
+
+    Raises
+    ------
+    InvalidInputError
+        Not an OccupancyGrid, an empty map, or a cell of another value: the message names
+        ``name``, counts those cells and shows the first (in raster order).
+
+    Examples
+    --------
+    >>> from mapbench import GridSpec, OccupancyGrid
+    >>> check_ideal(OccupancyGrid([[0.0, 0.5], [1.0, 0.3]], GridSpec(0.1)))
+    Traceback (most recent call last):
+    ...
+    mapbench.errors.InvalidInputError: ideal must hold only 0 (free), 0.5 (unknown) and 1 ...
+    """
+    grid = _check_grid(ideal, name)
+    d = grid.data
+    cols = grid.spec.cols
+    count, first = 0, -1
+    for r0 in range(0, grid.spec.rows, _BLOCK_ROWS):
+        block = d[r0 : r0 + _BLOCK_ROWS]
+        bad = block != IDEAL_VALUES[0]
+        for v in IDEAL_VALUES[1:]:
+            np.logical_and(bad, block != v, out=bad)
+        n = int(np.count_nonzero(bad))
+        if n and first < 0:
+            first = r0 * cols + int(np.argmax(bad.reshape(-1)))
+        count += n
+    if count:
+        r, c = divmod(first, cols)
+        raise InvalidInputError(
+            f"{name} must hold only 0 (free), 0.5 (unknown) and 1 (occupied), as an ideal map "
+            f"does: {count} of its {grid.spec.cells} cells {'holds' if count == 1 else 'hold'} "
+            f"another value (the first, {d[r, c]!s}, at [row, col] [{r}, {c}]); make it an "
+            f"ideal map with "
+            f"{name}.trinary() (thresholded at 0.5), or read a map file with "
+            "mapbench.worlds.ideal_map(path), as `mapbench score` does"
+        )
+    return grid
+
+
 def on_ideal_grid(ideal: OccupancyGrid, generated: OccupancyGrid) -> OccupancyGrid:
     """The generated map on the ideal map's grid.
 
     A generated map with the ideal's spec is returned as it is. Otherwise each ideal cell takes
     the value of the generated cell holding its centre (nearest-cell resampling); ideal cells
     outside the generated grid are unknown (0.5), since the generated map says nothing of them.
-    A generated map that covers no ideal cell at all is refused.
+    A generated map that covers no ideal cell at all is refused. Only the ideal's grid is
+    used, never its cells, so any map can serve as ``ideal`` here.
     """
     _check_grid(ideal, "ideal")
     _check_grid(generated, "generated")
@@ -132,7 +197,7 @@ def reachable_space(
     Parameters
     ----------
     ideal : OccupancyGrid
-        The ideal map.
+        The ideal map (only 0, 0.5 and 1; see :func:`check_ideal`).
     robot_radius_m : float
         A cell is reachable when its clearance (distance to the nearest non-free cell) is at
         least this.
@@ -142,11 +207,22 @@ def reachable_space(
 
     Raises
     ------
+    InvalidInputError
+        ``ideal`` is not an ideal map (:func:`check_ideal`).
     MapbenchError
         The map has no free cell with enough clearance, or the start lies outside the map, in
         a wall, or too close to one.
     """
-    _check_grid(ideal, "ideal")
+    return _reachable_space(check_ideal(ideal), robot_radius_m=robot_radius_m, start=start)
+
+
+def _reachable_space(
+    ideal: OccupancyGrid,
+    *,
+    robot_radius_m: float,
+    start: tuple[float, float] | tuple[float, float, float] | None,
+) -> Reachable:
+    """:func:`reachable_space` of an ideal map already checked."""
     radius = check_length(robot_radius_m, "robot_radius_m")
     spec: GridSpec = ideal.spec
     free = ideal.free

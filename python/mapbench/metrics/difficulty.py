@@ -16,7 +16,13 @@ from shapely.geometry.base import BaseGeometry
 
 from mapbench.grid import OccupancyGrid
 from mapbench.kernels import VoronoiGraph, voronoi_graph
-from mapbench.metrics.common import ROBOT_RADIUS_M, Reachable, check_length, reachable_space
+from mapbench.metrics.common import (
+    ROBOT_RADIUS_M,
+    Reachable,
+    _reachable_space,
+    check_ideal,
+    check_length,
+)
 from mapbench.metrics.paths import DEFAULT_MIN_BRANCH_M
 from mapbench.worlds.geometry import Corner, World, corners_of
 
@@ -187,14 +193,18 @@ def environment_difficulty(
     (> 180) corners and a histogram in 30-degree bins. Acute corners and long cycles are what
     make sonar mapping hard: acute corners reflect specularly, cycles need loop closing.
 
+    The ideal map holds only 0, 0.5 and 1 (:func:`~mapbench.metrics.check_ideal`; an
+    :class:`~mapbench.errors.InvalidInputError` otherwise).
+
     References
     ----------
     .. [1] J. Collins et al., "Developing a Benchmarking Framework for Map Building Paradigms",
        University of Limerick (environment difficulty as future work).
     """
+    check_ideal(ideal)
     radius = check_length(robot_radius_m, "robot_radius_m")
     branch = check_length(min_branch_m, "min_branch_m")
-    reach = reachable or reachable_space(ideal, robot_radius_m=radius, start=start)
+    reach = reachable or _reachable_space(ideal, robot_radius_m=radius, start=start)
     g = ideal_graph or voronoi_graph(ideal, robot_radius_m=radius, min_branch_m=branch)
     on_r = reach.mask[g.node_cells[:, 0], g.node_cells[:, 1]] if g.n_nodes else np.zeros(0, bool)
     edge_on_r = on_r[g.edges[:, 0]] & on_r[g.edges[:, 1]] if g.n_edges else np.zeros(0, bool)

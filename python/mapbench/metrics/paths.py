@@ -25,7 +25,8 @@ from mapbench.metrics.common import (
     Reachable,
     check_length,
     on_ideal_grid,
-    reachable_space,
+    _reachable_space,
+    check_ideal,
     warn_undefined,
 )
 
@@ -364,7 +365,8 @@ def path_analysis(
     Parameters
     ----------
     ideal, generated : OccupancyGrid
-        The generated map is put on the ideal grid first.
+        The ideal map holds only 0, 0.5 and 1 (:func:`~mapbench.metrics.check_ideal`); the
+        generated map is put on the ideal grid first.
     robot_radius_m, min_branch_m, unknown_traversable
         Graph settings (see :func:`mapbench.kernels.voronoi_graph`); ``unknown_traversable``
         applies to the generated map only: unknown ideal cells are never traversable.
@@ -387,6 +389,7 @@ def path_analysis(
     .. [2] H. Choset and J. Burdick, "Sensor-Based Exploration: The Hierarchical Generalized
        Voronoi Graph", IJRR 19(2) (2000) 96-125.
     """
+    check_ideal(ideal)
     radius = check_length(robot_radius_m, "robot_radius_m")
     branch = check_length(min_branch_m, "min_branch_m")
     if isinstance(max_path_sources, bool) or not isinstance(max_path_sources, int):
@@ -399,7 +402,7 @@ def path_analysis(
         else check_length(endpoint_tolerance_m, "endpoint_tolerance_m")
     )
     gen = on_ideal_grid(ideal, generated)
-    reach = reachable or reachable_space(ideal, robot_radius_m=radius, start=start)
+    reach = reachable or _reachable_space(ideal, robot_radius_m=radius, start=start)
     ig = ideal_graph or voronoi_graph(ideal, robot_radius_m=radius, min_branch_m=branch)
     side = ideal_side(ideal, reach, ig, radius)
     # R is handed over (no reference left here): generated_side drops it before its last and

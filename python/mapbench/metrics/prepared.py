@@ -22,16 +22,16 @@ from mapbench.grid import OccupancyGrid
 from mapbench.kernels import NODE_KINDS, VoronoiGraph, voronoi_graph
 from mapbench.metrics.cellwise import (
     DETECT_RANGE_M,
+    _worst_map,
     ideal_statistics,
     ideal_sums,
-    worst_map,
 )
 from mapbench.metrics.common import (
     ROBOT_RADIUS_M,
     Reachable,
-    _check_grid,
+    _reachable_space,
+    check_ideal,
     check_length,
-    reachable_space,
 )
 from mapbench.metrics.paths import DEFAULT_MIN_BRANCH_M, IdealSide, default_sources, ideal_side
 
@@ -142,9 +142,7 @@ class IdealAnalysis:
 
     def worst_map(self) -> OccupancyGrid:
         """The worst map W (recomputed from R on each call: only its sums are kept)."""
-        return worst_map(
-            self.ideal, detect_range_m=self.settings["detect_range_m"], reachable=self.reachable
-        )
+        return _worst_map(self.ideal, self.reachable, self.settings["detect_range_m"])
 
     def matches(self, settings: dict[str, Any]) -> list[str]:
         """The names of the :data:`IDEAL_SETTINGS` of ``settings`` that differ from this
@@ -174,6 +172,8 @@ def prepare(
     Parameters
     ----------
     ideal : OccupancyGrid
+        The ideal map: only 0 (free), 0.5 (unknown) and 1 (occupied); see
+        :func:`~mapbench.metrics.check_ideal` for how to make one of a map of probabilities.
     robot_radius_m, detect_range_m, min_branch_m, start
         The settings of :func:`~mapbench.metrics.score` that concern the ideal map.
     max_path_sources : int, optional
@@ -183,6 +183,12 @@ def prepare(
     Returns
     -------
     IdealAnalysis
+
+    Raises
+    ------
+    InvalidInputError
+        ``ideal`` is not an ideal map (:func:`~mapbench.metrics.check_ideal`), or a setting
+        is out of range.
 
     Examples
     --------
@@ -197,6 +203,7 @@ def prepare(
         raise InvalidInputError(f"max_path_sources must be an integer, got {max_path_sources!r}")
     if max_path_sources < 0:
         raise InvalidInputError(f"max_path_sources must be >= 0, got {max_path_sources}")
+    check_ideal(ideal)
     analysis = _analyse(ideal, _settings(robot_radius_m, detect_range_m, min_branch_m, start))
     side = analysis.paths
     for a in default_sources(side.components, max_path_sources):
@@ -206,12 +213,12 @@ def prepare(
 
 def _analyse(ideal: OccupancyGrid, settings: dict[str, Any], *, memo: bool = True) -> IdealAnalysis:
     """The analysis without any path search in advance; ``memo=False`` keeps none either (a
-    one-off score, whose searches stop at the targets of its one generated map)."""
-    _check_grid(ideal, "ideal")
+    one-off score, whose searches stop at the targets of its one generated map). ``ideal``
+    has been checked (:func:`~mapbench.metrics.check_ideal`) by the caller."""
     radius = settings["robot_radius_m"]
     start = settings["start"]
-    reach = reachable_space(ideal, robot_radius_m=radius, start=start)
-    w = worst_map(ideal, detect_range_m=settings["detect_range_m"], reachable=reach)
+    reach = _reachable_space(ideal, robot_radius_m=radius, start=start)
+    w = _worst_map(ideal, reach, settings["detect_range_m"])
     ms = ideal_sums(ideal, w, occupied_only=False)
     oms = ideal_sums(ideal, w, occupied_only=True)
     del w
@@ -334,11 +341,14 @@ def read_analysis(
 
     Raises
     ------
+    InvalidInputError
+        ``ideal`` is not an ideal map (:func:`~mapbench.metrics.check_ideal`).
     FileFormatError
         The file cannot be read, is of another format version, was written for another ideal
         map or other settings, or its arrays do not match their recorded SHA-256 (a corrupt
         file): the caller recomputes it, never trusts it.
     """
+    check_ideal(ideal)
     p = Path(path)
     try:
         with open(p, "rb") as f:

@@ -10,7 +10,13 @@ from mapbench.errors import InvalidInputError
 from mapbench.grid import OccupancyGrid
 from mapbench.metrics.align import Alignment, align_to
 from mapbench.metrics.cellwise import DETECT_RANGE_M, MapScore, correlate, score_against
-from mapbench.metrics.common import ROBOT_RADIUS_M, _check_grid, check_length, on_ideal_grid
+from mapbench.metrics.common import (
+    ROBOT_RADIUS_M,
+    _check_grid,
+    check_ideal,
+    check_length,
+    on_ideal_grid,
+)
 from mapbench.metrics.paths import DEFAULT_MIN_BRANCH_M, PathAnalysis, generated_side
 from mapbench.metrics.prepared import (
     MAX_PATH_SOURCES,
@@ -94,8 +100,12 @@ def score(
     Parameters
     ----------
     ideal : OccupancyGrid or IdealAnalysis
-        The ideal map, or its analysis from :func:`mapbench.metrics.prepare` (the same
-        results, without recomputing what depends on the ideal map alone).
+        The ideal map, holding only 0 (free), 0.5 (unknown) and 1 (occupied), or its analysis
+        from :func:`mapbench.metrics.prepare` (the same results, without recomputing what
+        depends on the ideal map alone). A map of probabilities is refused: make it an ideal
+        map with ``grid.trinary()``, or read a map file with
+        :func:`mapbench.worlds.ideal_map`, as ``mapbench score`` does
+        (:func:`~mapbench.metrics.check_ideal`).
     generated : OccupancyGrid
         A generated map on another grid is resampled onto the ideal grid (nearest cell).
     robot_radius_m : float, optional
@@ -127,8 +137,8 @@ def score(
     Raises
     ------
     InvalidInputError
-        A setting given with an :class:`IdealAnalysis` differs from the one it was prepared
-        with.
+        ``ideal`` is not an ideal map (:func:`~mapbench.metrics.check_ideal`), or a setting
+        given with an :class:`IdealAnalysis` differs from the one it was prepared with.
 
     Examples
     --------
@@ -181,8 +191,11 @@ def score(
         "start": resolved["start"],
         "align": bool(align),
     }
-    ideal_grid = analysis.ideal if analysis is not None else ideal
-    _check_grid(ideal_grid, "ideal")
+    if analysis is not None:
+        # prepare() and read_analysis() checked the ideal map, once for all its scores.
+        ideal_grid = _check_grid(analysis.ideal, "ideal")
+    else:
+        ideal_grid = check_ideal(ideal)
     alignment = None
     if align:
         alignment = align_to(ideal_grid, generated)

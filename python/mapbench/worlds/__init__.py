@@ -72,7 +72,14 @@ def load(name_or_path: str | os.PathLike[str]) -> World | MapWorld:
 def ideal_map(
     name_or_path: str | os.PathLike[str], resolution_m: float | None = None
 ) -> OccupancyGrid:
-    """The ideal map of a built-in world or a map file.
+    """The ideal map of a built-in world or a map file: only 0 (free), 0.5 (unknown) and 1
+    (occupied), as the metrics require (:func:`mapbench.metrics.check_ideal`).
+
+    A map file is read (:func:`mapbench.read_map`) and thresholded at 0.5
+    (:meth:`OccupancyGrid.trinary() <mapbench.grid.OccupancyGrid.trinary>`): its walls are the
+    cells above 0.5, its free space the cells below. This is the conversion ``mapbench score
+    IDEAL GENERATED`` makes of IDEAL, so ``score(ideal_map(IDEAL), read_map(GENERATED))`` gives
+    the figures it prints.
 
     ``resolution_m`` [m] defaults to :data:`DEFAULT_RESOLUTION_M` (0.05) for a built-in world
     and to the file's own resolution for a map file (which accepts only whole multiples of it).
