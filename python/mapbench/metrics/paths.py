@@ -23,10 +23,10 @@ from mapbench.kernels import (
 from mapbench.metrics.common import (
     ROBOT_RADIUS_M,
     Reachable,
-    check_length,
-    on_ideal_grid,
     _reachable_space,
     check_ideal,
+    check_length,
+    on_ideal_grid,
     warn_undefined,
 )
 
