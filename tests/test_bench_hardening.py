@@ -25,7 +25,7 @@ from hypothesis import strategies as st
 
 from mapbench import worlds
 from mapbench.bench import Store, expand, load, loads, run_suite
-from mapbench.bench.executors import run_in_child
+from mapbench.bench.executors import close_child, run_in_child
 from mapbench.bench.store import folder_lock, make_row
 from mapbench.bench.suite import MAX_SUITE_BYTES
 from mapbench.cli import main
@@ -398,11 +398,16 @@ def test_a_timed_out_run_takes_the_processes_it_started_with_it(tmp_path: Path) 
 def test_run_in_child_times_out_then_carries_on(tmp_path: Path) -> None:
     # What each Dask task calls: a hanging run is stopped, the next gets a new child.
     (hang,) = expand(loads(ONE_RUN.format(names=_names("Hanger"))))
-    assert run_in_child(hang, str(tmp_path), 2.0)["error"].startswith(
-        "the run took longer than its timeout of 2 s"
-    )
     (ok,) = expand(loads(ONE_RUN.format(names=_names("konolige"))))
-    assert run_in_child(ok, str(tmp_path), 600.0)["status"] == "ok"
+    try:
+        assert run_in_child(hang, str(tmp_path), 2.0)["error"].startswith(
+            "the run took longer than its timeout of 2 s"
+        )
+        assert run_in_child(ok, str(tmp_path), 600.0)["status"] == "ok"
+    finally:
+        # The child that ran ``ok`` waits for this thread's next run: pytest's main thread
+        # has none, so it would idle until the session ends and be collected still running.
+        close_child()
 
 
 DRIVER = """\

@@ -35,7 +35,7 @@ from typing import Any
 from mapbench.bench.suite import RunSpec
 from mapbench.errors import MapbenchError
 
-__all__ = ["Child", "run_dask", "run_in_child", "run_local"]
+__all__ = ["Child", "close_child", "run_dask", "run_in_child", "run_local"]
 
 _BLAS_THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
 
@@ -249,6 +249,17 @@ def run_in_child(spec: RunSpec, folder: str, timeout_s: float) -> dict[str, Any]
     child.kill()
     _LOCAL.child = None
     return _timed_out(spec, timeout_s)
+
+
+def close_child() -> None:
+    """Stop this thread's child of :func:`run_in_child`, if it has one, and reap it (the next
+    call starts a new one). A thread that called :func:`run_in_child` and will not call it
+    again calls this; otherwise the idle child lives until this process exits, and its
+    ``Popen`` is collected while it still runs (a ``ResourceWarning``)."""
+    child: Child | None = getattr(_LOCAL, "child", None)
+    _LOCAL.child = None
+    if child is not None:
+        child.close()
 
 
 def run_dask(
