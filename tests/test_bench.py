@@ -755,6 +755,29 @@ def test_log_key_is_not_split_by_paradigms_localisation_or_metrics() -> None:
     assert not {r.run_id for r in other} & {r.run_id for r in base}
 
 
+def test_runs_of_one_log_share_its_reading(tmp_path: Path) -> None:
+    # The runs of a world and seed read one log file; a worker keeps what it read for the next
+    # of them (the same object: SensorLog is immutable), equal to reading the file afresh, and
+    # reads the file again once it is written anew.
+    from mapbench.bench import runner
+    from mapbench.logs.carmen import read_carmen
+
+    runs = [r for r in expand(loads(TINY)) if (r.world, r.seed) == ("corridor", 0)]
+    assert len(runs) == 4 and len({r.log_key for r in runs}) == 1
+    runner._read_log.cache_clear()
+    logs = [runner._log(tmp_path, r) for r in runs]
+    assert all(log is logs[0] for log in logs)
+    path = runner.log_path(tmp_path, runs[0])
+    fresh = read_carmen(path)
+    np.testing.assert_array_equal(logs[0].ranges_m, fresh.ranges_m)
+    np.testing.assert_array_equal(logs[0].true_poses, fresh.true_poses)
+    assert not logs[0].ranges_m.flags.writeable
+    data = path.read_bytes()
+    path.write_bytes(data)  # rewritten: a new modification time
+    os.utime(path, ns=(time.time_ns(), time.time_ns() + 10**9))
+    assert runner._log(tmp_path, runs[0]) is not logs[0]
+
+
 def test_suite_settings_reach_the_simulator(tmp_path: Path) -> None:
     from mapbench.bench.suite import simulation_arguments
     from mapbench.logs.carmen import read_carmen

@@ -64,7 +64,7 @@ def _ideal(world: str, resolution_m: float) -> Any:
 
 
 def _log(folder: Path, spec: RunSpec) -> Any:
-    from mapbench.logs.carmen import read_carmen, write_carmen
+    from mapbench.logs.carmen import write_carmen
     from mapbench.sim import simulate
 
     path = log_path(folder, spec)
@@ -73,6 +73,21 @@ def _log(folder: Path, spec: RunSpec) -> Any:
         # settings spec.log_key hashes, so the cached log is the one these settings give.
         log = simulate(**simulation_arguments(spec.config))
         _publish(path, lambda tmp: write_carmen(log, tmp))
+    stat = path.stat()
+    return _read_log(str(path), stat.st_size, stat.st_mtime_ns)
+
+
+@lru_cache(maxsize=4)
+def _read_log(path: str, size: int, mtime_ns: int) -> Any:
+    """The log file at ``path`` as every run reads it (``read_carmen``), kept for the next runs
+    of the same log in this process: the runs of a suite that share a world and seed (its
+    paradigms and localisations) read one log, and parsing its text was a tenth of a 10 Hz
+    run. A :class:`~mapbench.logs.SensorLog` is immutable (read-only arrays), so the runs can
+    share it; the file's size and modification time are part of the key, so a file written
+    anew is read anew."""
+    from mapbench.logs.carmen import read_carmen
+
+    del size, mtime_ns  # in the cache's key only
     return read_carmen(path)
 
 
