@@ -117,6 +117,10 @@ def test_occupancy_grid_classes_and_copy() -> None:
     ("data", "match"),
     [
         ([[0.0, np.nan]], "non-finite value at"),
+        # float64 beyond float32 next to an inf (found by test_fuzz): refused before the
+        # narrowing, naming the inf, without numpy's overflow warning.
+        ([[np.inf, 3.40282357e38]], r"non-finite value at \[row, col\] \(0, 0\)"),
+        ([[0.5, 3.40282357e38]], r"holds 3.40282e\+38 at \[row, col\] \(0, 1\)"),
         ([[0.0, 1.5]], r"holds 1.5 at \[row, col\] \(0, 1\)"),
         ([[-0.1]], "probabilities lie in"),
         ([0.0, 1.0], "must be a 2-D array"),

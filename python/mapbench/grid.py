@@ -229,9 +229,13 @@ def _as_probabilities(data: ArrayLike, what: str) -> NDArray[np.float32]:
     ):
         raise InvalidInputError(f"{what} must hold numbers in [0, 1], got dtype {arr.dtype}")
     if np.issubdtype(arr.dtype, np.floating) and arr.dtype.itemsize > 4 and arr.size:
-        # Check the range before narrowing to float32, which would turn 1e300 into inf.
+        # Check the values before narrowing to float32, which would turn 1e300 into inf (with
+        # numpy's overflow warning) and report a value the input does not hold.
         finite = np.isfinite(arr)
-        if finite.all() and (arr.min() < 0.0 or arr.max() > 1.0):
+        if not finite.all():
+            bad = tuple(int(i) for i in np.argwhere(~finite)[0])
+            raise InvalidInputError(f"{what} holds a non-finite value at [row, col] {bad}")
+        if arr.min() < 0.0 or arr.max() > 1.0:
             bad = tuple(int(i) for i in np.argwhere((arr < 0.0) | (arr > 1.0))[0])
             raise InvalidInputError(
                 f"{what} holds {arr[bad]:g} at [row, col] {bad}; probabilities lie in [0, 1]"
