@@ -1192,8 +1192,9 @@ impl RayCaster {
     /// # Errors
     ///
     /// [`crate::error::Error::InvalidArgument`] when `spec` is not this caster's shape, an
-    /// origin or heading is not finite, or a pose in the grid's frame is not finite (a point or heading too large for the grid's
-    /// origin and resolution); checked before any ray is cast.
+    /// origin or heading is not finite, or a pose in the grid's frame is not finite (a point
+    /// or heading too large for the grid's origin and resolution); checked before any ray is
+    /// cast.
     ///
     /// # Panics
     ///

@@ -429,13 +429,23 @@ class Lfp:
     def integrate(self, pose: tuple[float, float, float], ranges_m: np.ndarray) -> None:
         """Filter, then integrate into the wrapped builder (weighted by the readings'
         confidences with ``action="weaken"``)."""
+        ranges, weights = self._filtered(pose, ranges_m)
+        if weights is None:
+            self.inner.integrate(pose, ranges)
+        else:
+            self.inner.integrate_weighted(pose, ranges, weights)  # type: ignore[attr-defined]
+
+    def _filtered(
+        self, pose: tuple[float, float, float], ranges_m: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """One step through the filter: its readings, and with ``action="weaken"`` their
+        confidences (``None`` otherwise); counts the readings judged specular."""
         ranges, keep = self.filter.filter(pose, ranges_m)
         self.discarded += int((~keep).sum())
-        if self.filter.params.action == "weaken":
-            assert self.filter.last is not None
-            self.inner.integrate_weighted(pose, ranges, self.filter.last.confidence)  # type: ignore[attr-defined]
-        else:
-            self.inner.integrate(pose, ranges)
+        if self.filter.params.action != "weaken":
+            return ranges, None
+        assert self.filter.last is not None
+        return ranges, self.filter.last.confidence
 
     def integrate_steps(self, poses: np.ndarray, ranges_m: np.ndarray) -> None:
         """:meth:`integrate` for many steps in order: ``poses`` ``(T, 3)`` world robot poses,
@@ -455,15 +465,12 @@ class Lfp:
             for (x, y, th), step in zip(poses.tolist(), r, strict=True):
                 self.integrate((x, y, th), step)
             return
-        weaken = self.filter.params.action == "weaken"
         filtered = np.empty_like(r)
-        weights = np.empty_like(r) if weaken else None
+        weights = np.empty_like(r) if self.filter.params.action == "weaken" else None
         for k, (x, y, th) in enumerate(poses.tolist()):
-            filtered[k], keep = self.filter.filter((x, y, th), r[k])
-            self.discarded += int((~keep).sum())
+            filtered[k], w = self._filtered((x, y, th), r[k])
             if weights is not None:
-                assert self.filter.last is not None
-                weights[k] = self.filter.last.confidence
+                weights[k] = w
         if weights is None:
             batch(poses, filtered)
         else:
