@@ -55,6 +55,25 @@ def fit_segments(
 def nearest_crossings(
     rays: NDArray[np.float64], segments: NDArray[np.float64], max_range: float, margin: float
 ) -> NDArray[np.float64]: ...
+
+class LfpState:
+    def __init__(
+        self,
+        mount: NDArray[np.float64],
+        settings: dict[str, float],
+        action: str,
+        rng: tuple[tuple[int, int], tuple[int, int]],
+    ) -> None: ...
+    def steps(
+        self, poses: NDArray[np.float64], ranges: NDArray[np.float64]
+    ) -> tuple[
+        NDArray[np.float64], NDArray[np.bool_], NDArray[np.float64], NDArray[np.float64]
+    ]: ...
+    def segments(self) -> NDArray[np.float64]: ...
+    def rng_state(self) -> tuple[tuple[int, int], tuple[int, int]]: ...
+    @property
+    def step_count(self) -> int: ...
+
 def grid_distances_to(
     traversable: NDArray[np.uint8],
     sources: NDArray[np.int64],

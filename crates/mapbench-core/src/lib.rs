@@ -9,6 +9,7 @@ pub mod edt;
 pub mod error;
 pub mod grid;
 pub mod label;
+pub mod lfp;
 pub mod lines;
 pub mod localise;
 pub mod mapping;

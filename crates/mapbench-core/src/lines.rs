@@ -105,39 +105,38 @@ pub fn fit_segments(
     let mut pts = points.to_vec();
     let mut out = Vec::new();
     let min_inliers = p.min_inliers.max(2);
-    let mut origins = Vec::new();
-    let mut normals = Vec::new();
+    // The points' coordinates apart, for the support counts (see `Support`).
+    let mut support = Support::default();
     for draws in uniforms {
         let n = pts.len();
         if n < min_inliers {
             break;
         }
-        origins.clear();
-        normals.clear();
+        support.load(&pts);
+        // The first candidate with the most support, as `line_support` counts it; the counts
+        // of the others are only taken as far as they could still beat it.
+        let mut best: Option<(Point, Point, u32)> = None;
         for &(u0, u1) in draws {
             let i = ((u0 * n as f64) as usize).min(n - 1);
             let j = ((u1 * n as f64) as usize).min(n - 1);
             let (dx, dy) = (pts[j].0 - pts[i].0, pts[j].1 - pts[i].1);
             let length = dx.hypot(dy);
             if length > p.inlier {
-                origins.push(pts[i]);
-                normals.push((-dy / length, dx / length));
+                let normal = (-dy / length, dx / length);
+                let beat = best.map_or(0, |b| b.2 + 1);
+                if let Some(c) = support.at_least(pts[i], normal, p.inlier, beat) {
+                    if best.is_none() || c >= beat {
+                        best = Some((pts[i], normal, c));
+                    }
+                }
             }
         }
-        if origins.is_empty() {
+        let Some(((ox, oy), (nx, ny), count)) = best else {
+            break;
+        };
+        if (count as usize) < min_inliers {
             break;
         }
-        let counts = line_support(&pts, &origins, &normals, p.inlier);
-        let mut best = 0;
-        for (k, &c) in counts.iter().enumerate() {
-            if c > counts[best] {
-                best = k;
-            }
-        }
-        if (counts[best] as usize) < min_inliers {
-            break;
-        }
-        let ((ox, oy), (nx, ny)) = (origins[best], normals[best]);
         let (inliers, rest): (Vec<Point>, Vec<Point>) = pts
             .iter()
             .partition(|&&(x, y)| ((x - ox) * nx + (y - oy) * ny).abs() <= p.inlier);
@@ -145,6 +144,48 @@ pub fn fit_segments(
         pts = rest;
     }
     out
+}
+
+/// The RANSAC support counts of [`fit_segments`]: the points' coordinates in two arrays, so
+/// that the test of [`line_support`] (the same expression) runs over them in vector registers,
+/// and the count of a candidate that can no longer reach a given number stopped early.
+#[derive(Debug, Default)]
+struct Support {
+    xs: Vec<f64>,
+    ys: Vec<f64>,
+}
+
+impl Support {
+    /// Points counted in a stretch between two checks of the bound.
+    const STRETCH: usize = 128;
+
+    fn load(&mut self, pts: &[Point]) {
+        self.xs.clear();
+        self.ys.clear();
+        self.xs.extend(pts.iter().map(|p| p.0));
+        self.ys.extend(pts.iter().map(|p| p.1));
+    }
+
+    /// The number of points within `tol` of the line through `(ox, oy)` with unit normal `(nx,
+    /// ny)` (as [`line_support`] counts them), or `None` once it is sure to be below `beat`.
+    fn at_least(&self, (ox, oy): Point, (nx, ny): Point, tol: f64, beat: u32) -> Option<u32> {
+        let n = self.xs.len();
+        let mut count = 0u32;
+        let mut start = 0;
+        while start < n {
+            let end = (start + Self::STRETCH).min(n);
+            let mut c = 0u32;
+            for (&x, &y) in self.xs[start..end].iter().zip(&self.ys[start..end]) {
+                c += u32::from(((x - ox) * nx + (y - oy) * ny).abs() <= tol);
+            }
+            count += c;
+            start = end;
+            if (count as usize) + (n - start) < beat as usize {
+                return None;
+            }
+        }
+        Some(count)
+    }
 }
 
 /// The total-least-squares line of `pts`, cut at gaps; see [`fit_segments`].

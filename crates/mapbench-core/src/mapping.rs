@@ -718,7 +718,12 @@ fn row_fast(
             class[k] = if candidate { code } else { 0 };
             dist[k] = d;
             dxs[k] = dx;
-            angle[k] = atan_small(cross / dot);
+            angle[k] = cross / dot;
+        }
+        // The angles in a loop of their own: its iterations overlap in the processor, where in
+        // the loop above the polynomial's chain of dependent operations held each block back.
+        for t in &mut angle[..n] {
+            *t = atan_small(*t);
         }
         for k in 0..n {
             let code = class[k];

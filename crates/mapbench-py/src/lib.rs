@@ -5,6 +5,7 @@
 //! kernel, and kernel errors become Python exceptions in one place, [`to_py_err`].
 
 mod builders;
+mod lfp;
 mod pursuit;
 mod raycaster;
 use mapbench_core::{
@@ -832,6 +833,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(cast_rays, m)?)?;
     m.add_function(wrap_pyfunction!(sonar_scan, m)?)?;
     builders::register(m)?;
+    lfp::register(m)?;
     pursuit::register(m)?;
     raycaster::register(m)?;
     register_localise(m)?;

@@ -18,10 +18,10 @@ reconstruction of DESIGN section 7.4, every threshold a parameter of :class:`Lfp
    last ``window_s`` seconds form the window.
 2. *Line features.* Every ``refit_every_s`` seconds, lines are extracted from the window by
    sequential RANSAC (``ransac_iterations`` random point pairs per line, from uniforms drawn
-   by a ``numpy.random.Generator`` seeded with ``seed``; the pair with most points within
-   ``inlier_m`` wins; its inliers are refitted by total least squares and removed; repeated up
-   to ``max_lines`` times while a line has at least ``min_inliers`` points; the kernel
-   ``mapbench._core.fit_segments``, see ``crates/mapbench-core/src/lines.rs``). Each line is split
+   from numpy's default generator, PCG64, seeded with ``seed``; the pair with most points
+   within ``inlier_m`` wins; its inliers are refitted by total least squares and removed;
+   repeated up to ``max_lines`` times while a line has at least ``min_inliers`` points; see
+   ``fit_segments`` in ``crates/mapbench-core/src/lines.rs``). Each line is split
    into segments at gaps longer than ``max_gap_m`` along it; segments of fewer than
    ``min_inliers`` points are dropped.
 3. *Prediction.* Each reading's beam axis (from its transducer's world pose) is intersected with
@@ -48,6 +48,11 @@ reconstruction of DESIGN section 7.4, every threshold a parameter of :class:`Lfp
    :meth:`~mapbench.builders.presets.RustBuilder.integrate_weighted`). Specular readings never
    enter the window.
 
+Steps 1 to 4 run in the kernel ``mapbench_core::lfp`` (``crates/mapbench-core/src/lfp.rs``),
+one call for a block of steps (:meth:`LfpFilter.filter_steps`); the confidences are then
+worked out here. It gives the results of the numpy implementation it replaced to the bit
+(tests/test_lfp_kernel.py holds it to that implementation, kept in tests/lfp_reference.py).
+
 References
 ----------
 .. [1] E. O'Sullivan, "Linear feature prediction for sonar map building", PhD thesis,
@@ -59,7 +64,6 @@ References
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING, Any
 
@@ -272,23 +276,38 @@ class LfpFilter:
         self.rig = rig
         self.params = LfpParams.from_dict(params)
         p = self.params
-        self._consistency_steps = p.steps(p.consistency_s)
-        self._window_steps = p.steps(p.window_s)
-        self._refit_steps = p.steps(p.refit_every_s)
-        self._rng = np.random.default_rng(self.params.seed)
-        self._mount = rig.poses()
-        self._step = 0
-        # Candidates of recent steps: (step, endpoints (k, 2), already-in-window flags (k,)).
-        self._candidates: deque[tuple[int, np.ndarray, np.ndarray]] = deque()
-        self._window: deque[tuple[int, np.ndarray]] = deque()
-        self._geometry = np.empty((0, 8))
+        # The RANSAC draws continue numpy's default generator for the seed (the kernel's
+        # PCG64 is numpy's; see crates/mapbench-core/src/lfp.rs).
+        state = np.random.default_rng(p.seed).bit_generator.state["state"]
+        halves = tuple((v >> 64, v & (2**64 - 1)) for v in (state["state"], state["inc"]))
+        settings = {
+            "max_range": rig.max_range_m,
+            "reliable_range": p.reliable_range_m,
+            "consistency2": p.consistency_m**2,
+            "consistency_steps": p.steps(p.consistency_s),
+            "window_steps": p.steps(p.window_s),
+            "refit_steps": p.steps(p.refit_every_s),
+            "iterations": p.ransac_iterations,
+            "max_lines": p.max_lines,
+            "inlier": p.inlier_m,
+            "min_inliers": p.min_inliers,
+            "max_gap": p.max_gap_m,
+            "extent_margin": p.extent_margin_m,
+            "critical_angle": p.critical_angle_rad,
+            "range_tolerance": p.range_tolerance_m,
+            "min_confidence": p.min_confidence,
+        }
+        mount = np.ascontiguousarray(rig.poses(), np.float64)
+        self._state = _core.LfpState(
+            mount, {k: float(v) for k, v in settings.items()}, p.action, halves
+        )
         self.last: LfpAssessment | None = None
 
     @property
     def segments(self) -> list[tuple[tuple[float, float], tuple[float, float]]]:
         """The current line features as world end points ``((x0, y0), (x1, y1))`` [m]."""
         out = []
-        for _, _, px, py, dx, dy, lo, hi in self._geometry.tolist():
+        for _, _, px, py, dx, dy, lo, hi in self._state.segments().tolist():
             out.append(((px + lo * dx, py + lo * dy), (px + hi * dx, py + hi * dy)))
         return out
 
@@ -305,101 +324,45 @@ class LfpFilter:
                 f"lfp: expected {self.rig.n} readings (one per transducer), got {r.shape[0]}"
             )
         x, y, th = (float(v) for v in pose)
-        c, s = math.cos(th), math.sin(th)
-        m = self._mount
-        sx = x + c * m[:, 0] - s * m[:, 1]
-        sy = y + s * m[:, 0] + c * m[:, 1]
-        dx, dy = np.cos(th + m[:, 2]), np.sin(th + m[:, 2])
-        echo = r < self.rig.max_range_m
-        assessment = self._assess(sx, sy, dx, dy, r)
-        self.last = assessment
-        out = r.copy()
-        spec = assessment.specular
-        if self.params.action == "weaken":
-            pass  # the builder weighs every reading by its confidence
-        elif self.params.action == "discard":
-            # Not a no-echo reading: that would clear the whole cone, the very evidence of free
-            # space the filter is there to withhold.
-            out[spec] = np.nan
-        else:
-            out[spec] = assessment.predicted_m[spec]
-        candidate = echo & ~spec & (r < self.params.reliable_range_m)
-        ends = np.stack([sx + r * dx, sy + r * dy], axis=1)[candidate]
-        self._add_candidates(ends)
-        self._step += 1
-        if self._step % self._refit_steps == 0:
-            self._fit()
-        return out, ~spec
+        out, keep, _ = self.filter_steps(np.array([[x, y, th]]), r[None, :])
+        return out[0], keep[0]
 
-    def _assess(
-        self,
-        sx: np.ndarray,
-        sy: np.ndarray,
-        dx: np.ndarray,
-        dy: np.ndarray,
-        r: np.ndarray,
+    def filter_steps(
+        self, poses: np.ndarray, ranges_m: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`filter` for ``T`` steps in order (``poses`` ``(T, 3)``, ``ranges_m`` ``(T,
+        n)``), in one call of the kernel: ``(ranges_m, keep_mask, confidence)``, each ``(T,
+        n)``; ``self.last`` holds the last step's :class:`LfpAssessment`."""
+        poses = np.ascontiguousarray(poses, np.float64)
+        r = np.ascontiguousarray(ranges_m, np.float64)
+        if poses.ndim != 2 or poses.shape[1] != 3 or r.shape != (len(poses), self.rig.n):
+            raise InvalidInputError(
+                f"lfp: expected (T, 3) poses and (T, {self.rig.n}) readings, got "
+                f"{poses.shape} and {r.shape}"
+            )
+        out, specular, predicted, incidence = self._state.steps(poses, r)
+        if len(r):
+            self.last = self._assessment(r[-1], predicted[-1], incidence[-1], specular[-1])
+        confidence = self._assessment(r, predicted, incidence, specular).confidence
+        return out, ~specular, confidence
+
+    def _assessment(
+        self, r: np.ndarray, predicted: np.ndarray, incidence: np.ndarray, specular: np.ndarray
     ) -> LfpAssessment:
+        """The agreement and confidence of readings ``r`` (any shape) given the kernel's
+        predictions: step 4 of the module docstring, elementwise."""
         p = self.params
-        n = len(r)
-        rays = np.ascontiguousarray(np.stack([sx, sy, dx, dy], axis=1), np.float64)
-        hits = _core.nearest_crossings(
-            rays, self._geometry, self.rig.max_range_m, p.extent_margin_m
-        )
-        predicted, incidence = hits[:, 0], hits[:, 1]
         known = np.isfinite(predicted)
-        agreement = np.ones(n)
+        agreement = np.ones(r.shape)
         diff = r[known] - predicted[known]
         agreement[known] = np.exp(-0.5 * (diff / p.range_tolerance_m) ** 2)
-        specular = np.zeros(n, bool)
         phi = incidence[known]
-        specular[known] = (
-            (phi > p.critical_angle_rad) & (diff > 0) & (agreement[known] < p.min_confidence)
-        )
         lo = p.critical_angle_rad - p.incidence_margin_rad
         t = np.clip((phi - lo) / (2 * p.incidence_margin_rad), 0.0, 1.0)
         oblique = t * t * (3 - 2 * t)
-        confidence = np.ones(n)
+        confidence = np.ones(r.shape)
         confidence[known] = np.where(diff > 0, 1 - (1 - agreement[known]) * oblique, 1.0)
         return LfpAssessment(predicted, incidence, agreement, confidence, specular)
-
-    def _add_candidates(self, ends: np.ndarray) -> None:
-        p = self.params
-        while self._candidates and self._candidates[0][0] < self._step - self._consistency_steps:
-            self._candidates.popleft()
-        new_flags = np.zeros(len(ends), bool)
-        olds = [c for c in self._candidates if len(c[1])]
-        if len(ends) and olds:
-            # Every new endpoint against the candidates of every recent step at once.
-            old_ends = np.concatenate([e for _, e, _ in olds])
-            d2 = (ends[:, None, 0] - old_ends[None, :, 0]) ** 2
-            d2 += (ends[:, None, 1] - old_ends[None, :, 1]) ** 2
-            close = d2 <= p.consistency_m**2
-            new_flags = close.any(axis=1)
-            matched = close.any(axis=0)
-            start = 0
-            for _, old, old_flags in olds:
-                confirmed = matched[start : start + len(old)] & ~old_flags
-                start += len(old)
-                if confirmed.any():
-                    self._window.append((self._step, old[confirmed]))
-                    old_flags |= confirmed
-            if new_flags.any():
-                self._window.append((self._step, ends[new_flags]))
-        self._candidates.append((self._step, ends, new_flags))
-        while self._window and self._window[0][0] <= self._step - self._window_steps:
-            self._window.popleft()
-
-    def _fit(self) -> None:
-        p = self.params
-        if not self._window:
-            self._geometry = np.empty((0, 8))
-            return
-        pts = np.ascontiguousarray(np.concatenate([e for _, e in self._window]), np.float64)
-        # The RANSAC draws: a pair of uniforms in [0, 1) per candidate, taken as indices into
-        # the points left when the kernel comes to that line.
-        uniforms = self._rng.random((p.max_lines, p.ransac_iterations, 2))
-        # One row per segment: normal, point, direction, lo, hi (for :meth:`_assess`).
-        self._geometry = _core.fit_segments(pts, uniforms, p.inlier_m, p.min_inliers, p.max_gap_m)
 
 
 class Lfp:
@@ -449,11 +412,11 @@ class Lfp:
 
     def integrate_steps(self, poses: np.ndarray, ranges_m: np.ndarray) -> None:
         """:meth:`integrate` for many steps in order: ``poses`` ``(T, 3)`` world robot poses,
-        ``ranges_m`` ``(T, n)`` readings. The filter sees the steps one by one, as it must (its
-        line features follow the readings); a wrapped builder with ``integrate_steps`` (the
-        built-in kernels) then takes the filtered block in one call, which gives the map of
-        step-by-step integration (the kernels' batch contract) without a kernel call per
-        step."""
+        ``ranges_m`` ``(T, n)`` readings. The filter's kernel goes through the steps one by one
+        in one call (:meth:`LfpFilter.filter_steps`), as it must (its line features follow the
+        readings); a wrapped builder with ``integrate_steps`` (the built-in kernels) then takes
+        the filtered block in one call, which gives the map of step-by-step integration (the
+        kernels' batch contract) without a kernel call per step."""
         poses = np.asarray(poses, np.float64).reshape(-1, 3)
         r = np.asarray(ranges_m, np.float64)
         if r.shape != (len(poses), self.filter.rig.n):
@@ -465,16 +428,12 @@ class Lfp:
             for (x, y, th), step in zip(poses.tolist(), r, strict=True):
                 self.integrate((x, y, th), step)
             return
-        filtered = np.empty_like(r)
-        weights = np.empty_like(r) if self.filter.params.action == "weaken" else None
-        for k, (x, y, th) in enumerate(poses.tolist()):
-            filtered[k], w = self._filtered((x, y, th), r[k])
-            if weights is not None:
-                weights[k] = w
-        if weights is None:
-            batch(poses, filtered)
+        filtered, keep, confidence = self.filter.filter_steps(poses, r)
+        self.discarded += int((~keep).sum())
+        if self.filter.params.action == "weaken":
+            batch(poses, filtered, confidence)
         else:
-            batch(poses, filtered, weights)
+            batch(poses, filtered)
 
     def occupancy(self) -> np.ndarray:
         """The wrapped builder's map."""
