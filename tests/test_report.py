@@ -483,3 +483,33 @@ def test_localisation_columns_appear_only_with_the_stage() -> None:
     rows = _table(runs, [("p", "true")], metrics)
     ate = [m.label for m in metrics].index("ATE")
     assert rows[0]["cells"][ate]["text"] == "0.600 ± 0.707"
+
+
+def test_figures_and_baselines_score_against_one_analysis_per_world(
+    results: Path, tmp_path: Path
+) -> None:
+    # The report analyses each world's ideal map once per metric settings and scores every
+    # figure's map and the baselines against that analysis: the same results as scoring
+    # against the ideal map itself.
+    from mapbench.mapfiles import read_map
+    from mapbench.metrics import baselines
+    from mapbench.report import page
+
+    runs = [r for r in page.load_runs(results) if r.ok]
+    analyses = page._Analyses(results.parent)
+    for world in WORLDS:
+        mine = [r for r in runs if r.world == world]
+        first = analyses.analysis(mine[0])
+        assert all(analyses.analysis(r) is first for r in mine)
+        assert analyses.ideal(mine[0]) is first.ideal
+        run = mine[-1]
+        generated = read_map(results.parent / "runs" / run.run_id / "map.npz")
+        kwargs = page._score_kwargs(run)
+        direct = score(first.ideal, generated, **kwargs)
+        got = page._run_figure(first, run, generated, tmp_path / f"{world}.png")
+        pa = direct.path_analysis
+        assert got.startswith(f"{pa.failed_pair_count} of {pa.pairs} pairs failed, ")
+        assert f"{len(pa.colliding_edges)} of {pa.edges} edges collide" in got
+        want = {k: v.to_dict() for k, v in baselines(first.ideal, **kwargs).items()}
+        assert page._baseline_rows(first, run) == page._baseline_rows(first.ideal, run)
+        assert {k: v.to_dict() for k, v in baselines(first, **kwargs).items()} == want

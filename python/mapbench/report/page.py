@@ -429,6 +429,7 @@ def _cell_text(stats: tuple[float, float] | None, n: int, runs: int) -> str:
 def _baseline_rows(
     ideal: Any, run: Run, metrics: tuple[Metric, ...] = METRICS
 ) -> list[dict[str, Any]]:
+    # ``ideal``: the ideal map or its analysis (``_Analyses``).
     """The trivial maps of :func:`mapbench.metrics.baselines`, scored with ``run``'s settings,
     as rows of a world's table (never marked best)."""
     from mapbench.metrics import BASELINES, baselines
@@ -556,17 +557,18 @@ def _ideal_figure(ideal: Any, run: Run, path: Path) -> list[tuple[str, str]]:
     return rows
 
 
-def _run_figure(ideal: Any, run: Run, generated: Any, path: Path) -> str:
-    """Draws the path analysis of one run's map; returns a one-line summary."""
+def _run_figure(analysis: Any, run: Run, generated: Any, path: Path) -> str:
+    """Draws the path analysis of one run's map, scored against the ideal map's ``analysis``
+    (``_Analyses``); returns a one-line summary."""
     from mapbench.metrics import MetricWarning, score
     from mapbench.report.figures import plot_path_analysis
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", MetricWarning)
-        result = score(ideal, generated, **_score_kwargs(run))
+        result = score(analysis, generated, **_score_kwargs(run))
     fig = Figure(figsize=(6, 5), layout="constrained")
     FigureCanvasAgg(fig)
-    plot_path_analysis(fig.subplots(), ideal, result)
+    plot_path_analysis(fig.subplots(), analysis.ideal, result)
     _save(fig, path)
     pa = result.path_analysis
     breach = "n/a" if math.isnan(pa.breach_rate) else f"{pa.breach_rate:.1%}"
@@ -578,17 +580,47 @@ def _run_figure(ideal: Any, run: Run, generated: Any, path: Path) -> str:
 
 
 def _world_baselines(
-    root: Path, runs: list[Run], metrics: tuple[Metric, ...] = METRICS
+    analyses: _Analyses, runs: list[Run], metrics: tuple[Metric, ...] = METRICS
 ) -> list[dict[str, Any]]:
     """The baseline rows of one world's table, scored with the settings of its first run (none
     when its ideal map cannot be read: the world's section says why)."""
-    from mapbench.mapfiles import read_map
-
     try:
-        ideal = read_map(_world_map_path(root, runs[0]))
+        analysis = analyses.analysis(runs[0])
     except (MapbenchError, OSError):
         return []
-    return _baseline_rows(ideal, runs[0], metrics)
+    return _baseline_rows(analysis, runs[0], metrics)
+
+
+class _Analyses:
+    """The ideal maps of a report's worlds and their analyses (:func:`mapbench.metrics.prepare`),
+    each read or worked out once per world and metric settings: the world's baselines and the
+    figure of every run are scored against it (the same scores as against the map itself, as
+    in a suite's runs), instead of analysing the ideal map anew for each."""
+
+    def __init__(self, root: Path) -> None:
+        self.root = root
+        self._maps: dict[Path, Any] = {}
+        self._analyses: dict[tuple[Path, str], Any] = {}
+
+    def ideal(self, run: Run) -> Any:
+        """The ideal map of ``run``'s world (MapbenchError or OSError when it cannot be read)."""
+        from mapbench.mapfiles import read_map
+
+        path = _world_map_path(self.root, run)
+        if path not in self._maps:
+            self._maps[path] = read_map(path)
+        return self._maps[path]
+
+    def analysis(self, run: Run) -> Any:
+        """The analysis of ``run``'s ideal map for its metric settings."""
+        from mapbench.metrics.prepared import IDEAL_SETTINGS, prepare
+
+        ideal = self.ideal(run)
+        given = {k: v for k, v in _score_kwargs(run).items() if k in IDEAL_SETTINGS}
+        key = (_world_map_path(self.root, run), json.dumps(given, sort_keys=True))
+        if key not in self._analyses:
+            self._analyses[key] = prepare(ideal, **given)
+        return self._analyses[key]
 
 
 #: The metrics a sweep figure draws against each swept setting, by label.
@@ -654,7 +686,9 @@ def _figure_run(runs: list[Run]) -> Run:
     return min(runs, key=lambda r: (r.localisation != "true", r.seed, r.localisation, r.run_id))
 
 
-def _worlds(root: Path, out: Path, runs: list[Run]) -> list[dict[str, Any]]:
+def _worlds(
+    root: Path, out: Path, runs: list[Run], analyses: _Analyses
+) -> list[dict[str, Any]]:
     from mapbench.mapfiles import read_map
 
     sections = []
@@ -671,7 +705,7 @@ def _worlds(root: Path, out: Path, runs: list[Run]) -> list[dict[str, Any]]:
         }
         sections.append(section)
         try:
-            ideal = read_map(_world_map_path(root, here[0]))
+            ideal = analyses.ideal(here[0])
         except (MapbenchError, OSError) as e:
             section["note"] = f"no ideal map: {e}"
             continue
@@ -695,7 +729,7 @@ def _worlds(root: Path, out: Path, runs: list[Run]) -> list[dict[str, Any]]:
                 entry["summary"] = f"no map: {e}"
                 continue
             name = f"world{wi}-paradigm{pi}.png"
-            entry["summary"] = _run_figure(ideal, run, generated, out / name)
+            entry["summary"] = _run_figure(analyses.analysis(run), run, generated, out / name)
             entry["img"] = name
         section["localise"] = world_localisation(root, here, out / f"world{wi}-localise.png")
         section["pursuit_img"] = _pursuit_figure(here, out / f"world{wi}-pursuit.png")
@@ -827,6 +861,7 @@ def write_report(db_path: str | Path, out_dir: str | Path) -> Path:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     ok = [r for r in runs if r.ok]
+    analyses = _Analyses(db.parent)
     metrics, families = _columns(ok)
     groups = sorted({r.group for r in ok})
     per_world = []
@@ -834,7 +869,7 @@ def write_report(db_path: str | Path, out_dir: str | Path) -> Path:
         mine = [r for r in ok if r.world == world]
         entry = {"name": world, "rows": _table(mine, sorted({r.group for r in mine}), metrics)}
         entry["significance"] = _significance(mine, entry["rows"], metrics, families)
-        entry["baselines"] = _world_baselines(db.parent, mine, metrics)
+        entry["baselines"] = _world_baselines(analyses, mine, metrics)
         per_world.append(entry)
     rows = _table(ok, groups, metrics)
     significance = _significance(ok, rows, metrics, families)
@@ -856,7 +891,7 @@ def write_report(db_path: str | Path, out_dir: str | Path) -> Path:
             significance=significance,
             per_world=per_world,
             rankings=_rankings(rows, metrics, families),
-            worlds=_worlds(db.parent, out, runs),
+            worlds=_worlds(db.parent, out, runs, analyses),
             sweeps=_sweeps(runs, out),
             failed=[r for r in runs if not r.ok],
             settings=_settings(runs),
