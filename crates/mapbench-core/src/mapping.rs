@@ -1301,6 +1301,7 @@ fn konolige_reading<const FAST: bool>(
     let sectors = BearingBins::new(bearings, pose.2, half);
     let inv_half2 = 1.0 / (half * half);
     let band_scale = bands as f64 / p.max_range;
+    let (occ_min, occ_max) = (logistic(-p.l_max), logistic(p.l_max));
     let n = l.len();
     // The update of cell `i` (its bucket `bin`) by the ratio `lambda`.
     let update = |l: &mut [f64], buckets: &mut [f32], i: usize, bin: usize, lambda: f64| {
@@ -1352,7 +1353,18 @@ fn konolige_reading<const FAST: bool>(
                 return;
             }
             let hazard = if arc {
-                let occ = logistic(l[index].clamp(-p.l_max, p.l_max));
+                let x = l[index];
+                // The map's occupancy: at the clamps (well-seen cells) and at 0 (unseen ones)
+                // the values worked out once, the same numbers `logistic` gives there.
+                let occ = if x >= p.l_max {
+                    occ_max
+                } else if x <= -p.l_max {
+                    occ_min
+                } else if x == 0.0 {
+                    0.5
+                } else {
+                    logistic(x)
+                };
                 occ * dens / (1.0 - occ * f)
             } else {
                 0.0
