@@ -6,11 +6,12 @@ The work: :class:`mapbench.builders.LfpFilter` (the ``+lfp`` presets' filter, de
 poses), at 2 Hz (the default suite's rate) and at the simulator's 10 Hz. Ours is
 ``LfpFilter.filter_steps`` (the kernel ``mapbench_core::lfp``, one call); the peer is the numpy
 implementation before it, kept as the tests' reference (``tests/lfp_reference.py``, called
-step by step as the ``+lfp`` builders did; it calls the kernel's RANSAC, ``_core.fit_segments``,
-so the ratio is that of the rest of the filter plus the call overheads); skipped with a
-sentence when the tests folder is absent. There is no third-party peer: no library a robotics user would reach for implements
-O'Sullivan's filter. The two run in turns, ``REPEATS`` rounds, best of each; the check is that
-their outputs are equal to the bit.
+step by step as the ``+lfp`` builders did; it calls the kernel's RANSAC,
+``_core.fit_segments``, so the ratio is that of the rest of the filter plus the call
+overheads); skipped with a sentence when the tests folder is absent. There is no third-party
+peer: no library a robotics user would reach for implements O'Sullivan's filter. The two run
+in turns, ``REPEATS`` rounds, best of each; the check is that their outputs are equal to the
+bit.
 """
 
 from __future__ import annotations

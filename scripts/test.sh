@@ -11,5 +11,7 @@ python3 -m venv .venv
 echo "== cargo fmt";    cargo fmt --all --check
 echo "== cargo clippy"; cargo clippy --quiet --all-targets -- -D warnings
 echo "== cargo test";   cargo test --quiet
-echo "== ruff";         .venv/bin/ruff check . && .venv/bin/ruff format --check .
+# (Two commands: under set -e a failure on the left of && would not stop the script.)
+echo "== ruff";         .venv/bin/ruff check .
+echo "== ruff format";  .venv/bin/ruff format --check .
 echo "== pytest";       .venv/bin/python -m pytest

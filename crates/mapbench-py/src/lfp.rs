@@ -10,7 +10,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 
-use crate::{slice, to_2d};
+use crate::{segment_rows, slice, to_2d};
 
 /// The state of one LFP filter over a stream of steps.
 ///
@@ -171,23 +171,7 @@ impl PyLfpState {
     /// The current line features, `(S, 8)` rows `[normal_x, normal_y, centre_x, centre_y,
     /// direction_x, direction_y, lo, hi]` (as `_core.fit_segments`).
     fn segments<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        let segs = self.inner.segments();
-        let rows: Vec<f64> = segs
-            .iter()
-            .flat_map(|s| {
-                [
-                    s.normal.0,
-                    s.normal.1,
-                    s.centre.0,
-                    s.centre.1,
-                    s.direction.0,
-                    s.direction.1,
-                    s.lo,
-                    s.hi,
-                ]
-            })
-            .collect();
-        to_2d(py, rows, segs.len(), 8)
+        segment_rows(py, self.inner.segments())
     }
 
     /// The generator's PCG64 state `(state, inc)`, each as `(high, low)` 64-bit halves.

@@ -751,6 +751,12 @@ fn fit_segments<'py>(
         max_gap,
     };
     let segs = py.detach(|| lines::fit_segments(&pts, &draws, &params));
+    Ok(segment_rows(py, &segs))
+}
+
+/// Segments as an `(S, 8)` array, one row `[normal_x, normal_y, centre_x, centre_y,
+/// direction_x, direction_y, lo, hi]` per segment.
+fn segment_rows<'py>(py: Python<'py>, segs: &[lines::Segment]) -> Bound<'py, PyArray2<f64>> {
     let rows: Vec<f64> = segs
         .iter()
         .flat_map(|s| {
@@ -766,7 +772,7 @@ fn fit_segments<'py>(
             ]
         })
         .collect();
-    Ok(to_2d(py, rows, segs.len(), 8))
+    to_2d(py, rows, segs.len(), 8)
 }
 
 /// Nearest crossings of rays `(n, 4)` `[sx, sy, dx, dy]` with segments `(S, 8)` in the layout

@@ -686,9 +686,7 @@ def _figure_run(runs: list[Run]) -> Run:
     return min(runs, key=lambda r: (r.localisation != "true", r.seed, r.localisation, r.run_id))
 
 
-def _worlds(
-    root: Path, out: Path, runs: list[Run], analyses: _Analyses
-) -> list[dict[str, Any]]:
+def _worlds(root: Path, out: Path, runs: list[Run], analyses: _Analyses) -> list[dict[str, Any]]:
     from mapbench.mapfiles import read_map
 
     sections = []
