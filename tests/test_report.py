@@ -513,3 +513,49 @@ def test_figures_and_baselines_score_against_one_analysis_per_world(
         want = {k: v.to_dict() for k, v in baselines(first.ideal, **kwargs).items()}
         assert page._baseline_rows(first, run) == page._baseline_rows(first.ideal, run)
         assert {k: v.to_dict() for k, v in baselines(first, **kwargs).items()} == want
+
+
+def _files(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+def test_a_helper_process_draws_the_same_report(
+    results: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # With two cores a helper process draws every other world; the page and every figure are
+    # byte for byte those drawn in this process alone.
+    from mapbench.report import page
+
+    monkeypatch.setattr(page, "_helpers", lambda worlds: 1)
+    write_report(results, tmp_path / "helped")
+    monkeypatch.setattr(page, "_helpers", lambda worlds: 0)
+    write_report(results, tmp_path / "alone")
+    helped, alone = _files(tmp_path / "helped"), _files(tmp_path / "alone")
+    assert sorted(helped) == sorted(alone) and "world1-ideal.png" in helped
+    assert helped == alone
+
+
+def test_a_helper_that_fails_leaves_its_worlds_or_raises_their_error(
+    results: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import socket
+    from multiprocessing.connection import Connection
+
+    from mapbench.report import page
+
+    # The helper dies before answering: its worlds are drawn here, with a warning, and the
+    # report is the one drawn without a helper.
+    monkeypatch.setattr(page, "_helpers", lambda worlds: 1)
+    monkeypatch.setattr(page, "_HELPER", "import sys; sys.exit(3)")
+    with pytest.warns(RuntimeWarning, match=r"helper process ended \(exit status 3\)"):
+        write_report(results, tmp_path / "report")
+    monkeypatch.setattr(page, "_helpers", lambda worlds: 0)
+    write_report(results, tmp_path / "alone")
+    assert _files(tmp_path / "report") == _files(tmp_path / "alone")
+    # An error in the helper's work is handed back to be raised in the caller.
+    ours, theirs = socket.socketpair()
+    a, b = Connection(ours.detach()), Connection(theirs.detach())
+    a.send((str(tmp_path / "absent.sqlite"), str(tmp_path / "out"), [0], []))
+    page._serve_worlds(b)
+    status, error = a.recv()
+    assert status == "error" and isinstance(error, MapbenchError)

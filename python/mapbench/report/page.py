@@ -12,9 +12,14 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
+import socket
 import sqlite3
+import subprocess
+import sys
 import warnings
 from dataclasses import dataclass
+from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
@@ -686,52 +691,163 @@ def _figure_run(runs: list[Run]) -> Run:
     return min(runs, key=lambda r: (r.localisation != "true", r.seed, r.localisation, r.run_id))
 
 
-def _worlds(root: Path, out: Path, runs: list[Run], analyses: _Analyses) -> list[dict[str, Any]]:
+def _world_section(
+    root: Path, out: Path, wi: int, world: str, here: list[Run], analyses: _Analyses
+) -> dict[str, Any]:
+    """The figures of world ``wi`` (its ok runs ``here``), written to ``out``, and the
+    section of the page that shows them."""
     from mapbench.mapfiles import read_map
 
-    sections = []
-    for wi, world in enumerate(sorted({r.world for r in runs if r.ok})):
-        here = [r for r in runs if r.ok and r.world == world]
-        section: dict[str, Any] = {
-            "name": world,
-            "ideal_img": None,
-            "difficulty": [],
-            "note": None,
-            "maps": [],
-            "localise": None,
-            "pursuit_img": None,
+    section: dict[str, Any] = {
+        "name": world,
+        "ideal_img": None,
+        "difficulty": [],
+        "note": None,
+        "maps": [],
+        "localise": None,
+        "pursuit_img": None,
+    }
+    try:
+        ideal = analyses.ideal(here[0])
+    except (MapbenchError, OSError) as e:
+        section["note"] = f"no ideal map: {e}"
+        return section
+    name = f"world{wi}-ideal.png"
+    section["difficulty"] = _ideal_figure(ideal, here[0], out / name)
+    section["ideal_img"] = name
+    for pi, paradigm in enumerate(sorted({r.paradigm for r in here})):
+        run = _figure_run([r for r in here if r.paradigm == paradigm])
+        entry: dict[str, Any] = {
+            "paradigm": paradigm,
+            "localisation": run.localisation,
+            "seed": run.seed,
+            "run_id": run.run_id,
+            "img": None,
+            "summary": "",
         }
-        sections.append(section)
+        section["maps"].append(entry)
         try:
-            ideal = analyses.ideal(here[0])
+            generated = read_map(root / "runs" / run.run_id / "map.npz")
         except (MapbenchError, OSError) as e:
-            section["note"] = f"no ideal map: {e}"
+            entry["summary"] = f"no map: {e}"
             continue
-        name = f"world{wi}-ideal.png"
-        section["difficulty"] = _ideal_figure(ideal, here[0], out / name)
-        section["ideal_img"] = name
-        for pi, paradigm in enumerate(sorted({r.paradigm for r in here})):
-            run = _figure_run([r for r in here if r.paradigm == paradigm])
-            entry: dict[str, Any] = {
-                "paradigm": paradigm,
-                "localisation": run.localisation,
-                "seed": run.seed,
-                "run_id": run.run_id,
-                "img": None,
-                "summary": "",
-            }
-            section["maps"].append(entry)
-            try:
-                generated = read_map(root / "runs" / run.run_id / "map.npz")
-            except (MapbenchError, OSError) as e:
-                entry["summary"] = f"no map: {e}"
-                continue
-            name = f"world{wi}-paradigm{pi}.png"
-            entry["summary"] = _run_figure(analyses.analysis(run), run, generated, out / name)
-            entry["img"] = name
-        section["localise"] = world_localisation(root, here, out / f"world{wi}-localise.png")
-        section["pursuit_img"] = _pursuit_figure(here, out / f"world{wi}-pursuit.png")
-    return sections
+        name = f"world{wi}-paradigm{pi}.png"
+        entry["summary"] = _run_figure(analyses.analysis(run), run, generated, out / name)
+        entry["img"] = name
+    section["localise"] = world_localisation(root, here, out / f"world{wi}-localise.png")
+    section["pursuit_img"] = _pursuit_figure(here, out / f"world{wi}-pursuit.png")
+    return section
+
+
+def _world_part(
+    root: Path, out: Path, ok: list[Run], wi: int, world: str, analyses: _Analyses
+) -> dict[str, Any]:
+    """Everything of world ``wi`` of the page: its table (rows, tests, baselines) and its
+    section of figures (written to ``out``)."""
+    metrics, families = _columns(ok)
+    mine = [r for r in ok if r.world == world]
+    entry: dict[str, Any] = {
+        "name": world,
+        "rows": _table(mine, sorted({r.group for r in mine}), metrics),
+    }
+    entry["significance"] = _significance(mine, entry["rows"], metrics, families)
+    entry["baselines"] = _world_baselines(analyses, mine, metrics)
+    return {"entry": entry, "section": _world_section(root, out, wi, world, mine, analyses)}
+
+
+#: The helper's first lines: take the parent's ``sys.path`` (which may be what finds mapbench
+#: itself), then work out the worlds it is sent.
+_HELPER = """\
+import sys
+from multiprocessing.connection import Connection
+conn = Connection(int(sys.argv[1]))
+sys.path[:] = conn.recv()
+from mapbench.report.page import _serve_worlds
+_serve_worlds(conn)
+"""
+
+
+def _serve_worlds(conn: Any) -> None:
+    """The helper's work (after :data:`_HELPER`): ``(db, out, indices, warning filters)`` in,
+    the parts of those worlds out (or the exception that stopped it)."""
+    db, out, indices, filters = conn.recv()
+    warnings.filters[:] = filters  # the caller's, so a warning it turns into an error does so here
+    try:
+        ok = [r for r in load_runs(Path(db)) if r.ok]
+        worlds = sorted({r.world for r in ok})
+        analyses = _Analyses(Path(db).parent)
+        parts = [
+            _world_part(Path(db).parent, Path(out), ok, i, worlds[i], analyses) for i in indices
+        ]
+        conn.send(("ok", parts))
+    except Exception as e:  # handed to the parent, which raises it
+        conn.send(("error", e))
+
+
+def _helpers(worlds: int) -> int:
+    """How many helper processes draw worlds beside this one: one when two cores are free to
+    this process and there are two worlds or more, else none."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    return 1 if cores >= 2 and worlds >= 2 else 0
+
+
+def _world_parts(db: Path, out: Path, ok: list[Run], analyses: _Analyses) -> list[dict[str, Any]]:
+    """:func:`_world_part` of every world in order. With two cores, a helper process (a fresh
+    interpreter: nothing of the caller's ``__main__`` runs in it) draws every other world
+    while this one draws the rest; the figures and the page are the same either way. An
+    error in the helper's work is raised here; a helper that ends without answering (it could
+    not start, say) leaves its worlds to this process, with a RuntimeWarning."""
+    worlds = sorted({r.world for r in ok})
+    root = db.parent
+    if not _helpers(len(worlds)):
+        return [_world_part(root, out, ok, i, w, analyses) for i, w in enumerate(worlds)]
+    theirs = list(range(1, len(worlds), 2))
+    parent_end, child_end = socket.socketpair()
+    try:
+        proc = subprocess.Popen(
+            [sys.executable, "-c", _HELPER, str(child_end.fileno())],
+            pass_fds=(child_end.fileno(),),
+            stdin=subprocess.DEVNULL,
+        )
+    finally:
+        child_end.close()
+    conn = Connection(parent_end.detach())
+    mine: dict[int, dict[str, Any]] = {}
+    try:
+        try:
+            conn.send(list(sys.path))
+            conn.send((str(db), str(out), theirs, list(warnings.filters)))
+        except OSError:
+            pass  # it has already ended: found below
+        for i in range(0, len(worlds), 2):
+            mine[i] = _world_part(root, out, ok, i, worlds[i], analyses)
+        try:
+            status, answer = conn.recv()
+        except (EOFError, OSError):
+            proc.wait()
+            warnings.warn(
+                f"the report's helper process ended (exit status {proc.returncode}) before "
+                "drawing its worlds; drawing them here",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+            status, answer = (
+                "ok",
+                [_world_part(root, out, ok, i, worlds[i], analyses) for i in theirs],
+            )
+        if status != "ok":
+            raise answer
+        mine.update(zip(theirs, answer, strict=True))
+    except BaseException:
+        proc.kill()  # its worlds are not wanted any more
+        raise
+    finally:
+        conn.close()
+        proc.wait()
+    return [mine[i] for i in range(len(worlds))]
 
 
 def _pooled_tags(runs: list[Run], prefix: str) -> tuple[int, int]:
@@ -862,13 +978,8 @@ def write_report(db_path: str | Path, out_dir: str | Path) -> Path:
     analyses = _Analyses(db.parent)
     metrics, families = _columns(ok)
     groups = sorted({r.group for r in ok})
-    per_world = []
-    for world in sorted({r.world for r in ok}):
-        mine = [r for r in ok if r.world == world]
-        entry = {"name": world, "rows": _table(mine, sorted({r.group for r in mine}), metrics)}
-        entry["significance"] = _significance(mine, entry["rows"], metrics, families)
-        entry["baselines"] = _world_baselines(analyses, mine, metrics)
-        per_world.append(entry)
+    parts = _world_parts(db, out, ok, analyses)
+    per_world = [p["entry"] for p in parts]
     rows = _table(ok, groups, metrics)
     significance = _significance(ok, rows, metrics, families)
     page = (
@@ -889,7 +1000,7 @@ def write_report(db_path: str | Path, out_dir: str | Path) -> Path:
             significance=significance,
             per_world=per_world,
             rankings=_rankings(rows, metrics, families),
-            worlds=_worlds(db.parent, out, runs, analyses),
+            worlds=[p["section"] for p in parts],
             sweeps=_sweeps(runs, out),
             failed=[r for r in runs if not r.ok],
             settings=_settings(runs),
