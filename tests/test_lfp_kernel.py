@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 from lfp_reference import ReferenceLfpFilter
 from mapbench.builders import Lfp, LfpFilter, make
-from mapbench.builders.build import grid_for
+from mapbench.builders.build import build_map, grid_for
 from mapbench.logs import SensorRig, Transducer
 from mapbench.sim import simulate
 
@@ -154,3 +154,26 @@ def test_a_suite_map_is_unchanged_by_the_kernel() -> None:
                 inner.integrate(tuple(pose), out)
         assert isinstance(ours, Lfp)
         assert _same(ours.occupancy(), inner.occupancy()), action
+
+
+def test_build_map_filters_a_log_once_for_every_lfp_preset() -> None:
+    # build_map filters the readings of an +lfp preset in one call and keeps the result for
+    # the other presets' builds of the same readings: the maps are those of the builders'
+    # own block-by-block filtering (Lfp.integrate_steps), cache or no cache.
+    from mapbench.builders import build as build_module
+
+    log = simulate("corridor", seed=4, duration_s=60.0, rate_hz=10.0)
+    build_module._filtered.clear()
+    for action in ("discard", "weaken"):
+        for paradigm in ("moravec-elfes+lfp", "konolige+lfp"):
+            got = build_map(log, paradigm, resolution_m=0.05, params={"action": action})
+            poses = np.asarray(log.true_poses)
+            spec = grid_for(log, poses, 0.05)
+            own = make(paradigm, spec, log.rig, step_s=0.1, action=action)
+            for k in range(0, log.steps, 37):  # blocks other than build_map's
+                own.integrate_steps(poses[k : k + 37], log.ranges_m[k : k + 37])
+            assert _same(got.data, own.occupancy()), (action, paradigm)
+    # One filtered log per action, shared by both presets.
+    assert len(build_module._filtered) == 2
+    held = next(iter(build_module._filtered.values()))
+    assert not any(a.flags.writeable for a in held)

@@ -3,12 +3,17 @@ and ``mapbench paradigms``."""
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
+import json
 import math
+from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 
+from mapbench.builders.lfp import Lfp, LfpFilter
 from mapbench.builders.presets import PRESETS, make, paradigms
 from mapbench.builders.protocol import check_occupancy
 from mapbench.errors import InvalidInputError
@@ -133,7 +138,25 @@ def build_map(
     known = np.isfinite(poses).all(axis=1)
     every = max(1, total // 100)
     batch = getattr(builder, "integrate_steps", None)
-    if batch is not None:
+    inner = getattr(builder.inner, "integrate_steps", None) if isinstance(builder, Lfp) else None
+    if inner is not None:
+        # An +lfp preset: the filtered readings of every step (remembered for the other
+        # paradigms' builds of the same readings), then the built-in kernel in blocks. The map
+        # of Lfp.integrate_steps, which filters and integrates block by block.
+        assert isinstance(builder, Lfp)
+        filtered, keep, confidence = _lfp_filtered(builder.filter, poses[known], ranges[known])
+        builder.discarded += int((~keep).sum())
+        at = np.cumsum(known) - known  # each step's row among the known steps
+        for k in range(0, total, every):
+            block = slice(k, min(k + every, total))
+            rows = at[block][known[block]]
+            if builder.filter.params.action == "weaken":
+                inner(poses[block][known[block]], filtered[rows], confidence[rows])
+            else:
+                inner(poses[block][known[block]], filtered[rows])
+            if progress is not None:
+                progress(block.stop, total)
+    elif batch is not None:
         # The built-in kernels take a block of steps per call (the same map as step by step).
         for k in range(0, total, every):
             block = slice(k, min(k + every, total))
@@ -149,6 +172,45 @@ def build_map(
             if progress is not None and ((k + 1) % every == 0 or k + 1 == total):
                 progress(k + 1, total)
     return OccupancyGrid(check_occupancy(builder.occupancy(), grid, paradigm), grid)
+
+
+#: Filtered readings kept for the next builds of the same readings in this process.
+_KEEP_FILTERED = 16
+_filtered: OrderedDict[tuple[str, ...], tuple[np.ndarray, np.ndarray, np.ndarray]] = OrderedDict()
+
+
+def _lfp_filtered(
+    lfp: LfpFilter, poses: np.ndarray, ranges: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``LfpFilter(lfp.rig, **lfp.params).filter_steps(poses, ranges)``: the readings, keep mask
+    and confidences of a filter run over these steps from its start (``lfp`` itself when it
+    has seen no step). The filter does not read
+    the map, so the ``+lfp`` presets of one log (a suite builds three from each) filter it
+    alike: the result is kept, by the rig, the settings and the digest of the readings, for
+    the next builds in this process (read-only arrays, shared by them)."""
+    poses = np.ascontiguousarray(poses, np.float64)
+    ranges = np.ascontiguousarray(ranges, np.float64)
+    digest = hashlib.blake2b(digest_size=20)
+    for a in (poses, ranges):
+        digest.update(repr(a.shape).encode())
+        digest.update(a.tobytes())
+    key = (
+        json.dumps(lfp.rig.to_dict(), sort_keys=True),
+        repr(dataclasses.astuple(lfp.params)),
+        digest.hexdigest(),
+    )
+    held = _filtered.get(key)
+    if held is not None:
+        _filtered.move_to_end(key)
+        return held
+    fresh = lfp if lfp.steps == 0 else LfpFilter(lfp.rig, **dataclasses.asdict(lfp.params))
+    out = fresh.filter_steps(poses, ranges)
+    for a in out:
+        a.setflags(write=False)
+    _filtered[key] = out
+    while len(_filtered) > _KEEP_FILTERED:
+        _filtered.popitem(last=False)
+    return out
 
 
 def parse_params(items: Sequence[str]) -> dict[str, Any]:

@@ -304,6 +304,11 @@ class LfpFilter:
         self.last: LfpAssessment | None = None
 
     @property
+    def steps(self) -> int:
+        """The number of steps filtered so far."""
+        return int(self._state.step_count)
+
+    @property
     def segments(self) -> list[tuple[tuple[float, float], tuple[float, float]]]:
         """The current line features as world end points ``((x0, y0), (x1, y1))`` [m]."""
         out = []
