@@ -136,11 +136,6 @@ impl LfpState {
         &self.geometry
     }
 
-    /// The generator's state (to hand back to numpy).
-    pub fn rng(&self) -> Pcg64 {
-        self.rng
-    }
-
     /// The number of steps seen.
     pub fn steps(&self) -> i64 {
         self.step

@@ -27,10 +27,6 @@ pub struct PyLfpState {
     n: usize,
 }
 
-fn halves(v: u128) -> (u64, u64) {
-    ((v >> 64) as u64, v as u64)
-}
-
 #[pymethods]
 impl PyLfpState {
     #[new]
@@ -172,12 +168,6 @@ impl PyLfpState {
     /// direction_x, direction_y, lo, hi]` (as `_core.fit_segments`).
     fn segments<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
         segment_rows(py, self.inner.segments())
-    }
-
-    /// The generator's PCG64 state `(state, inc)`, each as `(high, low)` 64-bit halves.
-    fn rng_state(&self) -> ((u64, u64), (u64, u64)) {
-        let g = self.inner.rng();
-        (halves(g.state), halves(g.inc))
     }
 
     /// The number of steps filtered so far.

@@ -139,6 +139,7 @@ def build_map(
     every = max(1, total // 100)
     batch = getattr(builder, "integrate_steps", None)
     inner = getattr(builder.inner, "integrate_steps", None) if isinstance(builder, Lfp) else None
+    block_of: Callable[[slice, np.ndarray], None] | None = None
     if inner is not None:
         # An +lfp preset: the filtered readings of every step (remembered for the other
         # paradigms' builds of the same readings), then the built-in kernel in blocks. The map
@@ -147,21 +148,23 @@ def build_map(
         filtered, keep, confidence = _lfp_filtered(builder.filter, poses[known], ranges[known])
         builder.discarded += int((~keep).sum())
         at = np.cumsum(known) - known  # each step's row among the known steps
-        for k in range(0, total, every):
-            block = slice(k, min(k + every, total))
-            rows = at[block][known[block]]
-            if builder.filter.params.action == "weaken":
-                inner(poses[block][known[block]], filtered[rows], confidence[rows])
-            else:
-                inner(poses[block][known[block]], filtered[rows])
-            if progress is not None:
-                progress(block.stop, total)
+        weaken = builder.filter.params.action == "weaken"
+
+        def block_of(block: slice, take: np.ndarray) -> None:
+            rows = at[block][take]
+            weights = (confidence[rows],) if weaken else ()
+            inner(poses[block][take], filtered[rows], *weights)
+
     elif batch is not None:
+
+        def block_of(block: slice, take: np.ndarray) -> None:
+            batch(poses[block][take], ranges[block][take])
+
+    if block_of is not None:
         # The built-in kernels take a block of steps per call (the same map as step by step).
         for k in range(0, total, every):
             block = slice(k, min(k + every, total))
-            take = known[block]
-            batch(poses[block][take], ranges[block][take])
+            block_of(block, known[block])
             if progress is not None:
                 progress(block.stop, total)
     else:

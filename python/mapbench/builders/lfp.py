@@ -346,10 +346,11 @@ class LfpFilter:
                 f"{poses.shape} and {r.shape}"
             )
         out, specular, predicted, incidence = self._state.steps(poses, r)
+        every = self._assessment(r, predicted, incidence, specular)
         if len(r):
-            self.last = self._assessment(r[-1], predicted[-1], incidence[-1], specular[-1])
-        confidence = self._assessment(r, predicted, incidence, specular).confidence
-        return out, ~specular, confidence
+            # (Elementwise, so the last row equals the step assessed alone.)
+            self.last = LfpAssessment(*(getattr(every, f.name)[-1] for f in fields(every)))
+        return out, ~specular, every.confidence
 
     def _assessment(
         self, r: np.ndarray, predicted: np.ndarray, incidence: np.ndarray, specular: np.ndarray

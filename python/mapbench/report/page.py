@@ -740,11 +740,17 @@ def _world_section(
 
 
 def _world_part(
-    root: Path, out: Path, ok: list[Run], wi: int, world: str, analyses: _Analyses
+    root: Path,
+    out: Path,
+    ok: list[Run],
+    wi: int,
+    world: str,
+    analyses: _Analyses,
+    columns: tuple[Any, Any],
 ) -> dict[str, Any]:
     """Everything of world ``wi`` of the page: its table (rows, tests, baselines) and its
-    section of figures (written to ``out``)."""
-    metrics, families = _columns(ok)
+    section of figures (written to ``out``); ``columns`` is :func:`_columns` of ``ok``."""
+    metrics, families = columns
     mine = [r for r in ok if r.world == world]
     entry: dict[str, Any] = {
         "name": world,
@@ -776,8 +782,10 @@ def _serve_worlds(conn: Any) -> None:
         ok = [r for r in load_runs(Path(db)) if r.ok]
         worlds = sorted({r.world for r in ok})
         analyses = _Analyses(Path(db).parent)
+        columns = _columns(ok)
         parts = [
-            _world_part(Path(db).parent, Path(out), ok, i, worlds[i], analyses) for i in indices
+            _world_part(Path(db).parent, Path(out), ok, i, worlds[i], analyses, columns)
+            for i in indices
         ]
         conn.send(("ok", parts))
     except Exception as e:  # handed to the parent, which raises it
@@ -794,7 +802,9 @@ def _helpers(worlds: int) -> int:
     return 1 if cores >= 2 and worlds >= 2 else 0
 
 
-def _world_parts(db: Path, out: Path, ok: list[Run], analyses: _Analyses) -> list[dict[str, Any]]:
+def _world_parts(
+    db: Path, out: Path, ok: list[Run], analyses: _Analyses, columns: tuple[Any, Any]
+) -> list[dict[str, Any]]:
     """:func:`_world_part` of every world in order. With two cores, a helper process (a fresh
     interpreter: nothing of the caller's ``__main__`` runs in it) draws every other world
     while this one draws the rest; the figures and the page are the same either way. An
@@ -803,7 +813,7 @@ def _world_parts(db: Path, out: Path, ok: list[Run], analyses: _Analyses) -> lis
     worlds = sorted({r.world for r in ok})
     root = db.parent
     if not _helpers(len(worlds)):
-        return [_world_part(root, out, ok, i, w, analyses) for i, w in enumerate(worlds)]
+        return [_world_part(root, out, ok, i, w, analyses, columns) for i, w in enumerate(worlds)]
     theirs = list(range(1, len(worlds), 2))
     parent_end, child_end = socket.socketpair()
     try:
@@ -823,7 +833,7 @@ def _world_parts(db: Path, out: Path, ok: list[Run], analyses: _Analyses) -> lis
         except OSError:
             pass  # it has already ended: found below
         for i in range(0, len(worlds), 2):
-            mine[i] = _world_part(root, out, ok, i, worlds[i], analyses)
+            mine[i] = _world_part(root, out, ok, i, worlds[i], analyses, columns)
         try:
             status, answer = conn.recv()
         except (EOFError, OSError):
@@ -836,7 +846,7 @@ def _world_parts(db: Path, out: Path, ok: list[Run], analyses: _Analyses) -> lis
             )
             status, answer = (
                 "ok",
-                [_world_part(root, out, ok, i, worlds[i], analyses) for i in theirs],
+                [_world_part(root, out, ok, i, worlds[i], analyses, columns) for i in theirs],
             )
         if status != "ok":
             raise answer
@@ -978,7 +988,7 @@ def write_report(db_path: str | Path, out_dir: str | Path) -> Path:
     analyses = _Analyses(db.parent)
     metrics, families = _columns(ok)
     groups = sorted({r.group for r in ok})
-    parts = _world_parts(db, out, ok, analyses)
+    parts = _world_parts(db, out, ok, analyses, (metrics, families))
     per_world = [p["entry"] for p in parts]
     rows = _table(ok, groups, metrics)
     significance = _significance(ok, rows, metrics, families)
