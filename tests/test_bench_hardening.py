@@ -25,7 +25,7 @@ from hypothesis import strategies as st
 
 from mapbench import worlds
 from mapbench.bench import Store, expand, load, loads, run_suite
-from mapbench.bench.executors import close_child, run_in_child
+from mapbench.bench.executors import close_child, kernel_threads, run_in_child
 from mapbench.bench.store import folder_lock, make_row
 from mapbench.bench.suite import MAX_SUITE_BYTES
 from mapbench.cli import main
@@ -335,6 +335,17 @@ class Spawner(_Builder):
             time.sleep(1)
 
 
+class ThreadReporter(_Builder):
+    """Fails with the cap on its process's kernel threads in the message."""
+
+    def integrate(self, pose, ranges_m):  # type: ignore[no-untyped-def]
+        from mapbench import _core
+
+        cap = _core.set_default_threads(0)
+        _core.set_default_threads(cap)
+        raise RuntimeError(f"kernel threads {cap}")
+
+
 def _names(*classes: str) -> str:
     return ", ".join(f'"{c}"' if c == "konolige" else f'"{__name__}:{c}"' for c in classes)
 
@@ -356,6 +367,37 @@ def test_user_code_that_exits_or_crashes_fails_its_run_only(jobs: int, tmp_path:
     assert errors["Interrupter"] == "KeyboardInterrupt: "
     assert errors["HardExiter"].startswith("the run's process exited with code 0 before it")
     assert errors["Segfaulter"].startswith("the run's process was killed by SIGSEGV before it")
+
+
+@pytest.mark.parametrize("jobs", [1, 2, 3])
+def test_workers_share_the_cores_among_their_kernels(jobs: int, tmp_path: Path) -> None:
+    # Each of `jobs` workers caps its kernels at the cores shared among the workers (2 cores
+    # and 2 workers: one thread each), at least 1: the workers keep the cores busy already.
+    suite = loads(ONE_RUN.format(names=_names("ThreadReporter", "konolige")))
+    run_suite(suite, jobs=jobs, output=tmp_path)
+    with Store(tmp_path) as store:
+        rows = {r["paradigm"].rpartition(":")[2]: r for r in store.rows()}
+    cores = len(os.sched_getaffinity(0))
+    assert kernel_threads(jobs) == max(1, cores // jobs)
+    assert rows["ThreadReporter"]["error"] == f"RuntimeError: kernel threads {kernel_threads(jobs)}"
+    assert rows["konolige"]["status"] == "ok"
+
+
+def test_the_kernel_thread_cap_does_not_change_results() -> None:
+    # The simulator's sonar scan on one thread and on all: the same log (its batches of 256
+    # readings and more are spread over the threads).
+    from mapbench import _core
+    from mapbench.sim import simulate
+
+    logs = []
+    for cap in (1, 0):
+        before = _core.set_default_threads(cap)
+        try:
+            logs.append(simulate("star", duration_s=60.0, seed=3))
+        finally:
+            _core.set_default_threads(before)
+    np.testing.assert_array_equal(logs[0].ranges_m, logs[1].ranges_m)
+    assert logs[0].ranges_m.size >= 2 * 256  # enough readings for two threads
 
 
 def test_cli_run_with_a_user_class_that_exits_records_it(tmp_path: Path) -> None:

@@ -601,7 +601,7 @@ pub struct FilterParams {
     pub cluster_xy_m: f64,
     pub cluster_theta_rad: f64,
     pub seed: u64,
-    /// Worker threads (0: all cores). Results do not depend on it.
+    /// Worker threads (0: [`crate::raycast::default_threads`]). Results do not depend on it.
     pub threads: usize,
 }
 

@@ -34,6 +34,7 @@
 //! for random queries, measured side by side with range_libc in `benchmarks/raycast.py`.
 
 use std::f64::consts::SQRT_2;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// `floor(x)` without a call into libm (baseline x86-64 has no rounding instruction).
 #[inline(always)]
@@ -862,9 +863,9 @@ pub(crate) fn cast_dir(
     }
 }
 
-/// Calls `f(0..n)` and collects the results in order, on up to all cores in contiguous chunks
-/// (`std::thread::scope`) when there are at least `min_per_thread` items per thread; the
-/// results do not depend on the number of threads.
+/// Calls `f(0..n)` and collects the results in order, on up to [`default_threads`] threads in
+/// contiguous chunks (`std::thread::scope`) when there are at least `min_per_thread` items per
+/// thread; the results do not depend on the number of threads.
 pub(crate) fn par_map<T: Send, F: Fn(usize) -> T + Sync>(
     n: usize,
     min_per_thread: usize,
@@ -873,7 +874,33 @@ pub(crate) fn par_map<T: Send, F: Fn(usize) -> T + Sync>(
     par_map_on(n, min_per_thread, 0, f)
 }
 
-/// [`par_map`] on at most `max_threads` threads (0: all cores).
+/// The threads a kernel asked for "all cores" (`max_threads` 0) starts at most: what
+/// [`set_default_threads`] set, else the cores this process may run on.
+static DEFAULT_THREADS: AtomicUsize = AtomicUsize::new(0);
+
+/// Caps the threads of every kernel called with "all cores" (`max_threads` 0, and those
+/// without the argument: [`cast_many`], [`crate::sonar::sonar_scan`]) at `n`, for this
+/// process; `n = 0` restores all cores. A suite's worker processes already keep every core
+/// busy, one run each, and threads of their own would only contend. The kernels' results do
+/// not depend on the number of threads.
+pub fn set_default_threads(n: usize) {
+    DEFAULT_THREADS.store(n, Ordering::Relaxed);
+}
+
+/// What [`set_default_threads`] set last (0: never, or all cores restored).
+pub fn default_threads_setting() -> usize {
+    DEFAULT_THREADS.load(Ordering::Relaxed)
+}
+
+/// The threads "all cores" means now (see [`set_default_threads`]), at least 1.
+pub fn default_threads() -> usize {
+    match DEFAULT_THREADS.load(Ordering::Relaxed) {
+        0 => std::thread::available_parallelism().map_or(1, |c| c.get()),
+        n => n,
+    }
+}
+
+/// [`par_map`] on at most `max_threads` threads (0: [`default_threads`]).
 pub(crate) fn par_map_on<T: Send, F: Fn(usize) -> T + Sync>(
     n: usize,
     min_per_thread: usize,
@@ -881,7 +908,7 @@ pub(crate) fn par_map_on<T: Send, F: Fn(usize) -> T + Sync>(
     f: F,
 ) -> Vec<T> {
     let cores = if max_threads == 0 {
-        std::thread::available_parallelism().map_or(1, |c| c.get())
+        default_threads()
     } else {
         max_threads
     };
@@ -909,9 +936,9 @@ const RAYS_PER_THREAD: usize = 8192;
 
 /// Casts ray `i` from `origins[i]` at `angles[i]`, with [`cast_distance_field`] when `dist_cells`
 /// is given and [`cast_exact`] otherwise (the results are the same; on floor plans of rooms a
-/// few metres wide the exact traversal is the faster, see the module documentation). Large batches are spread
-/// over all cores (`std::thread::scope`, contiguous chunks); the output is in input order and
-/// does not depend on the number of threads.
+/// few metres wide the exact traversal is the faster, see the module documentation). Large
+/// batches are spread over [`default_threads`] threads (`std::thread::scope`, contiguous
+/// chunks); the output is in input order and does not depend on the number of threads.
 ///
 /// # Panics
 ///
@@ -1262,7 +1289,7 @@ impl RayCaster {
     }
 
     /// Writes `hit(k)` for every `k < distance.len()` as [`RayCaster::cast_into`] describes, on
-    /// up to `max_threads` threads (0: all cores) in contiguous chunks when there are at least
+    /// up to `max_threads` threads (0: [`default_threads`]) in contiguous chunks when there are at least
     /// 8192 rays a thread.
     fn write_hits(
         &self,
@@ -1292,7 +1319,7 @@ impl RayCaster {
             }
         };
         let cores = if max_threads == 0 {
-            std::thread::available_parallelism().map_or(1, |c| c.get())
+            default_threads()
         } else {
             max_threads
         };
@@ -1315,7 +1342,7 @@ impl RayCaster {
     }
 
     /// Casts ray `k` from `origins[k]` at `angles[k]`, as [`cast_many`] without a distance
-    /// field (the same hits), spread over up to `max_threads` threads (0: all cores) for large
+    /// field (the same hits), spread over up to `max_threads` threads (0: [`default_threads`]) for large
     /// batches; the output is in input order and does not depend on the number of threads.
     ///
     /// # Panics

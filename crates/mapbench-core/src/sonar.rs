@@ -585,8 +585,8 @@ fn reading(
 /// Readings of [`sonar_reading`] for every pose, in order, reading `i` salted `salts[i]` (the
 /// draws of rough surfaces' diffuse echoes; 0 for every reading without salts), the surfaces'
 /// `p0` cell by cell from `materials` (`None`: `p.diffuse` everywhere). Large batches are
-/// spread over all cores (`std::thread::scope`, contiguous chunks); the output does not depend
-/// on the number of threads.
+/// spread over [`crate::raycast::default_threads`] threads (`std::thread::scope`, contiguous
+/// chunks); the output does not depend on the number of threads.
 ///
 /// # Panics
 ///

@@ -816,9 +816,20 @@ fn build_git_rev() -> &'static str {
     env!("MAPBENCH_GIT_REV")
 }
 
+/// Caps the threads of the kernels that spread a batch over all cores (`threads=0`, and those
+/// without the argument: `cast_rays`, `sonar_scan`) at `n` in this process; 0 restores all
+/// cores. The results do not depend on it. Returns the cap that was set before.
+#[pyfunction]
+fn set_default_threads(n: usize) -> usize {
+    let before = mapbench_core::raycast::default_threads_setting();
+    mapbench_core::raycast::set_default_threads(n);
+    before
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(build_git_rev, m)?)?;
+    m.add_function(wrap_pyfunction!(set_default_threads, m)?)?;
     m.add_function(wrap_pyfunction!(world_to_cell, m)?)?;
     m.add_function(wrap_pyfunction!(cell_to_world, m)?)?;
     m.add_function(wrap_pyfunction!(world_to_local, m)?)?;

@@ -41,7 +41,7 @@ impl PyRayCaster {
     }
 
     /// One ray per pose row (u, v, angle; grid-local cells and radians) on up to `threads`
-    /// threads (0: all cores): (distance [cells], hit cell (row, col) or (-1, -1) as (N, 2),
+    /// threads (0: all cores, or the cap of `set_default_threads`): (distance [cells], hit cell (row, col) or (-1, -1) as (N, 2),
     /// face normal in the grid frame (N, 2)). The hits of `cast_rays` without a field.
     #[pyo3(signature = (poses, max_range, threads=0))]
     fn cast<'py>(
@@ -72,7 +72,7 @@ impl PyRayCaster {
     }
 
     /// One ray per world origin row (x_m, y_m) at each world heading [rad] on the grid of
-    /// `spec` (this caster's), on up to `threads` threads (0: all cores): (range [m], at most
+    /// `spec` (this caster's), on up to `threads` threads (0: all cores, or the cap of `set_default_threads`): (range [m], at most
     /// `max_range_m`; hit cell (row, col) or (-1, -1) as (N, 2); face normal in the world frame
     /// (N, 2)). The hits of `cast` on the grid-local poses, converted as `mapbench.kernels`
     /// did in Python (bit for bit), in one pass without the poses array.

@@ -62,7 +62,7 @@ def _describe_exit(code: int | None) -> str:
 
 
 #: The child's first lines: ignore Ctrl-C, take the parent's ``sys.path`` (which may be what
-#: finds mapbench itself), then serve.
+#: finds mapbench itself), then serve (its kernels on at most ``argv[3]`` threads, 0: all cores).
 _BOOT = """\
 import signal, sys
 signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -70,19 +70,40 @@ from multiprocessing.connection import Connection
 conn = Connection(int(sys.argv[1]))
 sys.path[:] = conn.recv()
 from mapbench.bench.executors import _serve
-_serve(conn, int(sys.argv[2]))
+_serve(conn, int(sys.argv[2]), int(sys.argv[3]))
 """
+
+
+def kernel_threads(workers: int) -> int:
+    """The threads each of ``workers`` processes on this machine gives its kernels: the cores
+    this process may run on shared among them, at least 1. A suite keeps every core busy with
+    one run a worker, so a kernel that spread its batch over all cores (the simulator's sonar
+    scan) would only contend with the other workers: on 2 cores, a 10 Hz office log's
+    simulation took 40 % more CPU time on two threads than on one (for 20 % less wall time)."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # not on Linux
+        cores = os.cpu_count() or 1
+    return max(1, cores // max(1, workers))
 
 
 class Child:
     """A child process that carries out runs one at a time (see the module docstring), in a
-    session of its own, so that stopping it stops what its user code started too."""
+    session of its own, so that stopping it stops what its user code started too; its kernels
+    run on at most ``threads`` threads (0: all cores; the results do not depend on it)."""
 
-    def __init__(self) -> None:
+    def __init__(self, threads: int = 0) -> None:
         parent_end, child_end = socket.socketpair()
         try:
             self.proc = subprocess.Popen(
-                [sys.executable, "-c", _BOOT, str(child_end.fileno()), str(os.getpid())],
+                [
+                    sys.executable,
+                    "-c",
+                    _BOOT,
+                    str(child_end.fileno()),
+                    str(os.getpid()),
+                    str(threads),
+                ],
                 pass_fds=(child_end.fileno(),),
                 stdin=subprocess.DEVNULL,
                 stdout=sys.stderr.fileno() if _has_fileno(sys.stderr) else None,
@@ -176,6 +197,7 @@ def run_local(
     stopped is replaced; every child is stopped when this returns or raises."""
     pending = list(reversed(runs))
     children: list[Child] = []
+    threads = kernel_threads(jobs)
     try:
         while pending or any(c.spec is not None for c in children):
             # Start the idle children on the next runs, and new ones up to jobs.
@@ -189,7 +211,7 @@ def run_local(
                         c.kill()
                         children.remove(c)
             while pending and len(children) < jobs:
-                child = Child()
+                child = Child(threads)
                 children.append(child)
                 child.start(pending.pop(), folder, timeout_s)
             busy = [c for c in children if c.spec is not None]
@@ -226,10 +248,11 @@ def run_local(
 _LOCAL = threading.local()
 
 
-def run_in_child(spec: RunSpec, folder: str, timeout_s: float) -> dict[str, Any]:
+def run_in_child(spec: RunSpec, folder: str, timeout_s: float, threads: int = 0) -> dict[str, Any]:
     """Carry out one run in a child process of this one, reused by the next call from this
-    thread; a run that outlives ``timeout_s`` or whose process dies gets a failed row. The
-    Dask executor submits this, so that user code and timeouts stop runs, not Dask workers."""
+    thread (its kernels on at most ``threads`` threads, 0: all cores); a run that outlives
+    ``timeout_s`` or whose process dies gets a failed row. The Dask executor submits this, so
+    that user code and timeouts stop runs, not Dask workers."""
     child: Child | None = getattr(_LOCAL, "child", None)
     try:
         if child is None:
@@ -238,7 +261,7 @@ def run_in_child(spec: RunSpec, folder: str, timeout_s: float) -> dict[str, Any]
     except OSError:  # none yet, or it died while idle
         if child is not None:
             child.kill()
-        child = _LOCAL.child = Child()
+        child = _LOCAL.child = Child(threads)
         child.start(spec, Path(folder), timeout_s)
     if child.conn.poll(timeout_s):
         try:
@@ -284,6 +307,9 @@ def run_dask(
         ) from None
     if not runs:
         return
+    # A remote cluster's machines and workers are its own: their kernels keep all cores. The
+    # local cluster's workers share this machine's cores, as run_local's do.
+    threads = 0
     if scheduler is not None:
         # The connect timeout is Dask's own setting (distributed.comm.timeouts.connect, 30 s
         # by default; DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT=5s in the environment).
@@ -324,6 +350,8 @@ def run_dask(
             # The scheduler serves HTTP (metrics, and the dashboard when bokeh is installed)
             # even with dashboard_address=None, on port 8787 unless told otherwise: a free
             # local port, so that two clusters on one machine do not collide.
+            # (Without a count Dask starts about one worker a core.)
+            threads = kernel_threads(dask_local) if dask_local else 1
             cluster = LocalCluster(
                 n_workers=dask_local,
                 threads_per_worker=1,
@@ -335,7 +363,8 @@ def run_dask(
         # pure=False: every run is submitted once; its key must not be shared with a
         # cached result from another client.
         futures = {
-            client.submit(run_in_child, r, str(folder), timeout_s, pure=False): r for r in runs
+            client.submit(run_in_child, r, str(folder), timeout_s, threads, pure=False): r
+            for r in runs
         }
         for f in as_completed(futures):
             try:
@@ -377,10 +406,14 @@ def _exit_with_parent(parent_pid: int) -> None:
     threading.Thread(target=watch, name="mapbench-parent-watch", daemon=True).start()
 
 
-def _serve(conn: Connection, parent_pid: int) -> None:
-    """The child's main loop (after :data:`_BOOT`): runs until ``None`` or EOF."""
+def _serve(conn: Connection, parent_pid: int, threads: int = 0) -> None:
+    """The child's main loop (after :data:`_BOOT`): runs until ``None`` or EOF, its kernels on
+    at most ``threads`` threads (0: all cores)."""
     _exit_with_parent(parent_pid)
+    from mapbench import _core
     from mapbench.bench.runner import _row, execute
+
+    _core.set_default_threads(threads)
 
     while True:
         try:
