@@ -657,13 +657,174 @@ struct Geometry {
     tan_out: f64,
 }
 
+/// Cells of a row of a cone that [`row_fast`] classifies at a time.
+const ROW_BLOCK: usize = 64;
+
+/// `k as f64` for `k < ROW_BLOCK`: `(start + k) as f64` is `start as f64 + k as f64` from this
+/// table (both are whole numbers below 2^53, so the sum is exact and the same value), with no
+/// conversion in the loop, which the compiler can then vectorise.
+const OFFSETS: [f64; ROW_BLOCK] = {
+    let mut t = [0.0; ROW_BLOCK];
+    let mut k = 0;
+    while k < ROW_BLOCK {
+        t[k] = k as f64;
+        k += 1;
+    }
+    t
+};
+
+/// One block of a row as [`classify`] leaves it: per cell its distance, angle (`atan_small` of
+/// `cross / dot`), `dx` and class (0 outside, 1 inside, 2 the sensor's own cell, 3 undecided).
+struct RowBlock {
+    dist: [f64; ROW_BLOCK],
+    angle: [f64; ROW_BLOCK],
+    dxs: [f64; ROW_BLOCK],
+    class: [u8; ROW_BLOCK],
+}
+
+/// The branch-free part of [`row_fast`] for the `n <= ROW_BLOCK` cells from column `first`:
+/// every cell's distance, angle and class, in two loops the compiler vectorises (the angles in
+/// a loop of their own: its iterations overlap in the processor, where in the first loop the
+/// polynomial's chain of dependent operations held each block back).
+///
+/// Only additions, multiplications, divisions, square roots and comparisons, each rounded as
+/// IEEE 754 prescribes (Rust never fuses a multiplication and an addition): the results are the
+/// same to the bit whatever the vector width, so the variants compiled for wider vectors
+/// ([`classify_wide`]) give exactly what the baseline build gives (tested).
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // one index over five arrays, which LLVM vectorises
+fn classify(g: &Geometry, first: f64, n: usize, out: &mut RowBlock) {
+    for k in 0..n {
+        let dx = (first + OFFSETS[k]) + 0.5 - g.u;
+        let d2 = dx * dx + g.dy * g.dy;
+        let dot = dx * g.c + g.dy * g.s;
+        let d = d2.sqrt();
+        let cross = g.c * g.dy - g.s * dx;
+        let reach = cross.abs();
+        let candidate = (d2 <= g.e2) & (dot >= g.cos_half * d - 1e-9);
+        let centre = d2 == 0.0;
+        let inside = (dot > 0.0) & (reach <= dot * g.tan_in);
+        let outside = (dot <= 0.0) | (reach >= dot * g.tan_out);
+        let code = if centre {
+            2
+        } else if inside {
+            1
+        } else if outside {
+            0
+        } else {
+            3
+        };
+        out.class[k] = if candidate { code } else { 0 };
+        out.dist[k] = d;
+        out.dxs[k] = dx;
+        out.angle[k] = cross / dot;
+    }
+    for t in &mut out.angle[..n] {
+        *t = atan_small(*t);
+    }
+}
+
+/// [`classify`] compiled for the widest vectors this processor has (AVX-512, else AVX2),
+/// chosen at run time; the baseline build (two lanes of SSE2) where it has neither or on
+/// other architectures. The same results to the bit (see [`classify`]).
+#[inline(always)]
+fn classify_wide(g: &Geometry, first: f64, n: usize, out: &mut RowBlock) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        match vector_level() {
+            VectorLevel::Avx512 => {
+                // SAFETY: the processor has these features (checked at run time).
+                return unsafe { x86::classify_avx512(g, first, n, out) };
+            }
+            VectorLevel::Avx2 => {
+                // SAFETY: as above.
+                return unsafe { x86::classify_avx2(g, first, n, out) };
+            }
+            VectorLevel::Baseline => {}
+        }
+    }
+    classify(g, first, n, out)
+}
+
+/// The vector instructions the kernels' wide variants may use on this processor.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum VectorLevel {
+    Baseline,
+    Avx2,
+    Avx512,
+}
+
+/// What this processor has, found once; `MAPBENCH_VECTORS=baseline` (or `avx2`) caps it, for
+/// comparing the variants (any other value, or none, leaves the processor's best).
+pub(crate) fn vector_level() -> VectorLevel {
+    static LEVEL: std::sync::OnceLock<VectorLevel> = std::sync::OnceLock::new();
+    *LEVEL.get_or_init(|| {
+        let cap = match std::env::var("MAPBENCH_VECTORS").as_deref() {
+            Ok("baseline") => VectorLevel::Baseline,
+            Ok("avx2") => VectorLevel::Avx2,
+            _ => VectorLevel::Avx512,
+        };
+        let found = detected_level();
+        if (cap as u8) < (found as u8) {
+            cap
+        } else {
+            found
+        }
+    })
+}
+
+#[cfg(target_arch = "x86_64")]
+fn detected_level() -> VectorLevel {
+    if std::arch::is_x86_feature_detected!("avx512f")
+        && std::arch::is_x86_feature_detected!("avx512vl")
+        && std::arch::is_x86_feature_detected!("avx512dq")
+        && std::arch::is_x86_feature_detected!("avx2")
+    {
+        VectorLevel::Avx512
+    } else if std::arch::is_x86_feature_detected!("avx2") {
+        VectorLevel::Avx2
+    } else {
+        VectorLevel::Baseline
+    }
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+fn detected_level() -> VectorLevel {
+    VectorLevel::Baseline
+}
+
+#[cfg(target_arch = "x86_64")]
+mod x86 {
+    use super::{classify, Geometry, RowBlock};
+
+    /// [`classify`] with AVX-512 (8 lanes).
+    ///
+    /// # Safety
+    ///
+    /// The processor must have AVX-512 F, VL and DQ, and AVX2.
+    #[target_feature(enable = "avx2,avx512f,avx512vl,avx512dq")]
+    pub(super) unsafe fn classify_avx512(g: &Geometry, first: f64, n: usize, out: &mut RowBlock) {
+        classify(g, first, n, out)
+    }
+
+    /// [`classify`] with AVX2 (4 lanes).
+    ///
+    /// # Safety
+    ///
+    /// The processor must have AVX2.
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn classify_avx2(g: &Geometry, first: f64, n: usize, out: &mut RowBlock) {
+        classify(g, first, n, out)
+    }
+}
+
 /// The cells of a cone's row `c0..=c1` (indices from `base`), as [`cone_cells`] visits them
 /// with `ANGLE` and `FAST` where [`atan_small`] holds, in two passes per block of cells: a
-/// pass without branches works out every cell's distance, angle and class (outside, inside,
-/// at the sensor, or undecided), which the compiler can vectorise; then the cells inside are
-/// visited and the undecided ones (within a relative 1e-9 of the cone's edge) take `atan2`
-/// as in [`cone_cells`]. The same cells with the same `d` and `a` as [`cone_cells`]'s loop
-/// (the expressions are the same; tested).
+/// pass without branches ([`classify`], in the processor's widest vectors) works out every
+/// cell's distance, angle and class (outside, inside, at the sensor, or undecided); then the
+/// cells inside are visited and the undecided ones (within a relative 1e-9 of the cone's edge)
+/// take `atan2` as in [`cone_cells`]. The same cells with the same `d` and `a` as
+/// [`cone_cells`]'s loop (the expressions are the same; tested).
 #[inline(always)]
 fn row_fast(
     g: &Geometry,
@@ -673,66 +834,24 @@ fn row_fast(
     half: f64,
     f: &mut impl FnMut(usize, f64, f64, f64, f64),
 ) {
-    const BLOCK: usize = 64;
-    let mut dist = [0.0f64; BLOCK];
-    let mut angle = [0.0f64; BLOCK];
-    let mut dxs = [0.0f64; BLOCK];
-    let mut class = [0u8; BLOCK];
-    // `(start + k) as f64` as `start as f64 + k as f64` from a table (both are whole numbers
-    // below 2^53, so the sum is exact and the same value): no conversion in the loop, which
-    // the compiler can then vectorise with baseline instructions.
-    const OFFSETS: [f64; BLOCK] = {
-        let mut t = [0.0; BLOCK];
-        let mut k = 0;
-        while k < BLOCK {
-            t[k] = k as f64;
-            k += 1;
-        }
-        t
+    let mut block = RowBlock {
+        dist: [0.0; ROW_BLOCK],
+        angle: [0.0; ROW_BLOCK],
+        dxs: [0.0; ROW_BLOCK],
+        class: [0; ROW_BLOCK],
     };
     let mut start = c0;
     while start <= c1 {
-        let n = (c1 + 1 - start).min(BLOCK);
-        let first = start as i64 as f64;
+        let n = (c1 + 1 - start).min(ROW_BLOCK);
+        classify_wide(g, start as i64 as f64, n, &mut block);
         for k in 0..n {
-            let dx = (first + OFFSETS[k]) + 0.5 - g.u;
-            let d2 = dx * dx + g.dy * g.dy;
-            let dot = dx * g.c + g.dy * g.s;
-            let d = d2.sqrt();
-            let cross = g.c * g.dy - g.s * dx;
-            let reach = cross.abs();
-            let candidate = (d2 <= g.e2) & (dot >= g.cos_half * d - 1e-9);
-            let centre = d2 == 0.0;
-            let inside = (dot > 0.0) & (reach <= dot * g.tan_in);
-            let outside = (dot <= 0.0) | (reach >= dot * g.tan_out);
-            // 0 outside, 1 inside, 2 the sensor's own cell, 3 undecided.
-            let code = if centre {
-                2
-            } else if inside {
-                1
-            } else if outside {
-                0
-            } else {
-                3
-            };
-            class[k] = if candidate { code } else { 0 };
-            dist[k] = d;
-            dxs[k] = dx;
-            angle[k] = cross / dot;
-        }
-        // The angles in a loop of their own: its iterations overlap in the processor, where in
-        // the loop above the polynomial's chain of dependent operations held each block back.
-        for t in &mut angle[..n] {
-            *t = atan_small(*t);
-        }
-        for k in 0..n {
-            let code = class[k];
+            let code = block.class[k];
             if code == 0 {
                 continue;
             }
-            let (index, d, dx) = (base + start + k, dist[k], dxs[k]);
+            let (index, d, dx) = (base + start + k, block.dist[k], block.dxs[k]);
             match code {
-                1 => f(index, d, angle[k], dx, g.dy),
+                1 => f(index, d, block.angle[k], dx, g.dy),
                 2 => f(index, d, 0.0, dx, g.dy),
                 _ => {
                     let cross = g.c * g.dy - g.s * dx;

@@ -597,6 +597,91 @@ fn cone_cells_equal_brute_force() {
 }
 
 #[test]
+fn wide_vector_classification_is_the_baseline_to_the_bit() {
+    // The row blocks of `row_fast` as the baseline build classifies them and as its AVX2 and
+    // AVX-512 variants do (those this processor has): the same distances, angles, offsets and
+    // classes, bit for bit, on random cones and rows (sensor inside and outside the row, on a
+    // cell centre, wide and narrow beams, blocks of 1 to 64 cells).
+    let mut next = uniforms(97);
+    let blank = || RowBlock {
+        dist: [0.0; ROW_BLOCK],
+        angle: [0.0; ROW_BLOCK],
+        dxs: [0.0; ROW_BLOCK],
+        class: [0; ROW_BLOCK],
+    };
+    let same = |a: f64, b: f64| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan());
+    let mut compared = 0;
+    let mut seen = [false; 4];
+    for case in 0..20_000 {
+        let mut h = (next() * 2.0 - 1.0) * std::f64::consts::PI;
+        let half = deg(1.0 + 35.0 * next());
+        let extent = 1.0 + 120.0 * next();
+        let u = if case % 7 == 0 { 20.5 } else { 40.0 * next() };
+        let dy = if case % 5 == 0 {
+            0.0
+        } else {
+            (next() * 2.0 - 1.0) * extent
+        };
+        let first = (next() * 60.0).floor();
+        let n = 1 + (next() * ROW_BLOCK as f64) as usize % ROW_BLOCK;
+        if case % 3 == 0 {
+            // A cell of the block on an edge of the cone: undecided by the tangent test.
+            let dx = first + (next() * n as f64).floor() + 0.5 - u;
+            let side = if case % 2 == 0 { half } else { -half };
+            h = dy.atan2(dx) - side;
+        }
+        let tan_half = half.tan();
+        let g = Geometry {
+            u,
+            dy,
+            c: h.cos(),
+            s: h.sin(),
+            e2: extent * extent,
+            cos_half: half.cos(),
+            tan_in: tan_half * (1.0 - 1e-9),
+            tan_out: tan_half * (1.0 + 1e-9),
+        };
+        let mut want = blank();
+        classify(&g, first, n, &mut want);
+        #[cfg(target_arch = "x86_64")]
+        {
+            let mut variants: Vec<RowBlock> = Vec::new();
+            if std::arch::is_x86_feature_detected!("avx2") {
+                let mut got = blank();
+                // SAFETY: the processor has AVX2.
+                unsafe { x86::classify_avx2(&g, first, n, &mut got) };
+                variants.push(got);
+            }
+            if detected_level() == VectorLevel::Avx512 {
+                let mut got = blank();
+                // SAFETY: the processor has the AVX-512 features (detected_level).
+                unsafe { x86::classify_avx512(&g, first, n, &mut got) };
+                variants.push(got);
+            }
+            for got in &variants {
+                for k in 0..n {
+                    assert_eq!(got.class[k], want.class[k], "case {case}, cell {k}");
+                    assert!(same(got.dist[k], want.dist[k]), "case {case}, cell {k}");
+                    assert!(same(got.angle[k], want.angle[k]), "case {case}, cell {k}");
+                    assert!(same(got.dxs[k], want.dxs[k]), "case {case}, cell {k}");
+                }
+                compared += 1;
+            }
+        }
+        for &c in &want.class[..n] {
+            seen[c as usize] = true;
+        }
+    }
+    // Every class occurred: outside, inside, the sensor's cell, undecided (at the edges).
+    assert_eq!(seen, [true; 4]);
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        assert!(compared >= 20_000, "only {compared} blocks compared");
+    }
+    let _ = compared;
+}
+
+#[test]
 fn atan_small_is_atan() {
     // Against libm's atan on 2 million points of [-0.66, 0.66] (and its ends and tiny values):
     // within 2 units in the last place, relative to the value.
