@@ -14,6 +14,9 @@ from __future__ import annotations
 import functools
 import hashlib
 import math
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -57,6 +60,29 @@ def test_sonar_presets_are_the_old_kernels(sonar_run: SensorLog, preset: str) ->
     assert grid.shape == (201, 189)
     assert (grid.data != 0.5).mean() > 0.1  # a map, not a blank grid
     assert digest(grid.data) == SONAR_DIGESTS[preset]
+
+
+@pytest.mark.parametrize("vectors", ["baseline", "avx2"])
+def test_sonar_presets_are_the_old_kernels_in_every_vector_width(vectors: str) -> None:
+    # The cone kernel's vector passes compiled for the baseline (SSE2) and for AVX2, chosen
+    # by MAPBENCH_VECTORS in a fresh process (the choice is made once per process), give the
+    # same digests as the processor's widest (test_sonar_presets_are_the_old_kernels); a
+    # processor without AVX2 takes the baseline either way.
+    script = (
+        "import hashlib, numpy as np, mapbench.sim\n"
+        "from mapbench.builders import build_map\n"
+        "log = mapbench.sim.simulate('office', duration_s=60.0, seed=0)\n"
+        "for preset in ('konolige', 'matthies-elfes', 'moravec-elfes+lfp'):\n"
+        "    data = build_map(log, preset, resolution_m=0.05).data\n"
+        "    raw = np.ascontiguousarray(data, '<f4').tobytes()\n"
+        "    print(preset, hashlib.sha256(raw).hexdigest())\n"
+    )
+    env = {**os.environ, "MAPBENCH_VECTORS": vectors}
+    out = subprocess.run(
+        [sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True
+    ).stdout
+    got = dict(line.split() for line in out.splitlines())
+    assert got == {k: SONAR_DIGESTS[k] for k in got} and len(got) == 3
 
 
 def test_laser_log_odds_is_the_old_kernel_on_a_simulated_run() -> None:

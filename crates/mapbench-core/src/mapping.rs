@@ -546,7 +546,7 @@ fn cone_cells<const ANGLE: bool, const FAST: bool>(
     pose: (f64, f64, f64),
     half: f64,
     extent: f64,
-    mut f: impl FnMut(usize, f64, f64, f64, f64),
+    f: &mut impl ConeSink,
 ) {
     let (u, v, h) = pose;
     let Some((r0, r1)) = span(v - extent, v + extent, rows) else {
@@ -605,7 +605,7 @@ fn cone_cells<const ANGLE: bool, const FAST: bool>(
                 tan_in,
                 tan_out,
             };
-            row_fast(&geometry, r * cols, c0, c1, half, &mut f);
+            row_fast(&geometry, r * cols, c0, c1, half, f);
             continue;
         }
         for col in c0..=c1 {
@@ -622,7 +622,7 @@ fn cone_cells<const ANGLE: bool, const FAST: bool>(
                 continue;
             }
             if d2 == 0.0 {
-                f(r * cols + col, d, 0.0, dx, dy);
+                f.cell(r * cols + col, d, 0.0, dx, dy);
                 continue;
             }
             let cross = c * dy - s * dx;
@@ -630,7 +630,7 @@ fn cone_cells<const ANGLE: bool, const FAST: bool>(
             if !ANGLE && fast_test {
                 let reach = cross.abs();
                 if dot > 0.0 && reach <= dot * tan_in {
-                    f(r * cols + col, d, 0.0, dx, dy);
+                    f.cell(r * cols + col, d, 0.0, dx, dy);
                     continue;
                 }
                 if dot <= 0.0 || reach >= dot * tan_out {
@@ -639,9 +639,39 @@ fn cone_cells<const ANGLE: bool, const FAST: bool>(
             }
             let a = cross.atan2(dot);
             if a.abs() <= half {
-                f(r * cols + col, d, if ANGLE { a } else { 0.0 }, dx, dy);
+                f.cell(r * cols + col, d, if ANGLE { a } else { 0.0 }, dx, dy);
             }
         }
+    }
+}
+
+/// What [`cone_cells`] hands a cone's cells to: a closure `f(index, d, a, dx, dy)` (any
+/// `FnMut` of those arguments is a sink), or a sink that also looks at the blocks of cells the
+/// fast row pass ([`row_fast`]) classifies before their cells are handed over, to work out its
+/// own terms for a whole block in vector instructions ([`KonoligeCone`]).
+trait ConeSink {
+    /// The cell at `index`, at distance `d` and angle `a` off the axis, offset `(dx, dy)` from
+    /// the sensor.
+    fn cell(&mut self, index: usize, d: f64, a: f64, dx: f64, dy: f64);
+
+    /// The fast row pass classified the `n` cells of `block`; their cells inside the cone follow
+    /// in order, through [`ConeSink::block_cell`] (those decided by the tangent test) or
+    /// [`ConeSink::cell`] (the undecided ones at the edges, after `atan2`).
+    #[inline(always)]
+    fn block(&mut self, _block: &RowBlock, _n: usize) {}
+
+    /// Cell `k` of the last [`ConeSink::block`], decided inside (or the sensor's own cell,
+    /// `a = 0`).
+    #[inline(always)]
+    fn block_cell(&mut self, _k: usize, index: usize, d: f64, a: f64, dx: f64, dy: f64) {
+        self.cell(index, d, a, dx, dy)
+    }
+}
+
+impl<F: FnMut(usize, f64, f64, f64, f64)> ConeSink for F {
+    #[inline(always)]
+    fn cell(&mut self, index: usize, d: f64, a: f64, dx: f64, dy: f64) {
+        self(index, d, a, dx, dy)
     }
 }
 
@@ -724,26 +754,58 @@ fn classify(g: &Geometry, first: f64, n: usize, out: &mut RowBlock) {
     }
 }
 
-/// [`classify`] compiled for the widest vectors this processor has (AVX-512, else AVX2),
-/// chosen at run time; the baseline build (two lanes of SSE2) where it has neither or on
-/// other architectures. The same results to the bit (see [`classify`]).
-#[inline(always)]
-fn classify_wide(g: &Geometry, first: f64, n: usize, out: &mut RowBlock) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        match vector_level() {
-            VectorLevel::Avx512 => {
-                // SAFETY: the processor has these features (checked at run time).
-                return unsafe { x86::classify_avx512(g, first, n, out) };
-            }
-            VectorLevel::Avx2 => {
-                // SAFETY: as above.
-                return unsafe { x86::classify_avx2(g, first, n, out) };
-            }
-            VectorLevel::Baseline => {}
+/// Defines `$wide(args)`, the function `$base(args)` (which must be `#[inline(always)]`)
+/// compiled also for AVX-512 and for AVX2 and chosen by [`vector_level`] at run time, and
+/// `$at(level, args)`, the variant of `level` (at most what the processor has: a higher level
+/// takes the baseline).
+macro_rules! widened {
+    ($(#[$meta:meta])* fn $wide:ident, $at:ident = $base:ident($($arg:ident: $ty:ty),* $(,)?)) => {
+        $(#[$meta])*
+        #[inline(always)]
+        fn $wide($($arg: $ty),*) {
+            $at(vector_level(), $($arg),*)
         }
-    }
-    classify(g, first, n, out)
+
+        /// The variant of `level` of the function above (see [`widened`]).
+        #[inline(always)]
+        #[allow(dead_code)] // outside the tests, only through the function above
+        fn $at(level: VectorLevel, $($arg: $ty),*) {
+            #[cfg(target_arch = "x86_64")]
+            {
+                /// # Safety
+                ///
+                /// The processor must have AVX-512 F, VL and DQ, and AVX2.
+                #[target_feature(enable = "avx2,avx512f,avx512vl,avx512dq")]
+                unsafe fn avx512($($arg: $ty),*) {
+                    $base($($arg),*)
+                }
+                /// # Safety
+                ///
+                /// The processor must have AVX2.
+                #[target_feature(enable = "avx2")]
+                unsafe fn avx2($($arg: $ty),*) {
+                    $base($($arg),*)
+                }
+                if (level as u8) <= (detected_level() as u8) {
+                    match level {
+                        // SAFETY: the processor has the features (detected_level).
+                        VectorLevel::Avx512 => return unsafe { avx512($($arg),*) },
+                        // SAFETY: as above.
+                        VectorLevel::Avx2 => return unsafe { avx2($($arg),*) },
+                        VectorLevel::Baseline => {}
+                    }
+                }
+            }
+            $base($($arg),*)
+        }
+    };
+}
+
+widened! {
+    /// [`classify`] in the widest vectors this processor has (AVX-512, else AVX2, else the
+    /// baseline build's two lanes of SSE2 or another architecture's): the same results to the
+    /// bit (see [`classify`]).
+    fn classify_wide, classify_at = classify(g: &Geometry, first: f64, n: usize, out: &mut RowBlock)
 }
 
 /// The vector instructions the kernels' wide variants may use on this processor.
@@ -793,31 +855,6 @@ fn detected_level() -> VectorLevel {
     VectorLevel::Baseline
 }
 
-#[cfg(target_arch = "x86_64")]
-mod x86 {
-    use super::{classify, Geometry, RowBlock};
-
-    /// [`classify`] with AVX-512 (8 lanes).
-    ///
-    /// # Safety
-    ///
-    /// The processor must have AVX-512 F, VL and DQ, and AVX2.
-    #[target_feature(enable = "avx2,avx512f,avx512vl,avx512dq")]
-    pub(super) unsafe fn classify_avx512(g: &Geometry, first: f64, n: usize, out: &mut RowBlock) {
-        classify(g, first, n, out)
-    }
-
-    /// [`classify`] with AVX2 (4 lanes).
-    ///
-    /// # Safety
-    ///
-    /// The processor must have AVX2.
-    #[target_feature(enable = "avx2")]
-    pub(super) unsafe fn classify_avx2(g: &Geometry, first: f64, n: usize, out: &mut RowBlock) {
-        classify(g, first, n, out)
-    }
-}
-
 /// The cells of a cone's row `c0..=c1` (indices from `base`), as [`cone_cells`] visits them
 /// with `ANGLE` and `FAST` where [`atan_small`] holds, in two passes per block of cells: a
 /// pass without branches ([`classify`], in the processor's widest vectors) works out every
@@ -826,14 +863,7 @@ mod x86 {
 /// take `atan2` as in [`cone_cells`]. The same cells with the same `d` and `a` as
 /// [`cone_cells`]'s loop (the expressions are the same; tested).
 #[inline(always)]
-fn row_fast(
-    g: &Geometry,
-    base: usize,
-    c0: usize,
-    c1: usize,
-    half: f64,
-    f: &mut impl FnMut(usize, f64, f64, f64, f64),
-) {
+fn row_fast(g: &Geometry, base: usize, c0: usize, c1: usize, half: f64, f: &mut impl ConeSink) {
     let mut block = RowBlock {
         dist: [0.0; ROW_BLOCK],
         angle: [0.0; ROW_BLOCK],
@@ -844,6 +874,7 @@ fn row_fast(
     while start <= c1 {
         let n = (c1 + 1 - start).min(ROW_BLOCK);
         classify_wide(g, start as i64 as f64, n, &mut block);
+        f.block(&block, n);
         for k in 0..n {
             let code = block.class[k];
             if code == 0 {
@@ -851,14 +882,14 @@ fn row_fast(
             }
             let (index, d, dx) = (base + start + k, block.dist[k], block.dxs[k]);
             match code {
-                1 => f(index, d, block.angle[k], dx, g.dy),
-                2 => f(index, d, 0.0, dx, g.dy),
+                1 => f.block_cell(k, index, d, block.angle[k], dx, g.dy),
+                2 => f.block_cell(k, index, d, 0.0, dx, g.dy),
                 _ => {
                     let cross = g.c * g.dy - g.s * dx;
                     let dot = dx * g.c + g.dy * g.s;
                     let a = cross.atan2(dot);
                     if a.abs() <= half {
-                        f(index, d, a, dx, g.dy);
+                        f.cell(index, d, a, dx, g.dy);
                     }
                 }
             }
@@ -1213,7 +1244,7 @@ impl GridBuilder {
                     1.0 / p.range_error,
                     1.0 / (half * half),
                 );
-                cone_cells::<true, FAST>(rows, cols, pose, half, extent, |i, d, a, _, _| {
+                cone_cells::<true, FAST>(rows, cols, pose, half, extent, &mut |i, d, a, _, _| {
                     let (pe, po) = if FAST {
                         models::moravec_elfes_fast(d, a, r, &p, inv)
                     } else {
@@ -1269,7 +1300,7 @@ impl GridBuilder {
                             pose,
                             half,
                             extent,
-                            |i, d, a, _, _| {
+                            &mut |i, d, a, _, _| {
                                 let inc = if let (true, Some(t)) = (FAST, matthies) {
                                     if d < p.min_range {
                                         0.0 // the model's 0.5: no evidence
@@ -1303,7 +1334,7 @@ impl GridBuilder {
                             pose,
                             half,
                             extent,
-                            |i, d, a, _, _| {
+                            &mut |i, d, a, _, _| {
                                 let inc = models::inverse_range_sensor_model(d, a, r, echo, &p);
                                 l[i] = clamp(l[i] + c * inc);
                             },
@@ -1412,97 +1443,41 @@ fn konolige_reading<const FAST: bool>(
         extent
     };
     let (bearings, bands) = (p.pose_buckets as usize, p.range_bands as usize);
-    let bins = bearings * bands;
-    let arc = echo && p.hit_credit == 1.0;
     let half = p.beam_width / 2.0;
     cone.clear();
-    let mut total = 0.0;
-    let sectors = BearingBins::new(bearings, pose.2, half);
-    let inv_half2 = 1.0 / (half * half);
-    let band_scale = bands as f64 / p.max_range;
-    let (occ_min, occ_max) = (logistic(-p.l_max), logistic(p.l_max));
     let n = l.len();
-    // The update of cell `i` (its bucket `bin`) by the ratio `lambda`.
-    let update = |l: &mut [f64], buckets: &mut [f32], i: usize, bin: usize, lambda: f64| {
-        if lambda == 1.0 {
-            return; // no evidence: the cell (and its bucket) stays as it is
-        }
-        if bins == 0 {
-            let inc = models::konolige_mixture(lambda, w, 0.0);
-            l[i] = (l[i] + inc).clamp(-p.l_max, p.l_max);
-        } else {
-            // Bin-major: a reading's cells mostly share a bin, so its slots lie along the
-            // rows as its cells do (cell-major put every cell's 64 bytes on its own line).
-            let slot = &mut buckets[bin * n + i];
-            let old = *slot as f64;
-            let new = models::konolige_mixture(lambda, w, old) as f32;
-            l[i] += new as f64 - old;
-            *slot = new;
-        }
+    let mut sink = KonoligeCone::<FAST> {
+        l,
+        buckets,
+        cone,
+        total: 0.0,
+        p,
+        r,
+        echo,
+        w,
+        sectors: BearingBins::new(bearings, pose.2, half),
+        bins: bearings * bands,
+        bands,
+        band_scale: bands as f64 / p.max_range,
+        inv_half2: 1.0 / (half * half),
+        arc: echo && p.hit_credit == 1.0,
+        occ: (logistic(-p.l_max), logistic(p.l_max)),
+        n,
+        alpha: [0.0; ROW_BLOCK],
+        saturated: [0; ROW_BLOCK],
     };
-    {
-        let mut visit = |index: usize, d: f64, a: f64, dx: f64, dy: f64| {
-            let (f, dens) = if FAST {
-                models::konolige_first_return_fast(d, a, r, echo, p, inv_half2)
-            } else {
-                models::konolige_first_return(d, a, r, echo, p)
-            };
-            if f == 0.0 && dens == 0.0 {
-                return; // Lambda = 1: no evidence
-            }
-            let bin = if bins == 0 {
-                0
-            } else {
-                let b = sectors.bin(dx, dy, d);
-                // The fast kernel multiplies by `bands / max_range` (a band changes only for a
-                // cell within a unit in the last place of a band's edge).
-                let x = if FAST {
-                    d * band_scale
-                } else {
-                    d / p.max_range * bands as f64
-                };
-                let band = (x as usize).min(bands - 1);
-                b * bands + band
-            };
-            if FAST && dens == 0.0 {
-                // Without a density the cell's hazard is 0 and its ratio `(1 - F) + 0 / (h +
-                // others)` is `1 - F` whatever the others: the fast kernel updates it now
-                // (each cell's update touches only its own values, so the order is free).
-                update(l, buckets, index, bin, 1.0 - f);
-                return;
-            }
-            let hazard = if arc {
-                let x = l[index];
-                // The map's occupancy: at the clamps (well-seen cells) and at 0 (unseen ones)
-                // the values worked out once, the same numbers `logistic` gives there.
-                let occ = if x >= p.l_max {
-                    occ_max
-                } else if x <= -p.l_max {
-                    occ_min
-                } else if x == 0.0 {
-                    0.5
-                } else {
-                    logistic(x)
-                };
-                occ * dens / (1.0 - occ * f)
-            } else {
-                0.0
-            };
-            total += hazard;
-            cone.push(ArcCell {
-                index,
-                bin,
-                f,
-                dens,
-                hazard,
-            });
-        };
-        if p.angle_falloff > 0.0 {
-            cone_cells::<true, FAST>(rows, cols, pose, half, extent, &mut visit);
-        } else {
-            cone_cells::<false, FAST>(rows, cols, pose, half, extent, &mut visit);
-        }
+    if p.angle_falloff > 0.0 {
+        cone_cells::<true, FAST>(rows, cols, pose, half, extent, &mut sink);
+    } else {
+        cone_cells::<false, FAST>(rows, cols, pose, half, extent, &mut sink);
     }
+    let KonoligeCone {
+        cone,
+        total,
+        arc,
+        w,
+        ..
+    } = sink;
     for cell in cone.iter() {
         // The other cells' hazards: the sum less this cell's own (>= 0 whatever the rounding).
         let others = if arc {
@@ -1511,8 +1486,265 @@ fn konolige_reading<const FAST: bool>(
             0.0
         };
         let lambda = models::konolige_ratio(cell.f, cell.dens, others, echo, p.hazard);
-        update(l, buckets, cell.index, cell.bin, lambda);
+        konolige_update(
+            sink.l,
+            sink.buckets,
+            n,
+            w,
+            p,
+            cell.index,
+            cell.bin,
+            lambda,
+            bearings * bands,
+        );
     }
+}
+
+/// The update of cell `i` (its bucket `bin`, of `bins`; `n` cells) by the ratio `lambda` of
+/// a reading with specular weight `w` ([`models::konolige_mixture`]).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn konolige_update(
+    l: &mut [f64],
+    buckets: &mut [f32],
+    n: usize,
+    w: f64,
+    p: &Params,
+    i: usize,
+    bin: usize,
+    lambda: f64,
+    bins: usize,
+) {
+    if lambda == 1.0 {
+        return; // no evidence: the cell (and its bucket) stays as it is
+    }
+    if bins == 0 {
+        let inc = models::konolige_mixture(lambda, w, 0.0);
+        l[i] = (l[i] + inc).clamp(-p.l_max, p.l_max);
+    } else {
+        // Bin-major: a reading's cells mostly share a bin, so its slots lie along the rows as
+        // its cells do (cell-major put every cell's 64 bytes on its own line).
+        let slot = &mut buckets[bin * n + i];
+        let old = *slot as f64;
+        let new = models::konolige_mixture(lambda, w, old) as f32;
+        l[i] += new as f64 - old;
+        *slot = new;
+    }
+}
+
+/// The first pass of [`konolige_reading`] over a reading's cone, as [`cone_cells`] hands its
+/// cells over: every cell's first-return terms; a cell without a range density (hazard 0) is
+/// updated at once (the fast kernel), the others are kept in `cone` with their hazards for the
+/// second pass. In the fast kernel, the cells of each block the row pass classified are first
+/// tested in vector instructions ([`konolige_saturated_wide`]) for the usual case of a cell
+/// well before the reading, whose terms are `(alpha, 0)`: those are updated without the
+/// scalar [`models::konolige_first_return_fast`], by the same numbers.
+struct KonoligeCone<'a, const FAST: bool> {
+    l: &'a mut [f64],
+    buckets: &'a mut [f32],
+    cone: &'a mut Vec<ArcCell>,
+    /// The summed hazards of the cells in `cone`.
+    total: f64,
+    p: &'a Params,
+    r: f64,
+    echo: bool,
+    w: f64,
+    sectors: BearingBins,
+    bins: usize,
+    bands: usize,
+    band_scale: f64,
+    inv_half2: f64,
+    arc: bool,
+    /// The occupancies at the clamps `-l_max` and `l_max`.
+    occ: (f64, f64),
+    n: usize,
+    /// Of the last block: `alpha` where `saturated` is 1 (see [`konolige_saturated`]).
+    alpha: [f64; ROW_BLOCK],
+    saturated: [u8; ROW_BLOCK],
+}
+
+impl<const FAST: bool> KonoligeCone<'_, FAST> {
+    /// The cell's pose bucket (0 without buckets).
+    #[inline(always)]
+    fn bin(&self, d: f64, dx: f64, dy: f64) -> usize {
+        if self.bins == 0 {
+            return 0;
+        }
+        let b = self.sectors.bin(dx, dy, d);
+        // The fast kernel multiplies by `bands / max_range` (a band changes only for a cell
+        // within a unit in the last place of a band's edge).
+        let x = if FAST {
+            d * self.band_scale
+        } else {
+            d / self.p.max_range * self.bands as f64
+        };
+        let band = (x as usize).min(self.bands - 1);
+        b * self.bands + band
+    }
+
+    #[inline(always)]
+    fn update(&mut self, i: usize, bin: usize, lambda: f64) {
+        konolige_update(
+            self.l,
+            self.buckets,
+            self.n,
+            self.w,
+            self.p,
+            i,
+            bin,
+            lambda,
+            self.bins,
+        );
+    }
+}
+
+impl<const FAST: bool> ConeSink for KonoligeCone<'_, FAST> {
+    #[inline(always)]
+    fn cell(&mut self, index: usize, d: f64, a: f64, dx: f64, dy: f64) {
+        let (r, echo, p) = (self.r, self.echo, self.p);
+        let (f, dens) = if FAST {
+            models::konolige_first_return_fast(d, a, r, echo, p, self.inv_half2)
+        } else {
+            models::konolige_first_return(d, a, r, echo, p)
+        };
+        if f == 0.0 && dens == 0.0 {
+            return; // Lambda = 1: no evidence
+        }
+        let bin = self.bin(d, dx, dy);
+        if FAST && dens == 0.0 {
+            // Without a density the cell's hazard is 0 and its ratio `(1 - F) + 0 / (h +
+            // others)` is `1 - F` whatever the others: the fast kernel updates it now (each
+            // cell's update touches only its own values, so the order is free).
+            self.update(index, bin, 1.0 - f);
+            return;
+        }
+        let hazard = if self.arc {
+            let x = self.l[index];
+            // The map's occupancy: at the clamps (well-seen cells) and at 0 (unseen ones) the
+            // values worked out once, the same numbers `logistic` gives there.
+            let occ = if x >= p.l_max {
+                self.occ.1
+            } else if x <= -p.l_max {
+                self.occ.0
+            } else if x == 0.0 {
+                0.5
+            } else {
+                logistic(x)
+            };
+            occ * dens / (1.0 - occ * f)
+        } else {
+            0.0
+        };
+        self.total += hazard;
+        self.cone.push(ArcCell {
+            index,
+            bin,
+            f,
+            dens,
+            hazard,
+        });
+    }
+
+    #[inline(always)]
+    fn block(&mut self, block: &RowBlock, n: usize) {
+        if FAST {
+            let terms = KonoligeTerms::new(self.p, self.r, self.echo, self.inv_half2);
+            konolige_saturated_wide(&terms, block, n, &mut self.alpha, &mut self.saturated);
+        }
+    }
+
+    #[inline(always)]
+    fn block_cell(&mut self, k: usize, index: usize, d: f64, a: f64, dx: f64, dy: f64) {
+        if FAST && self.saturated[k] != 0 {
+            // konolige_first_return_fast gives (alpha, 0) here (see konolige_saturated).
+            let f = self.alpha[k];
+            if f == 0.0 {
+                return; // Lambda = 1: no evidence
+            }
+            let bin = self.bin(d, dx, dy);
+            self.update(index, bin, 1.0 - f);
+        } else {
+            self.cell(index, d, a, dx, dy);
+        }
+    }
+}
+
+/// The constants of [`models::konolige_first_return_fast`] for one reading.
+struct KonoligeTerms {
+    min_range: f64,
+    half: f64,
+    angle_falloff: f64,
+    inv_half2: f64,
+    delta0: f64,
+    delta1: f64,
+    alpha0: f64,
+    alpha1: f64,
+    alpha_min: f64,
+    until: f64,
+    big_d: f64,
+    echo: bool,
+}
+
+impl KonoligeTerms {
+    #[inline(always)]
+    fn new(p: &Params, r: f64, echo: bool, inv_half2: f64) -> KonoligeTerms {
+        KonoligeTerms {
+            min_range: p.min_range,
+            half: p.beam_width / 2.0,
+            angle_falloff: p.angle_falloff,
+            inv_half2,
+            delta0: p.delta0,
+            delta1: p.delta1,
+            alpha0: p.alpha0,
+            alpha1: p.alpha1,
+            alpha_min: p.alpha_min,
+            until: if echo { r } else { p.max_range },
+            big_d: r,
+            echo,
+        }
+    }
+}
+
+/// For the cells of a classified block decided inside the cone (class 1), whether
+/// [`models::konolige_first_return_fast`] takes its early return `(alpha, 0)` (the cell in the
+/// cone and beyond `min_range`, its `Phi` terms saturated and no density), and that `alpha`:
+/// `saturated[k] = 1` and `alpha[k]` then, `saturated[k] = 0` otherwise (the cell takes the
+/// scalar path). The same expressions as that function's, in the same order, without
+/// branches: the same numbers to the bit, in any vector width.
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // one index over four arrays, which LLVM vectorises
+fn konolige_saturated(
+    t: &KonoligeTerms,
+    block: &RowBlock,
+    n: usize,
+    alpha: &mut [f64; ROW_BLOCK],
+    saturated: &mut [u8; ROW_BLOCK],
+) {
+    for k in 0..n {
+        let (z, a) = (block.dist[k], block.angle[k]);
+        let inside = (z >= t.min_range) & (a.abs() <= t.half);
+        let g = 1.0 - t.angle_falloff * (a * a * t.inv_half2);
+        let delta = t.delta0 + t.delta1 * z;
+        let alpha_z = (t.alpha0 * (1.0 - (t.alpha1 * z).min(1.0))).max(t.alpha_min);
+        let cut = models::KONOLIGE_DENSITY_NEGLIGIBLE * delta;
+        let near = t.echo & ((t.big_d - z).abs() <= cut);
+        let flat = (t.until - z >= models::CDF_SATURATES * delta)
+            & (z >= models::CDF_SATURATES * delta)
+            & !near;
+        alpha[k] = alpha_z * g;
+        saturated[k] = ((block.class[k] == 1) & inside & flat) as u8;
+    }
+}
+
+widened! {
+    /// [`konolige_saturated`] in the widest vectors this processor has (see [`widened`]).
+    fn konolige_saturated_wide, konolige_saturated_at = konolige_saturated(
+        t: &KonoligeTerms,
+        block: &RowBlock,
+        n: usize,
+        alpha: &mut [f64; ROW_BLOCK],
+        saturated: &mut [u8; ROW_BLOCK],
+    )
 }
 
 /// The pose bucket's bearing bin of a cell of a reading's cone, `floor((atan2(v_s - v_c, u_s -

@@ -41,7 +41,7 @@ pub fn normal_cdf(x: f64) -> f64 {
 }
 
 /// Where [`normal_cdf`]'s formula has reached exactly 0 or 1.
-const CDF_SATURATES: f64 = 9.0;
+pub(crate) const CDF_SATURATES: f64 = 9.0;
 
 /// Where `exp(-x^2 / 2)` underflows to exactly 0 (`exp(-760.5)`; the smallest subnormal is
 /// about `exp(-744.4)`).

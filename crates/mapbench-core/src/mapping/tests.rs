@@ -561,7 +561,7 @@ fn cone_cells_equal_brute_force() {
         };
         let extent = snap(next() * 45.0);
         let mut got = Vec::new();
-        cone_cells::<true, false>(rows, cols, (u, v, h), half, extent, |i, d, a, _, _| {
+        cone_cells::<true, false>(rows, cols, (u, v, h), half, extent, &mut |i, d, a, _, _| {
             got.push((i, d, a))
         });
         let want = cone_cells_reference(rows, cols, (u, v, h), half, extent);
@@ -571,7 +571,7 @@ fn cone_cells_equal_brute_force() {
         );
         // The fast angles: the same cells and distances, the angle within 4 ulp of atan2's.
         let mut fast = Vec::new();
-        cone_cells::<true, true>(rows, cols, (u, v, h), half, extent, |i, d, a, _, _| {
+        cone_cells::<true, true>(rows, cols, (u, v, h), half, extent, &mut |i, d, a, _, _| {
             fast.push((i, d, a))
         });
         assert_eq!(
@@ -588,7 +588,7 @@ fn cone_cells_equal_brute_force() {
         }
         // Without the angle: the same cells and distances, a = 0.
         let mut cells = Vec::new();
-        cone_cells::<false, true>(rows, cols, (u, v, h), half, extent, |i, d, a, _, _| {
+        cone_cells::<false, true>(rows, cols, (u, v, h), half, extent, &mut |i, d, a, _, _| {
             cells.push((i, d, a))
         });
         let want: Vec<_> = want.iter().map(|&(i, d, _)| (i, d, 0.0)).collect();
@@ -643,20 +643,14 @@ fn wide_vector_classification_is_the_baseline_to_the_bit() {
         };
         let mut want = blank();
         classify(&g, first, n, &mut want);
-        #[cfg(target_arch = "x86_64")]
         {
             let mut variants: Vec<RowBlock> = Vec::new();
-            if std::arch::is_x86_feature_detected!("avx2") {
-                let mut got = blank();
-                // SAFETY: the processor has AVX2.
-                unsafe { x86::classify_avx2(&g, first, n, &mut got) };
-                variants.push(got);
-            }
-            if detected_level() == VectorLevel::Avx512 {
-                let mut got = blank();
-                // SAFETY: the processor has the AVX-512 features (detected_level).
-                unsafe { x86::classify_avx512(&g, first, n, &mut got) };
-                variants.push(got);
+            for level in [VectorLevel::Avx2, VectorLevel::Avx512] {
+                if (level as u8) <= (detected_level() as u8) {
+                    let mut got = blank();
+                    classify_at(level, &g, first, n, &mut got);
+                    variants.push(got);
+                }
             }
             for got in &variants {
                 for k in 0..n {
@@ -674,11 +668,9 @@ fn wide_vector_classification_is_the_baseline_to_the_bit() {
     }
     // Every class occurred: outside, inside, the sensor's cell, undecided (at the edges).
     assert_eq!(seen, [true; 4]);
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
+    if detected_level() != VectorLevel::Baseline {
         assert!(compared >= 20_000, "only {compared} blocks compared");
     }
-    let _ = compared;
 }
 
 #[test]
@@ -800,7 +792,7 @@ fn bearing_bins_equal_the_formula() {
             _ => next() * 1.2,
         };
         let bins = BearingBins::new(n, h, half);
-        cone_cells::<false, true>(rows, cols, (u, v, h), half, 40.0, |_, d, _, dx, dy| {
+        cone_cells::<false, true>(rows, cols, (u, v, h), half, 40.0, &mut |_, d, _, dx, dy| {
             assert_eq!(
                 bins.bin(dx, dy, d),
                 bins.formula(dx, dy),
