@@ -1293,38 +1293,20 @@ impl GridBuilder {
                         }
                         // The model is clamped to [p_min, p_max] on much of the cone: the
                         // logits of the two ends are worked out once.
-                        let (logit_lo, logit_hi) = (logit(p.p_min), logit(p.p_max));
-                        cone_cells::<true, FAST>(
-                            rows,
-                            cols,
-                            pose,
-                            half,
-                            extent,
-                            &mut |i, d, a, _, _| {
-                                let inc = if let (true, Some(t)) = (FAST, matthies) {
-                                    if d < p.min_range {
-                                        0.0 // the model's 0.5: no evidence
-                                    } else {
-                                        t.increment(d, a, r, echo, &p, (logit_lo, logit_hi))
-                                    }
-                                } else {
-                                    let pm = models::matthies_elfes(d, a, r, echo, &p);
-                                    if pm == p.p_min {
-                                        logit_lo
-                                    } else if pm == p.p_max {
-                                        logit_hi
-                                    } else {
-                                        logit(pm)
-                                    }
-                                };
-                                let inc = if blind > 0.0 {
-                                    ((1.0 - blind) * inc.exp() + blind).ln()
-                                } else {
-                                    inc
-                                };
-                                l[i] = clamp(l[i] + c * inc);
-                            },
-                        );
+                        let ends = (logit(p.p_min), logit(p.p_max));
+                        let mut sink = MatthiesCone::<FAST> {
+                            l,
+                            tables: if FAST { matthies } else { None },
+                            p: &p,
+                            r,
+                            echo,
+                            ends,
+                            blind,
+                            c,
+                            front_inc: [0.0; ROW_BLOCK],
+                            front: [0; ROW_BLOCK],
+                        };
+                        cone_cells::<true, FAST>(rows, cols, pose, half, extent, &mut sink);
                     }
                     Paradigm::LogOddsSonar => {
                         let extent = (r + p.thickness / 2.0).min(p.max_range);
@@ -1409,6 +1391,163 @@ fn blind_zone_occupancy(
         }
     }
     most
+}
+
+/// The cells of one Matthies-Elfes reading's cone as [`cone_cells`] hands them over: each
+/// cell's log-odds increment (the fast kernel's tables, else the model) added to its log-odds
+/// and clamped. In the fast kernel the cells of each block the row pass classified are first
+/// taken in vector instructions where the model is its front ([`matthies_front_wide`]: the
+/// cells before the reading's band, the most of a cone), whose increment is a function of the
+/// angle only; those take that increment, the same number
+/// [`tables::MatthiesTables::increment`] gives.
+struct MatthiesCone<'a, const FAST: bool> {
+    l: &'a mut [f64],
+    /// The fast kernel's tables (`None`: the reference kernel's model).
+    tables: Option<&'a tables::MatthiesTables>,
+    p: &'a Params,
+    r: f64,
+    echo: bool,
+    /// `logit(p_min)`, `logit(p_max)`.
+    ends: (f64, f64),
+    blind: f64,
+    c: f64,
+    /// Of the last block: the increment where `front` is 1 (see [`matthies_front`]).
+    front_inc: [f64; ROW_BLOCK],
+    front: [u8; ROW_BLOCK],
+}
+
+impl<const FAST: bool> MatthiesCone<'_, FAST> {
+    /// Adds the increment `inc` of cell `i` (through the blind zone's mixture).
+    #[inline(always)]
+    fn add(&mut self, i: usize, inc: f64) {
+        let blind = self.blind;
+        let inc = if blind > 0.0 {
+            ((1.0 - blind) * inc.exp() + blind).ln()
+        } else {
+            inc
+        };
+        let l_max = self.p.l_max;
+        self.l[i] = (self.l[i] + self.c * inc).clamp(-l_max, l_max);
+    }
+}
+
+impl<const FAST: bool> ConeSink for MatthiesCone<'_, FAST> {
+    #[inline(always)]
+    fn cell(&mut self, i: usize, d: f64, a: f64, _dx: f64, _dy: f64) {
+        let (p, r, echo, ends) = (self.p, self.r, self.echo, self.ends);
+        let inc = if let Some(t) = self.tables {
+            if d < p.min_range {
+                0.0 // the model's 0.5: no evidence
+            } else {
+                t.increment(d, a, r, echo, p, ends)
+            }
+        } else {
+            let pm = models::matthies_elfes(d, a, r, echo, p);
+            if pm == p.p_min {
+                ends.0
+            } else if pm == p.p_max {
+                ends.1
+            } else {
+                logit(pm)
+            }
+        };
+        self.add(i, inc);
+    }
+
+    #[inline(always)]
+    fn block(&mut self, block: &RowBlock, n: usize) {
+        if let (true, Some(t)) = (FAST, self.tables) {
+            let front = MatthiesFront::new(t, self.p, self.r, self.echo, self.ends.0);
+            matthies_front_wide(&front, block, n, &mut self.front_inc, &mut self.front);
+        }
+    }
+
+    #[inline(always)]
+    fn block_cell(&mut self, k: usize, i: usize, d: f64, a: f64, dx: f64, dy: f64) {
+        if FAST && self.front[k] != 0 {
+            self.add(i, self.front_inc[k]);
+        } else {
+            self.cell(i, d, a, dx, dy);
+        }
+    }
+}
+
+/// What [`matthies_front`] needs of one reading: where its front ends (`x = d - r` at most
+/// `front`), `min_range`, the front's table (`None`: the front is `logit(p_min)` throughout)
+/// from `clamp_u` on, and `logit(p_min)`.
+struct MatthiesFront<'a> {
+    front: f64,
+    r: f64,
+    min_range: f64,
+    table: Option<&'a tables::Hermite>,
+    clamp_u: f64,
+    lo: f64,
+}
+
+impl<'a> MatthiesFront<'a> {
+    #[inline(always)]
+    fn new(
+        t: &'a tables::MatthiesTables,
+        p: &Params,
+        r: f64,
+        echo: bool,
+        lo: f64,
+    ) -> MatthiesFront<'a> {
+        MatthiesFront {
+            front: if echo { t.front_echo } else { t.front_none },
+            r,
+            min_range: p.min_range,
+            table: t.front.as_ref(),
+            clamp_u: t.clamp_u,
+            lo,
+        }
+    }
+}
+
+/// For the cells of a classified block decided inside the cone (class 1) at or beyond
+/// `min_range` and in the model's front (`d - r <= front`), the increment
+/// [`tables::MatthiesTables::increment`] gives there: `table(a^2)` beyond `clamp_u`, else
+/// `logit(p_min)`; `front[k] = 1` and `inc[k]` then, `front[k] = 0` for the other cells (they
+/// take the scalar path). The same expressions as that function's and [`tables::Hermite::at`]'s,
+/// without branches (the table evaluated at every cell, its value kept where it applies): the
+/// same numbers to the bit in any vector width.
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // one index over four arrays, which LLVM vectorises
+fn matthies_front(
+    f: &MatthiesFront,
+    block: &RowBlock,
+    n: usize,
+    inc: &mut [f64; ROW_BLOCK],
+    front: &mut [u8; ROW_BLOCK],
+) {
+    let Some(table) = f.table else {
+        for k in 0..n {
+            let (d, x) = (block.dist[k], block.dist[k] - f.r);
+            inc[k] = f.lo;
+            front[k] = ((block.class[k] == 1) & (d >= f.min_range) & (x <= f.front)) as u8;
+        }
+        return;
+    };
+    for k in 0..n {
+        let (d, a) = (block.dist[k], block.angle[k]);
+        let x = d - f.r;
+        let u = a * a;
+        let on = (block.class[k] == 1) & (d >= f.min_range) & (x <= f.front);
+        let value = table.at_gathered(u);
+        inc[k] = if u > f.clamp_u { value } else { f.lo };
+        front[k] = on as u8;
+    }
+}
+
+widened! {
+    /// [`matthies_front`] in the widest vectors this processor has (see [`widened`]).
+    fn matthies_front_wide, matthies_front_at = matthies_front(
+        f: &MatthiesFront,
+        block: &RowBlock,
+        n: usize,
+        inc: &mut [f64; ROW_BLOCK],
+        front: &mut [u8; ROW_BLOCK],
+    )
 }
 
 /// One reading of Konolige's paradigm (see the module documentation): the specular weight

@@ -33,6 +33,7 @@ impl Hermite {
         hi: f64,
         n: usize,
     ) -> Self {
+        assert!(n >= 1, "a Hermite table needs at least one interval");
         let step = (hi - lo) / n as f64;
         let nodes = (0..=n)
             .map(|k| {
@@ -53,6 +54,7 @@ impl Hermite {
     /// the quadratic through `f` at 1, 2 and 3 steps `h` inward (`3 f1 - 3 f2 + f3` and `(-2.5 f1
     /// + 4 f2 - 1.5 f3) / h` at `lo`, mirrored at `hi`).
     pub fn by_differences(f: impl Fn(f64) -> f64, lo: f64, hi: f64, n: usize, h: f64) -> Self {
+        assert!(n >= 1, "a Hermite table needs at least one interval");
         let step = (hi - lo) / n as f64;
         let nodes = (0..=n)
             .map(|k| {
@@ -90,6 +92,28 @@ impl Hermite {
         let t = s - k as f64;
         let (y0, m0) = self.nodes[k];
         let (y1, m1) = self.nodes[k + 1];
+        let t2 = t * t;
+        let t3 = t2 * t;
+        let h01 = 3.0 * t2 - 2.0 * t3;
+        y0 + h01 * (y1 - y0) + (t3 - 2.0 * t2 + t) * m0 + (t3 - t2) * m1
+    }
+
+    /// [`Hermite::at`], the same expressions, with the node reads unchecked so that a loop of
+    /// them compiles to vector gathers (the index is clamped to the table as in `at`).
+    #[inline(always)]
+    pub fn at_gathered(&self, x: f64) -> f64 {
+        let s = (x - self.lo) * self.inv_step;
+        let last = self.nodes.len() - 2;
+        let k = (s.max(0.0) as usize).min(last);
+        let t = s - k as f64;
+        // SAFETY: a table has at least two nodes (one interval: asserted in the constructors),
+        // so `k <= len - 2` and `k + 1 <= len - 1` index it.
+        let ((y0, m0), (y1, m1)) = unsafe {
+            (
+                *self.nodes.get_unchecked(k),
+                *self.nodes.get_unchecked(k + 1),
+            )
+        };
         let t2 = t * t;
         let t3 = t2 * t;
         let h01 = 3.0 * t2 - 2.0 * t3;

@@ -940,6 +940,108 @@ fn hermite_tables_by_hand() {
 }
 
 #[test]
+fn gathered_hermite_is_the_table() {
+    // Hermite::at_gathered (unchecked node reads, for vector gathers) against Hermite::at, bit
+    // for bit, inside the table, at its nodes and ends and beyond them (extrapolated from the
+    // end intervals).
+    let h = tables::Hermite::new(|x| (-x).exp(), |x| -(-x).exp(), 0.5, 2.0, 7);
+    let mut next = uniforms(5);
+    for k in 0..10_000 {
+        let x = match k % 4 {
+            0 => 0.5 + 1.5 * (k / 4 % 8) as f64 / 7.0,
+            1 => -1.0 + 4.0 * next(),
+            _ => 0.5 + 1.5 * next(),
+        };
+        assert_eq!(h.at_gathered(x).to_bits(), h.at(x).to_bits(), "x = {x}");
+    }
+}
+
+#[test]
+fn wide_vector_model_passes_are_the_baseline_to_the_bit() {
+    // Konolige's saturation pass and Matthies-Elfes's front pass on random classified blocks
+    // of random readings (echo and none): each vector width's variant (those this processor
+    // has) gives the baseline's flags and values, bit for bit, and the flagged cells' values
+    // are what the scalar models give there (konolige_first_return_fast, the tables'
+    // increment).
+    let mut next = uniforms(41);
+    let ko = Params::resolve(Paradigm::Konolige, &[("angle_falloff", 0.5)]).unwrap();
+    let ma = Params::resolve(Paradigm::MatthiesElfes, &[]).unwrap();
+    let tables = tables::MatthiesTables::new(&ma);
+    let half = ko.beam_width / 2.0;
+    let inv_half2 = 1.0 / (half * half);
+    let ends = (logit(ma.p_min), logit(ma.p_max));
+    let levels: Vec<VectorLevel> = [VectorLevel::Avx2, VectorLevel::Avx512]
+        .into_iter()
+        .filter(|&l| (l as u8) <= (detected_level() as u8))
+        .collect();
+    let (mut saturated, mut fronts) = (0, 0);
+    for case in 0..4_000 {
+        let echo = case % 4 != 0;
+        let r = if echo {
+            1.0 + 99.0 * next()
+        } else {
+            ko.max_range
+        };
+        let n = 1 + (case % ROW_BLOCK);
+        let mut block = RowBlock {
+            dist: [0.0; ROW_BLOCK],
+            angle: [0.0; ROW_BLOCK],
+            dxs: [0.0; ROW_BLOCK],
+            class: [0; ROW_BLOCK],
+        };
+        for k in 0..n {
+            block.dist[k] = 110.0 * next();
+            block.angle[k] = (next() * 2.0 - 1.0) * half * 1.05;
+            block.class[k] = (next() * 4.0) as u8;
+        }
+        let terms = KonoligeTerms::new(&ko, r, echo, inv_half2);
+        let mut want = ([0.0; ROW_BLOCK], [0u8; ROW_BLOCK]);
+        konolige_saturated(&terms, &block, n, &mut want.0, &mut want.1);
+        let front = MatthiesFront::new(&tables, &ma, r, echo, ends.0);
+        let mut want_m = ([0.0; ROW_BLOCK], [0u8; ROW_BLOCK]);
+        matthies_front(&front, &block, n, &mut want_m.0, &mut want_m.1);
+        for k in 0..n {
+            let (d, a) = (block.dist[k], block.angle[k]);
+            if want.1[k] != 0 {
+                let (f, dens) = models::konolige_first_return_fast(d, a, r, echo, &ko, inv_half2);
+                assert_eq!(
+                    (f.to_bits(), dens),
+                    (want.0[k].to_bits(), 0.0),
+                    "case {case}"
+                );
+                saturated += 1;
+            }
+            if want_m.1[k] != 0 {
+                let inc = tables.increment(d, a, r, echo, &ma, ends);
+                assert_eq!(inc.to_bits(), want_m.0[k].to_bits(), "case {case}");
+                fronts += 1;
+            }
+        }
+        for &level in &levels {
+            let mut got = ([0.0; ROW_BLOCK], [0u8; ROW_BLOCK]);
+            konolige_saturated_at(level, &terms, &block, n, &mut got.0, &mut got.1);
+            let mut got_m = ([0.0; ROW_BLOCK], [0u8; ROW_BLOCK]);
+            matthies_front_at(level, &front, &block, n, &mut got_m.0, &mut got_m.1);
+            for k in 0..n {
+                assert_eq!(got.1[k], want.1[k], "case {case}, {level:?}");
+                assert_eq!(
+                    got.0[k].to_bits(),
+                    want.0[k].to_bits(),
+                    "case {case}, {level:?}"
+                );
+                assert_eq!(got_m.1[k], want_m.1[k], "case {case}, {level:?}");
+                assert_eq!(got_m.0[k].to_bits(), want_m.0[k].to_bits(), "case {case}");
+            }
+        }
+    }
+    // Both shortcuts were taken often: the test compared values, not only flags.
+    assert!(
+        saturated > 10_000 && fronts > 10_000,
+        "{saturated} {fronts}"
+    );
+}
+
+#[test]
 fn fast_models_are_the_models() {
     // The fast kernel's Moravec-Elfes and Konolige terms (reciprocals instead of divisions,
     // Konolige's density cut at 9 spreads) against the closed forms at 400 000 random cells
