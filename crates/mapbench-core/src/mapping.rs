@@ -654,11 +654,12 @@ trait ConeSink {
     /// the sensor.
     fn cell(&mut self, index: usize, d: f64, a: f64, dx: f64, dy: f64);
 
-    /// The fast row pass classified the `n` cells of `block`; their cells inside the cone follow
-    /// in order, through [`ConeSink::block_cell`] (those decided by the tangent test) or
-    /// [`ConeSink::cell`] (the undecided ones at the edges, after `atan2`).
+    /// The fast row pass classified the `n` cells of `block`, at indices `first..first + n`;
+    /// their cells inside the cone follow in order, through [`ConeSink::block_cell`] (those
+    /// decided by the tangent test) or [`ConeSink::cell`] (the undecided ones at the edges,
+    /// after `atan2`).
     #[inline(always)]
-    fn block(&mut self, _block: &RowBlock, _n: usize) {}
+    fn block(&mut self, _first: usize, _block: &RowBlock, _n: usize) {}
 
     /// Cell `k` of the last [`ConeSink::block`], decided inside (or the sensor's own cell,
     /// `a = 0`).
@@ -874,7 +875,7 @@ fn row_fast(g: &Geometry, base: usize, c0: usize, c1: usize, half: f64, f: &mut 
     while start <= c1 {
         let n = (c1 + 1 - start).min(ROW_BLOCK);
         classify_wide(g, start as i64 as f64, n, &mut block);
-        f.block(&block, n);
+        f.block(base + start, &block, n);
         for k in 0..n {
             let code = block.class[k];
             if code == 0 {
@@ -1238,35 +1239,25 @@ impl GridBuilder {
             State::MoravecElfes { emp, occ, front } => {
                 let extent = (r + p.range_error).min(p.max_range);
                 front.clear();
-                let mut sum = 0.0;
                 let inv = (
                     1.0 / (r - p.range_error - p.min_range),
                     1.0 / p.range_error,
                     1.0 / (half * half),
                 );
-                cone_cells::<true, FAST>(rows, cols, pose, half, extent, &mut |i, d, a, _, _| {
-                    let (pe, po) = if FAST {
-                        models::moravec_elfes_fast(d, a, r, &p, inv)
-                    } else {
-                        let po = if echo {
-                            models::moravec_elfes_occupied(d, a, r, &p)
-                        } else {
-                            0.0
-                        };
-                        (models::moravec_elfes_empty(d, a, r, &p), po)
-                    };
-                    let pe = c * pe;
-                    if pe > 0.0 {
-                        emp[i] += pe - emp[i] * pe;
-                    }
-                    if echo {
-                        let po = po * (1.0 - emp[i]);
-                        if po > 0.0 {
-                            front.push((i, po));
-                            sum += po;
-                        }
-                    }
-                });
+                let mut sink = MoravecCone::<FAST> {
+                    emp,
+                    front,
+                    sum: 0.0,
+                    p: &p,
+                    r,
+                    echo,
+                    c,
+                    inv,
+                    po: [0.0; ROW_BLOCK],
+                    done: [0; ROW_BLOCK],
+                };
+                cone_cells::<true, FAST>(rows, cols, pose, half, extent, &mut sink);
+                let MoravecCone { front, sum, .. } = sink;
                 if sum > 0.0 {
                     for &(i, po) in front.iter() {
                         let q = c * (po / sum);
@@ -1393,6 +1384,164 @@ fn blind_zone_occupancy(
     most
 }
 
+/// The cells of one Moravec-Elfes reading's cone as [`cone_cells`] hands them over: each
+/// cell's empty evidence `pE` combined into `emp` at once, and the cells with occupied
+/// evidence `pO (1 - emp)` kept in `front` (with their sum) for the normalisation after the
+/// cone. In the fast kernel the cells of each block the row pass classified inside the cone are
+/// first updated in vector instructions ([`moravec_block_wide`]), which leaves their `pO (1 -
+/// emp)`; the visit in order then only keeps the front, so the sum is taken in the same order.
+struct MoravecCone<'a, const FAST: bool> {
+    emp: &'a mut [f64],
+    front: &'a mut Vec<(usize, f64)>,
+    sum: f64,
+    p: &'a Params,
+    r: f64,
+    echo: bool,
+    c: f64,
+    /// `1 / (R - eps - Rmin)`, `1 / eps`, `1 / (w/2)^2` ([`models::moravec_elfes_fast`]).
+    inv: (f64, f64, f64),
+    /// Of the last block: `pO (1 - emp)` where `done` is 1 (see [`moravec_block`]).
+    po: [f64; ROW_BLOCK],
+    done: [u8; ROW_BLOCK],
+}
+
+impl<const FAST: bool> MoravecCone<'_, FAST> {
+    #[inline(always)]
+    fn keep(&mut self, i: usize, po: f64) {
+        if po > 0.0 {
+            self.front.push((i, po));
+            self.sum += po;
+        }
+    }
+}
+
+impl<const FAST: bool> ConeSink for MoravecCone<'_, FAST> {
+    #[inline(always)]
+    fn cell(&mut self, i: usize, d: f64, a: f64, _dx: f64, _dy: f64) {
+        let (p, r, echo) = (self.p, self.r, self.echo);
+        let (pe, po) = if FAST {
+            models::moravec_elfes_fast(d, a, r, p, self.inv)
+        } else {
+            let po = if echo {
+                models::moravec_elfes_occupied(d, a, r, p)
+            } else {
+                0.0
+            };
+            (models::moravec_elfes_empty(d, a, r, p), po)
+        };
+        let pe = self.c * pe;
+        if pe > 0.0 {
+            self.emp[i] += pe - self.emp[i] * pe;
+        }
+        if echo {
+            let po = po * (1.0 - self.emp[i]);
+            self.keep(i, po);
+        }
+    }
+
+    #[inline(always)]
+    fn block(&mut self, first: usize, block: &RowBlock, n: usize) {
+        if FAST {
+            let p = self.p;
+            let terms = MoravecTerms {
+                min_range: p.min_range,
+                half: p.beam_width / 2.0,
+                end: self.r - p.range_error,
+                r: self.r,
+                range_error: p.range_error,
+                inv: self.inv,
+                c: self.c,
+            };
+            let emp = &mut self.emp[first..first + n];
+            moravec_block_wide(&terms, block, n, emp, &mut self.po, &mut self.done);
+        }
+    }
+
+    #[inline(always)]
+    fn block_cell(&mut self, k: usize, i: usize, d: f64, a: f64, dx: f64, dy: f64) {
+        if FAST && self.done[k] != 0 {
+            if self.echo {
+                self.keep(i, self.po[k]);
+            }
+        } else {
+            self.cell(i, d, a, dx, dy);
+        }
+    }
+}
+
+/// The constants of [`models::moravec_elfes_fast`] for one reading, and the weight `c`.
+struct MoravecTerms {
+    min_range: f64,
+    half: f64,
+    /// `R - eps`.
+    end: f64,
+    r: f64,
+    range_error: f64,
+    inv: (f64, f64, f64),
+    c: f64,
+}
+
+/// For the cells of a classified block decided inside the cone (class 1; `done[k] = 1`, else
+/// 0): their profiles `(pE, pO)` ([`models::moravec_elfes_fast`]'s expressions, without
+/// branches), the empty evidence `c pE` combined into `emp[k]` where it is positive (`emp +=
+/// pE - emp pE`, as [`MoravecCone::cell`] does; the other cells' `emp` written back as read),
+/// and `po[k] = pO (1 - emp[k])` after it. Each cell's update touches only its own values, so
+/// the same numbers to the bit as the cell-by-cell visit, in any vector width.
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // one index over five arrays, which LLVM vectorises
+fn moravec_block(
+    t: &MoravecTerms,
+    block: &RowBlock,
+    n: usize,
+    emp: &mut [f64],
+    po: &mut [f64; ROW_BLOCK],
+    done: &mut [u8; ROW_BLOCK],
+) {
+    let emp = &mut emp[..n];
+    let (inv_span, inv_eps, inv_half2) = t.inv;
+    for k in 0..n {
+        let (d, a) = (block.dist[k], block.angle[k]);
+        let on = block.class[k] == 1;
+        let inside = (d >= t.min_range) & (a.abs() <= t.half);
+        let ang = 1.0 - a * a * inv_half2;
+        let x = (d - t.min_range) * inv_span;
+        let pe = if (d > t.end) | (t.end <= t.min_range) {
+            0.0
+        } else {
+            (1.0 - x * x) * ang
+        };
+        let y = (d - t.r) * inv_eps;
+        let p_o = if (d - t.r).abs() > t.range_error {
+            0.0
+        } else {
+            (1.0 - y * y) * ang
+        };
+        let (pe, p_o) = if inside { (pe, p_o) } else { (0.0, 0.0) };
+        let pe = t.c * pe;
+        let e = emp[k];
+        let e = if on & (pe > 0.0) {
+            e + (pe - e * pe)
+        } else {
+            e
+        };
+        emp[k] = e;
+        po[k] = p_o * (1.0 - e);
+        done[k] = on as u8;
+    }
+}
+
+widened! {
+    /// [`moravec_block`] in the widest vectors this processor has (see [`widened`]).
+    fn moravec_block_wide, moravec_block_at = moravec_block(
+        t: &MoravecTerms,
+        block: &RowBlock,
+        n: usize,
+        emp: &mut [f64],
+        po: &mut [f64; ROW_BLOCK],
+        done: &mut [u8; ROW_BLOCK],
+    )
+}
+
 /// The cells of one Matthies-Elfes reading's cone as [`cone_cells`] hands them over: each
 /// cell's log-odds increment (the fast kernel's tables, else the model) added to its log-odds
 /// and clamped. In the fast kernel the cells of each block the row pass classified are first
@@ -1455,7 +1604,7 @@ impl<const FAST: bool> ConeSink for MatthiesCone<'_, FAST> {
     }
 
     #[inline(always)]
-    fn block(&mut self, block: &RowBlock, n: usize) {
+    fn block(&mut self, _first: usize, block: &RowBlock, n: usize) {
         if let (true, Some(t)) = (FAST, self.tables) {
             let front = MatthiesFront::new(t, self.p, self.r, self.echo, self.ends.0);
             matthies_front_wide(&front, block, n, &mut self.front_inc, &mut self.front);
@@ -1785,7 +1934,7 @@ impl<const FAST: bool> ConeSink for KonoligeCone<'_, FAST> {
     }
 
     #[inline(always)]
-    fn block(&mut self, block: &RowBlock, n: usize) {
+    fn block(&mut self, _first: usize, block: &RowBlock, n: usize) {
         if FAST {
             let terms = KonoligeTerms::new(self.p, self.r, self.echo, self.inv_half2);
             konolige_saturated_wide(&terms, block, n, &mut self.alpha, &mut self.saturated);

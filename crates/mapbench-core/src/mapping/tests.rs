@@ -1042,6 +1042,104 @@ fn wide_vector_model_passes_are_the_baseline_to_the_bit() {
 }
 
 #[test]
+#[allow(clippy::needless_range_loop)] // parallel arrays, indexed as the kernels do
+fn wide_vector_moravec_pass_is_the_cell_by_cell_update() {
+    // Moravec-Elfes's block pass on random classified blocks of random readings and random
+    // prior evidence: its empty evidence and `pO (1 - emp)` are what the cell-by-cell update
+    // gives (moravec_elfes_fast, `emp += pE - emp pE`), bit for bit, for the class-1 cells; the
+    // other cells' evidence is left as it was; each vector width's variant equals the baseline.
+    let mut next = uniforms(43);
+    let me = Params::resolve(Paradigm::MoravecElfes, &[]).unwrap();
+    let half = me.beam_width / 2.0;
+    let levels: Vec<VectorLevel> = [VectorLevel::Avx2, VectorLevel::Avx512]
+        .into_iter()
+        .filter(|&l| (l as u8) <= (detected_level() as u8))
+        .collect();
+    let mut updated = 0;
+    for case in 0..4_000 {
+        let r = 2.0 + 98.0 * next();
+        let c = if case % 3 == 0 { 1.0 } else { next() };
+        let inv = (
+            1.0 / (r - me.range_error - me.min_range),
+            1.0 / me.range_error,
+            1.0 / (half * half),
+        );
+        let terms = MoravecTerms {
+            min_range: me.min_range,
+            half,
+            end: r - me.range_error,
+            r,
+            range_error: me.range_error,
+            inv,
+            c,
+        };
+        let n = 1 + (case % ROW_BLOCK);
+        let mut block = RowBlock {
+            dist: [0.0; ROW_BLOCK],
+            angle: [0.0; ROW_BLOCK],
+            dxs: [0.0; ROW_BLOCK],
+            class: [0; ROW_BLOCK],
+        };
+        let mut prior = [0.0; ROW_BLOCK];
+        for k in 0..n {
+            block.dist[k] = 1.2 * r * next();
+            block.angle[k] = (next() * 2.0 - 1.0) * half * 1.05;
+            block.class[k] = (next() * 4.0) as u8;
+            prior[k] = if k % 4 == 0 { 0.0 } else { next() };
+        }
+        let mut emp = prior;
+        let (mut po, mut done) = ([0.0; ROW_BLOCK], [0u8; ROW_BLOCK]);
+        moravec_block(&terms, &block, n, &mut emp[..n], &mut po, &mut done);
+        for k in 0..n {
+            let (d, a) = (block.dist[k], block.angle[k]);
+            if block.class[k] != 1 {
+                assert_eq!((done[k], emp[k].to_bits()), (0, prior[k].to_bits()));
+                continue;
+            }
+            let (pe, p_o) = models::moravec_elfes_fast(d, a, r, &me, inv);
+            let pe = c * pe;
+            let mut e = prior[k];
+            if pe > 0.0 {
+                e += pe - e * pe;
+                updated += 1;
+            }
+            assert_eq!(done[k], 1);
+            assert_eq!(emp[k].to_bits(), e.to_bits(), "case {case}, cell {k}");
+            assert_eq!(
+                po[k].to_bits(),
+                (p_o * (1.0 - e)).to_bits(),
+                "case {case}, cell {k}"
+            );
+        }
+        for &level in &levels {
+            let mut got = prior;
+            let (mut got_po, mut got_done) = ([0.0; ROW_BLOCK], [0u8; ROW_BLOCK]);
+            moravec_block_at(
+                level,
+                &terms,
+                &block,
+                n,
+                &mut got[..n],
+                &mut got_po,
+                &mut got_done,
+            );
+            for k in 0..n {
+                assert_eq!(got[k].to_bits(), emp[k].to_bits(), "case {case}, {level:?}");
+                assert_eq!(got_done[k], done[k]);
+                if done[k] == 1 {
+                    assert_eq!(
+                        got_po[k].to_bits(),
+                        po[k].to_bits(),
+                        "case {case}, {level:?}"
+                    );
+                }
+            }
+        }
+    }
+    assert!(updated > 10_000, "{updated}");
+}
+
+#[test]
 fn fast_models_are_the_models() {
     // The fast kernel's Moravec-Elfes and Konolige terms (reciprocals instead of divisions,
     // Konolige's density cut at 9 spreads) against the closed forms at 400 000 random cells
