@@ -2049,8 +2049,9 @@ widened! {
 /// 0.01 >= pi / 2 - 0.01`, or a heading beyond 1e4 rad) takes the formula, so the bins are exactly the formula's.
 struct BearingBins {
     n: usize,
-    /// The first boundary's index (the bin below it is `k_lo - 1` mod `n`).
+    /// The first boundary's index (the bin below it is `k_lo - 1` mod `n`, `first`).
     k_lo: i64,
+    first: usize,
     /// The directions `(cos theta_k, sin theta_k)` of the boundaries in the cone's range.
     dirs: [(f64, f64); BearingBins::MOST],
     len: usize,
@@ -2066,6 +2067,7 @@ impl BearingBins {
         let mut me = BearingBins {
             n,
             k_lo: 0,
+            first: 0,
             dirs: [(0.0, 0.0); BearingBins::MOST],
             len: 0,
             fast: false,
@@ -2082,6 +2084,7 @@ impl BearingBins {
             return me;
         }
         me.k_lo = k_lo as i64;
+        me.first = (me.k_lo - 1).rem_euclid(n as i64) as usize;
         let mut k = k_lo;
         while k <= k_hi {
             let (s, c) = (k * step).sin_cos();
@@ -2100,6 +2103,7 @@ impl BearingBins {
     }
 
     /// The bin of the cell at `(dx, dy)` from the sensor, `d` its distance.
+    #[inline(always)]
     fn bin(&self, dx: f64, dy: f64, d: f64) -> usize {
         if !self.fast || d == 0.0 {
             return self.formula(dx, dy); // at the sensor there is no direction
@@ -2114,7 +2118,13 @@ impl BearingBins {
                 return self.formula(dx, dy);
             }
         }
-        (self.k_lo - 1 + passed).rem_euclid(self.n as i64) as usize
+        // `(k_lo - 1 + passed) mod n` from the first bin's `(k_lo - 1) mod n`: the count is
+        // at most `len`, below `n` boundaries, so one or two subtractions instead of a division.
+        let mut bin = self.first + passed as usize;
+        while bin >= self.n {
+            bin -= self.n;
+        }
+        bin
     }
 }
 
