@@ -713,6 +713,17 @@ struct RowBlock {
     class: [u8; ROW_BLOCK],
 }
 
+impl RowBlock {
+    fn new() -> RowBlock {
+        RowBlock {
+            dist: [0.0; ROW_BLOCK],
+            angle: [0.0; ROW_BLOCK],
+            dxs: [0.0; ROW_BLOCK],
+            class: [0; ROW_BLOCK],
+        }
+    }
+}
+
 /// The branch-free part of [`row_fast`] for the `n <= ROW_BLOCK` cells from column `first`:
 /// every cell's distance, angle and class, in two loops the compiler vectorises (the angles in
 /// a loop of their own: its iterations overlap in the processor, where in the first loop the
@@ -865,12 +876,7 @@ fn detected_level() -> VectorLevel {
 /// [`cone_cells`]'s loop (the expressions are the same; tested).
 #[inline(always)]
 fn row_fast(g: &Geometry, base: usize, c0: usize, c1: usize, half: f64, f: &mut impl ConeSink) {
-    let mut block = RowBlock {
-        dist: [0.0; ROW_BLOCK],
-        angle: [0.0; ROW_BLOCK],
-        dxs: [0.0; ROW_BLOCK],
-        class: [0; ROW_BLOCK],
-    };
+    let mut block = RowBlock::new();
     let mut start = c0;
     while start <= c1 {
         let n = (c1 + 1 - start).min(ROW_BLOCK);
@@ -1591,14 +1597,7 @@ impl<const FAST: bool> ConeSink for MatthiesCone<'_, FAST> {
                 t.increment(d, a, r, echo, p, ends)
             }
         } else {
-            let pm = models::matthies_elfes(d, a, r, echo, p);
-            if pm == p.p_min {
-                ends.0
-            } else if pm == p.p_max {
-                ends.1
-            } else {
-                logit(pm)
-            }
+            tables::logit_clamped(models::matthies_elfes(d, a, r, echo, p), p, ends)
         };
         self.add(i, inc);
     }

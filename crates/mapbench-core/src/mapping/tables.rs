@@ -86,39 +86,45 @@ impl Hermite {
     /// at the nearer end's interval, extrapolating).
     #[inline(always)]
     pub fn at(&self, x: f64) -> f64 {
-        let s = (x - self.lo) * self.inv_step;
-        let last = self.nodes.len() - 2;
-        let k = (s.max(0.0) as usize).min(last);
-        let t = s - k as f64;
-        let (y0, m0) = self.nodes[k];
-        let (y1, m1) = self.nodes[k + 1];
-        let t2 = t * t;
-        let t3 = t2 * t;
-        let h01 = 3.0 * t2 - 2.0 * t3;
-        y0 + h01 * (y1 - y0) + (t3 - 2.0 * t2 + t) * m0 + (t3 - t2) * m1
+        let (k, t) = self.locate(x);
+        cubic(t, self.nodes[k], self.nodes[k + 1])
     }
 
     /// [`Hermite::at`], the same expressions, with the node reads unchecked so that a loop of
     /// them compiles to vector gathers (the index is clamped to the table as in `at`).
     #[inline(always)]
     pub fn at_gathered(&self, x: f64) -> f64 {
-        let s = (x - self.lo) * self.inv_step;
-        let last = self.nodes.len() - 2;
-        let k = (s.max(0.0) as usize).min(last);
-        let t = s - k as f64;
+        let (k, t) = self.locate(x);
         // SAFETY: a table has at least two nodes (one interval: asserted in the constructors),
         // so `k <= len - 2` and `k + 1 <= len - 1` index it.
-        let ((y0, m0), (y1, m1)) = unsafe {
+        let (a, b) = unsafe {
             (
                 *self.nodes.get_unchecked(k),
                 *self.nodes.get_unchecked(k + 1),
             )
         };
-        let t2 = t * t;
-        let t3 = t2 * t;
-        let h01 = 3.0 * t2 - 2.0 * t3;
-        y0 + h01 * (y1 - y0) + (t3 - 2.0 * t2 + t) * m0 + (t3 - t2) * m1
+        cubic(t, a, b)
     }
+
+    /// The interval `k` holding `x` (the end intervals beyond the table) and `x`'s position `t`
+    /// in it, in steps.
+    #[inline(always)]
+    fn locate(&self, x: f64) -> (usize, f64) {
+        let s = (x - self.lo) * self.inv_step;
+        let last = self.nodes.len() - 2;
+        let k = (s.max(0.0) as usize).min(last);
+        (k, s - k as f64)
+    }
+}
+
+/// The cubic of the nodes `(y0, step m0)` and `(y1, step m1)` at `t` in `[0, 1]` (see the module
+/// documentation).
+#[inline(always)]
+fn cubic(t: f64, (y0, m0): (f64, f64), (y1, m1): (f64, f64)) -> f64 {
+    let t2 = t * t;
+    let t3 = t2 * t;
+    let h01 = 3.0 * t2 - 2.0 * t3;
+    y0 + h01 * (y1 - y0) + (t3 - 2.0 * t2 + t) * m0 + (t3 - t2) * m1
 }
 
 /// Hermite tables of a function that is smooth between breaks: piece `k` covers `[breaks[k -
@@ -283,12 +289,19 @@ impl MatthiesTables {
             };
         }
         let pm = (0.5 + (conv.at(x) - 0.5) * self.ang.at(u)).clamp(p.p_min, p.p_max);
-        if pm == p.p_min {
-            ends.0
-        } else if pm == p.p_max {
-            ends.1
-        } else {
-            logit(pm)
-        }
+        logit_clamped(pm, p, ends)
+    }
+}
+
+/// `logit(pm)` for a model value `pm` in `[p_min, p_max]`, the ends' `ends = (logit(p_min),
+/// logit(p_max))` worked out once.
+#[inline(always)]
+pub fn logit_clamped(pm: f64, p: &Params, ends: (f64, f64)) -> f64 {
+    if pm == p.p_min {
+        ends.0
+    } else if pm == p.p_max {
+        ends.1
+    } else {
+        logit(pm)
     }
 }

@@ -603,12 +603,7 @@ fn wide_vector_classification_is_the_baseline_to_the_bit() {
     // classes, bit for bit, on random cones and rows (sensor inside and outside the row, on a
     // cell centre, wide and narrow beams, blocks of 1 to 64 cells).
     let mut next = uniforms(97);
-    let blank = || RowBlock {
-        dist: [0.0; ROW_BLOCK],
-        angle: [0.0; ROW_BLOCK],
-        dxs: [0.0; ROW_BLOCK],
-        class: [0; ROW_BLOCK],
-    };
+    let blank = RowBlock::new;
     let same = |a: f64, b: f64| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan());
     let mut compared = 0;
     let mut seen = [false; 4];
@@ -983,12 +978,7 @@ fn wide_vector_model_passes_are_the_baseline_to_the_bit() {
             ko.max_range
         };
         let n = 1 + (case % ROW_BLOCK);
-        let mut block = RowBlock {
-            dist: [0.0; ROW_BLOCK],
-            angle: [0.0; ROW_BLOCK],
-            dxs: [0.0; ROW_BLOCK],
-            class: [0; ROW_BLOCK],
-        };
+        let mut block = RowBlock::new();
         for k in 0..n {
             block.dist[k] = 110.0 * next();
             block.angle[k] = (next() * 2.0 - 1.0) * half * 1.05;
@@ -1074,12 +1064,7 @@ fn wide_vector_moravec_pass_is_the_cell_by_cell_update() {
             c,
         };
         let n = 1 + (case % ROW_BLOCK);
-        let mut block = RowBlock {
-            dist: [0.0; ROW_BLOCK],
-            angle: [0.0; ROW_BLOCK],
-            dxs: [0.0; ROW_BLOCK],
-            class: [0; ROW_BLOCK],
-        };
+        let mut block = RowBlock::new();
         let mut prior = [0.0; ROW_BLOCK];
         for k in 0..n {
             block.dist[k] = 1.2 * r * next();
