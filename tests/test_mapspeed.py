@@ -85,6 +85,15 @@ def test_sonar_presets_are_the_old_kernels_in_every_vector_width(vectors: str) -
     assert got == {k: SONAR_DIGESTS[k] for k in got} and len(got) == 3
 
 
+def test_a_misspelt_vector_cap_is_said() -> None:
+    env = {**os.environ, "MAPBENCH_VECTORS": "AVX2"}
+    proc = subprocess.run(
+        [sys.executable, "-c", "import mapbench"], env=env, capture_output=True, text=True
+    )
+    assert proc.returncode == 0
+    assert "MAPBENCH_VECTORS='AVX2' is not 'avx2' or 'baseline'" in proc.stderr
+
+
 def test_laser_log_odds_is_the_old_kernel_on_a_simulated_run() -> None:
     log = mapbench.sim.simulate("office", rig=LASER180, duration_s=30.0, seed=0)
     grid = build_map(log, "log-odds", resolution_m=0.05)
