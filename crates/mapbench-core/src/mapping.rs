@@ -1255,10 +1255,16 @@ impl GridBuilder {
                     front,
                     sum: 0.0,
                     p: &p,
-                    r,
                     echo,
-                    c,
-                    inv,
+                    terms: MoravecTerms {
+                        min_range: p.min_range,
+                        half: p.beam_width / 2.0,
+                        end: r - p.range_error,
+                        r,
+                        range_error: p.range_error,
+                        inv,
+                        c,
+                    },
                     po: [0.0; ROW_BLOCK],
                     done: [0; ROW_BLOCK],
                 };
@@ -1300,6 +1306,9 @@ impl GridBuilder {
                             ends,
                             blind,
                             c,
+                            front_terms: matthies
+                                .filter(|_| FAST)
+                                .map(|t| MatthiesFront::new(t, &p, r, echo, ends.0)),
                             front_inc: [0.0; ROW_BLOCK],
                             front: [0; ROW_BLOCK],
                         };
@@ -1401,11 +1410,9 @@ struct MoravecCone<'a, const FAST: bool> {
     front: &'a mut Vec<(usize, f64)>,
     sum: f64,
     p: &'a Params,
-    r: f64,
     echo: bool,
-    c: f64,
-    /// `1 / (R - eps - Rmin)`, `1 / eps`, `1 / (w/2)^2` ([`models::moravec_elfes_fast`]).
-    inv: (f64, f64, f64),
+    /// The reading's constants (its range `r`, weight `c` and reciprocals among them).
+    terms: MoravecTerms,
     /// Of the last block: `pO (1 - emp)` where `done` is 1 (see [`moravec_block`]).
     po: [f64; ROW_BLOCK],
     done: [u8; ROW_BLOCK],
@@ -1424,9 +1431,9 @@ impl<const FAST: bool> MoravecCone<'_, FAST> {
 impl<const FAST: bool> ConeSink for MoravecCone<'_, FAST> {
     #[inline(always)]
     fn cell(&mut self, i: usize, d: f64, a: f64, _dx: f64, _dy: f64) {
-        let (p, r, echo) = (self.p, self.r, self.echo);
+        let (p, r, echo) = (self.p, self.terms.r, self.echo);
         let (pe, po) = if FAST {
-            models::moravec_elfes_fast(d, a, r, p, self.inv)
+            models::moravec_elfes_fast(d, a, r, p, self.terms.inv)
         } else {
             let po = if echo {
                 models::moravec_elfes_occupied(d, a, r, p)
@@ -1435,7 +1442,7 @@ impl<const FAST: bool> ConeSink for MoravecCone<'_, FAST> {
             };
             (models::moravec_elfes_empty(d, a, r, p), po)
         };
-        let pe = self.c * pe;
+        let pe = self.terms.c * pe;
         if pe > 0.0 {
             self.emp[i] += pe - self.emp[i] * pe;
         }
@@ -1448,18 +1455,8 @@ impl<const FAST: bool> ConeSink for MoravecCone<'_, FAST> {
     #[inline(always)]
     fn block(&mut self, first: usize, block: &RowBlock, n: usize) {
         if FAST {
-            let p = self.p;
-            let terms = MoravecTerms {
-                min_range: p.min_range,
-                half: p.beam_width / 2.0,
-                end: self.r - p.range_error,
-                r: self.r,
-                range_error: p.range_error,
-                inv: self.inv,
-                c: self.c,
-            };
             let emp = &mut self.emp[first..first + n];
-            moravec_block_wide(&terms, block, n, emp, &mut self.po, &mut self.done);
+            moravec_block_wide(&self.terms, block, n, emp, &mut self.po, &mut self.done);
         }
     }
 
@@ -1566,6 +1563,8 @@ struct MatthiesCone<'a, const FAST: bool> {
     ends: (f64, f64),
     blind: f64,
     c: f64,
+    /// The reading's constants of the front pass (the fast kernel's only).
+    front_terms: Option<MatthiesFront<'a>>,
     /// Of the last block: the increment where `front` is 1 (see [`matthies_front`]).
     front_inc: [f64; ROW_BLOCK],
     front: [u8; ROW_BLOCK],
@@ -1604,9 +1603,8 @@ impl<const FAST: bool> ConeSink for MatthiesCone<'_, FAST> {
 
     #[inline(always)]
     fn block(&mut self, _first: usize, block: &RowBlock, n: usize) {
-        if let (true, Some(t)) = (FAST, self.tables) {
-            let front = MatthiesFront::new(t, self.p, self.r, self.echo, self.ends.0);
-            matthies_front_wide(&front, block, n, &mut self.front_inc, &mut self.front);
+        if let Some(f) = &self.front_terms {
+            matthies_front_wide(f, block, n, &mut self.front_inc, &mut self.front);
         }
     }
 
@@ -1746,7 +1744,7 @@ fn konolige_reading<const FAST: bool>(
         bins: bearings * bands,
         bands,
         band_scale: bands as f64 / p.max_range,
-        inv_half2: 1.0 / (half * half),
+        terms: KonoligeTerms::new(p, r, echo, 1.0 / (half * half)),
         arc: echo && p.hit_credit == 1.0,
         occ: (logistic(-p.l_max), logistic(p.l_max)),
         n,
@@ -1763,6 +1761,7 @@ fn konolige_reading<const FAST: bool>(
         total,
         arc,
         w,
+        bins,
         ..
     } = sink;
     for cell in cone.iter() {
@@ -1782,7 +1781,7 @@ fn konolige_reading<const FAST: bool>(
             cell.index,
             cell.bin,
             lambda,
-            bearings * bands,
+            bins,
         );
     }
 }
@@ -1840,7 +1839,8 @@ struct KonoligeCone<'a, const FAST: bool> {
     bins: usize,
     bands: usize,
     band_scale: f64,
-    inv_half2: f64,
+    /// The reading's constants of the fast terms (`1 / (w/2)^2` among them).
+    terms: KonoligeTerms,
     arc: bool,
     /// The occupancies at the clamps `-l_max` and `l_max`.
     occ: (f64, f64),
@@ -1890,7 +1890,7 @@ impl<const FAST: bool> ConeSink for KonoligeCone<'_, FAST> {
     fn cell(&mut self, index: usize, d: f64, a: f64, dx: f64, dy: f64) {
         let (r, echo, p) = (self.r, self.echo, self.p);
         let (f, dens) = if FAST {
-            models::konolige_first_return_fast(d, a, r, echo, p, self.inv_half2)
+            models::konolige_first_return_fast(d, a, r, echo, p, self.terms.inv_half2)
         } else {
             models::konolige_first_return(d, a, r, echo, p)
         };
@@ -1935,8 +1935,8 @@ impl<const FAST: bool> ConeSink for KonoligeCone<'_, FAST> {
     #[inline(always)]
     fn block(&mut self, _first: usize, block: &RowBlock, n: usize) {
         if FAST {
-            let terms = KonoligeTerms::new(self.p, self.r, self.echo, self.inv_half2);
-            konolige_saturated_wide(&terms, block, n, &mut self.alpha, &mut self.saturated);
+            let t = &self.terms;
+            konolige_saturated_wide(t, block, n, &mut self.alpha, &mut self.saturated);
         }
     }
 
@@ -2048,8 +2048,8 @@ widened! {
 /// 0.01 >= pi / 2 - 0.01`, or a heading beyond 1e4 rad) takes the formula, so the bins are exactly the formula's.
 struct BearingBins {
     n: usize,
-    /// The first boundary's index (the bin below it is `k_lo - 1` mod `n`, `first`).
-    k_lo: i64,
+    /// The bin below the first boundary in the cone's range (`k_lo - 1` mod `n` for the
+    /// boundary index `k_lo`).
     first: usize,
     /// The directions `(cos theta_k, sin theta_k)` of the boundaries in the cone's range.
     dirs: [(f64, f64); BearingBins::MOST],
@@ -2065,7 +2065,6 @@ impl BearingBins {
     fn new(n: usize, heading: f64, half: f64) -> BearingBins {
         let mut me = BearingBins {
             n,
-            k_lo: 0,
             first: 0,
             dirs: [(0.0, 0.0); BearingBins::MOST],
             len: 0,
@@ -2082,8 +2081,7 @@ impl BearingBins {
         if !(k_lo.is_finite() && k_hi.is_finite()) || k_hi - k_lo + 1.0 > Self::MOST as f64 {
             return me;
         }
-        me.k_lo = k_lo as i64;
-        me.first = (me.k_lo - 1).rem_euclid(n as i64) as usize;
+        me.first = (k_lo as i64 - 1).rem_euclid(n as i64) as usize;
         let mut k = k_lo;
         while k <= k_hi {
             let (s, c) = (k * step).sin_cos();
