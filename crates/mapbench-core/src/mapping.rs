@@ -959,32 +959,205 @@ fn ray_cells(
     extent: f64,
     mut f: impl FnMut(usize, f64),
 ) {
+    ray_spans(rows, cols, pose, half_width, extent, |span| {
+        let Span {
+            base,
+            stride,
+            a,
+            b,
+            dy,
+            u,
+            c,
+            s,
+        } = span;
+        for k in a..=b {
+            let dx = k as f64 + 0.5 - u;
+            let along = dx * c + dy * s;
+            if along >= 0.0 && along <= extent && (c * dy - s * dx).abs() <= half_width {
+                f(base + k * stride, along);
+            }
+        }
+    });
+}
+
+/// The candidate cells of one line of a ray's strip ([`ray_spans`]): cells `k` in `a..=b` of
+/// the line, at flat index `base + k stride`, the cell's centre offset `(k + 0.5 - u, dy)`
+/// from the sensor in the line's frame, where the ray runs along the unit vector `(c, s)`. A
+/// cell is the ray's when its centre's `along = dx c + dy s` lies in `[0, extent]` and its
+/// `|c dy - s dx|` is at most the half width: [`ray_cells`]'s test, which the caller makes.
+#[derive(Clone, Copy)]
+struct Span {
+    base: usize,
+    stride: usize,
+    a: usize,
+    b: usize,
+    dy: f64,
+    u: f64,
+    c: f64,
+    s: f64,
+}
+
+/// Calls `f` with the candidate span of every line of the ray's strip ([`ray_cells`]'s
+/// cells, before their exact test), line by line along the ray's major axis.
+#[inline(always)]
+fn ray_spans(
+    rows: usize,
+    cols: usize,
+    pose: (f64, f64, f64),
+    half_width: f64,
+    extent: f64,
+    mut f: impl FnMut(Span),
+) {
     let (u, v, h) = pose;
     let (s, c) = h.sin_cos();
     // Lines along the ray's major axis: rows for a ray nearer the u axis, columns otherwise
     // (the same cells and `s`: the transposed tests are the same sums and products).
     if s.abs() <= c.abs() {
-        strip_lines(rows, cols, (u, v, c, s), half_width, extent, |r, col, t| {
-            f(r * cols + col, t)
-        });
+        strip_lines(
+            rows,
+            cols,
+            (u, v, c, s),
+            half_width,
+            extent,
+            |r, a, b, dy| {
+                f(Span {
+                    base: r * cols,
+                    stride: 1,
+                    a,
+                    b,
+                    dy,
+                    u,
+                    c,
+                    s,
+                })
+            },
+        );
     } else {
-        strip_lines(cols, rows, (v, u, s, c), half_width, extent, |col, r, t| {
-            f(r * cols + col, t)
-        });
+        strip_lines(
+            cols,
+            rows,
+            (v, u, s, c),
+            half_width,
+            extent,
+            |col, a, b, dy| {
+                f(Span {
+                    base: col,
+                    stride: cols,
+                    a,
+                    b,
+                    dy,
+                    u: v,
+                    c: s,
+                    s: c,
+                })
+            },
+        );
     }
 }
 
-/// [`ray_cells`] on lines `0..lines` (a coordinate `y`, the line's centre at `line + 0.5`) of
+/// The laser's log-odds update of the cells of one span ([`Span`]): each candidate that passes
+/// [`ray_cells`]'s test gets `l = clamp(l + c inc)`, `inc` the inverse range sensor model at
+/// its distance along the ray ([`models::inverse_range_sensor_model`] on the axis, with the
+/// reading's constants in `m`), the others keep their value. The same numbers as that
+/// function's cell by cell, without a branch per cell, so that a row's span (contiguous
+/// cells) becomes vector instructions: its cells read, updated where they pass, and written
+/// back.
+#[inline(always)]
+fn laser_span(l: &mut [f64], span: &Span, m: &LaserTerms) {
+    let Span {
+        base,
+        stride,
+        a,
+        b,
+        dy,
+        u,
+        c,
+        s,
+    } = *span;
+    let cross_y = c * dy;
+    let along_y = dy * s;
+    // The model's tests with its reading-wide ones folded in: no cell is in the band of a
+    // no-echo reading (`|along - R| < -1` never holds), nor within the limit off the axis.
+    let (extent, half_width, min_range, r, l_occ, l_free) =
+        (m.extent, m.half_width, m.min_range, m.r, m.l_occ, m.l_free);
+    let band = if m.echo { m.half_thickness } else { -1.0 };
+    let limit = if m.cone { m.limit } else { f64::NEG_INFINITY };
+    let (weight, l_max) = (m.weight, m.l_max);
+    // The cell's new value, or its old one outside the ray.
+    let update = |dx: f64, old: f64| {
+        let along = dx * c + along_y;
+        let inside = (along >= 0.0) & (along <= extent) & ((cross_y - s * dx).abs() <= half_width);
+        let zero = (along < min_range) | (along > limit);
+        let free = if along <= r { l_free } else { 0.0 };
+        let inc = if (along - r).abs() < band {
+            l_occ
+        } else {
+            free
+        };
+        let inc = if zero { 0.0 } else { inc };
+        let new = (old + weight * inc).clamp(-l_max, l_max);
+        if inside {
+            new
+        } else {
+            old
+        }
+    };
+    let mut k = a;
+    while k <= b {
+        let n = (b + 1 - k).min(ROW_BLOCK);
+        let first = k as i64 as f64;
+        // (k + j) as f64 is first + OFFSETS[j], exactly (see OFFSETS).
+        if stride == 1 {
+            let cells = &mut l[base + k..base + k + n];
+            for (j, cell) in cells.iter_mut().enumerate() {
+                *cell = update((first + OFFSETS[j]) + 0.5 - u, *cell);
+            }
+        } else {
+            for (j, &offset) in OFFSETS[..n].iter().enumerate() {
+                let i = base + (k + j) * stride;
+                l[i] = update((first + offset) + 0.5 - u, l[i]);
+            }
+        }
+        k += n;
+    }
+}
+
+widened! {
+    /// [`laser_span`] in the widest vectors this processor has (see [`widened`]).
+    fn laser_span_wide, laser_span_at = laser_span(l: &mut [f64], span: &Span, m: &LaserTerms)
+}
+
+/// One laser reading's constants of [`laser_span`]: [`models::inverse_range_sensor_model`]'s
+/// (`cone` its test of the axis, `limit = min(max_range, R + thickness / 2)`), the strip's
+/// extent and half width, and the reading's weight.
+struct LaserTerms {
+    cone: bool,
+    min_range: f64,
+    limit: f64,
+    echo: bool,
+    r: f64,
+    half_thickness: f64,
+    l_occ: f64,
+    l_free: f64,
+    weight: f64,
+    l_max: f64,
+    extent: f64,
+    half_width: f64,
+}
+
+/// [`ray_spans`] on lines `0..lines` (a coordinate `y`, the line's centre at `line + 0.5`) of
 /// `n` cells each (`x`), for the ray from `(x, y)` along the unit vector `(c, s)`: calls
-/// `f(line, k, t)` for every cell whose centre `(k + 0.5, line + 0.5)` lies within
-/// `half_width` of the ray and at `t` in `[0, extent]` along it.
+/// `f(line, a, b, dy)` with the candidate cells `a..=b` of each line that may hold a cell whose
+/// centre `(k + 0.5, line + 0.5)` lies within `half_width` of the ray and at `t` in `[0,
+/// extent]` along it (every such cell is a candidate), `dy = line + 0.5 - y`.
+#[inline(always)]
 fn strip_lines(
     lines: usize,
     n: usize,
     (u, v, c, s): (f64, f64, f64, f64),
     half_width: f64,
     extent: f64,
-    mut f: impl FnMut(usize, usize, f64),
+    mut f: impl FnMut(usize, usize, usize, f64),
 ) {
     let (rows, cols) = (lines, n);
     let (u1, v1) = (u + extent * c, v + extent * s);
@@ -1004,55 +1177,121 @@ fn strip_lines(
         (-s, half_width, -c), // cross = c dy - s dx <= half_width
         (s, half_width, c),   // cross >= -half_width
     ];
-    let mut lower: [(f64, f64, f64); 4] = [(0.0, 0.0, 0.0); 4];
-    let mut upper: [(f64, f64, f64); 4] = [(0.0, 0.0, 0.0); 4];
-    let mut fixed: [(f64, f64); 4] = [(0.0, 0.0); 4];
+    // At most two of each kind (one per pair of opposite constraints); the unused ones are
+    // neutral: a lower bound of -inf, an upper bound of +inf, a fixed test that always holds.
+    let mut t = StripBounds {
+        lower: [(f64::NEG_INFINITY, 0.0, 1.0); 2],
+        upper: [(f64::INFINITY, 0.0, 1.0); 2],
+        fixed: [(f64::INFINITY, 0.0); 2],
+        box0: c0 as f64 + 0.5 - u,
+        box1: c1 as f64 + 0.5 - u,
+        u,
+        v,
+        c0: c0 as i64,
+        c1: c1 as i64,
+    };
     let (mut nl, mut nu, mut nf) = (0, 0, 0);
     for (k, m0, m1) in constraints {
         if k > 0.0 {
-            upper[nu] = (m0 + SLACK, m1, 1.0 / k);
+            t.upper[nu] = (m0 + SLACK, m1, 1.0 / k);
             nu += 1;
         } else if k < 0.0 {
-            lower[nl] = (m0 + SLACK, m1, 1.0 / k);
+            t.lower[nl] = (m0 + SLACK, m1, 1.0 / k);
             nl += 1;
         } else {
-            fixed[nf] = (m0, m1);
+            t.fixed[nf] = (m0, m1);
             nf += 1;
         }
     }
-    let (box0, box1) = (c0 as f64 + 0.5 - u, c1 as f64 + 0.5 - u);
-    'rows: for r in r0..=r1 {
-        let dy = r as f64 + 0.5 - v;
-        for &(m0, m1) in &fixed[..nf] {
-            if m0 + m1 * dy < -SLACK {
-                continue 'rows;
+    let mut spans = LineSpans::new();
+    let mut start = r0;
+    while start <= r1 {
+        let n = (r1 + 1 - start).min(ROW_BLOCK);
+        strip_bounds_wide(&t, start as i64 as f64, n, &mut spans);
+        for j in 0..n {
+            let (a, b) = (spans.a[j], spans.b[j]);
+            if b >= a {
+                f(start + j, a as usize, b as usize, spans.dy[j]);
             }
         }
-        let (mut x0, mut x1) = (box0, box1);
-        for &(m0, m1, inv) in &lower[..nl] {
-            x0 = x0.max((m0 + m1 * dy) * inv);
-        }
-        for &(m0, m1, inv) in &upper[..nu] {
-            x1 = x1.min((m0 + m1 * dy) * inv);
-        }
-        if x0 > x1 + 2.0 * SLACK {
-            continue;
-        }
-        // The candidate columns, by truncation (at most one cell wider than the span of
-        // cell centres in [x0, x1], which the exact test trims).
-        let a = ((u + x0 - SLACK - 0.5) as i64).max(c0 as i64) as usize;
-        let b = ((u + x1 + SLACK + 0.5) as i64).min(c1 as i64);
-        if b < a as i64 {
-            continue;
-        }
-        for col in a..=b as usize {
-            let dx = col as f64 + 0.5 - u;
-            let along = dx * c + dy * s;
-            if along >= 0.0 && along <= extent && (c * dy - s * dx).abs() <= half_width {
-                f(r, col, along);
-            }
+        start += n;
+    }
+}
+
+/// [`strip_lines`]' constraints of one ray: per line, the lower and upper bounds `(m0 + m1
+/// dy) inv` of the cells' `dx` and the tests `m0 + m1 dy >= -SLACK` that decide a whole line
+/// (see there), the box's first and last cell centres `box0`, `box1` (offsets from `u`), the
+/// ray's origin `(u, v)` and the box's first and last cells.
+struct StripBounds {
+    lower: [(f64, f64, f64); 2],
+    upper: [(f64, f64, f64); 2],
+    fixed: [(f64, f64); 2],
+    box0: f64,
+    box1: f64,
+    u: f64,
+    v: f64,
+    c0: i64,
+    c1: i64,
+}
+
+/// Of a block of lines: each line's candidate cells `a..=b` (`b < a`: none) and `dy`.
+struct LineSpans {
+    a: [i64; ROW_BLOCK],
+    b: [i64; ROW_BLOCK],
+    dy: [f64; ROW_BLOCK],
+}
+
+impl LineSpans {
+    fn new() -> LineSpans {
+        LineSpans {
+            a: [0; ROW_BLOCK],
+            b: [0; ROW_BLOCK],
+            dy: [0.0; ROW_BLOCK],
         }
     }
+}
+
+/// [`strip_lines`]' candidate span of each of the `n <= ROW_BLOCK` lines from line `first`,
+/// without branches so that the compiler vectorises it: the same bounds, in the same
+/// arithmetic, as a loop over the constraints line by line (the neutral constraints change
+/// nothing: `max` and `min` are exact).
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // one index over three arrays, which LLVM vectorises
+fn strip_bounds(t: &StripBounds, first: f64, n: usize, out: &mut LineSpans) {
+    const SLACK: f64 = 1e-6;
+    for j in 0..n {
+        // (first + j) as f64 + 0.5 - v, exactly (see OFFSETS).
+        let dy = (first + OFFSETS[j]) + 0.5 - t.v;
+        let mut skip = false;
+        for &(m0, m1) in &t.fixed {
+            skip |= m0 + m1 * dy < -SLACK;
+        }
+        let (mut x0, mut x1) = (t.box0, t.box1);
+        for &(m0, m1, inv) in &t.lower {
+            x0 = x0.max((m0 + m1 * dy) * inv);
+        }
+        for &(m0, m1, inv) in &t.upper {
+            x1 = x1.min((m0 + m1 * dy) * inv);
+        }
+        skip |= x0 > x1 + 2.0 * SLACK;
+        // The candidate cells, by truncation (at most one cell wider than the span of cell
+        // centres in [x0, x1], which the exact test trims).
+        let a = ((t.u + x0 - SLACK - 0.5) as i64).max(t.c0);
+        let b = ((t.u + x1 + SLACK + 0.5) as i64).min(t.c1);
+        out.a[j] = a;
+        out.b[j] = if skip { a - 1 } else { b };
+        out.dy[j] = dy;
+    }
+}
+
+widened! {
+    /// [`strip_bounds`] in the widest vectors this processor has (see [`widened`]).
+    fn strip_bounds_wide, strip_bounds_at = strip_bounds(
+        t: &StripBounds,
+        first: f64,
+        n: usize,
+        out: &mut LineSpans,
+    )
 }
 
 /// What the builder keeps per cell.
@@ -1330,10 +1569,37 @@ impl GridBuilder {
                     }
                     Paradigm::LogOddsLaser => {
                         let extent = (r + p.thickness / 2.0).min(p.max_range);
-                        ray_cells(rows, cols, pose, p.ray_width / 2.0, extent, |i, s| {
-                            let inc = models::inverse_range_sensor_model(s, 0.0, r, echo, &p);
-                            l[i] = clamp(l[i] + c * inc);
-                        });
+                        let half_width = p.ray_width / 2.0;
+                        if FAST {
+                            let m = LaserTerms {
+                                cone: 0.0f64 <= p.beam_width / 2.0,
+                                min_range: p.min_range,
+                                limit: p.max_range.min(r + p.thickness / 2.0),
+                                echo,
+                                r,
+                                half_thickness: p.thickness / 2.0,
+                                l_occ: p.l_occ,
+                                l_free: p.l_free,
+                                weight: c,
+                                l_max: p.l_max,
+                                extent,
+                                half_width,
+                            };
+                            ray_spans(rows, cols, pose, half_width, extent, |span| {
+                                // Short spans (most lines of an oblique ray) without the
+                                // dispatch to the wide variant.
+                                if span.b - span.a < 8 {
+                                    laser_span(l, &span, &m)
+                                } else {
+                                    laser_span_wide(l, &span, &m)
+                                }
+                            });
+                        } else {
+                            ray_cells(rows, cols, pose, half_width, extent, |i, s| {
+                                let inc = models::inverse_range_sensor_model(s, 0.0, r, echo, &p);
+                                l[i] = clamp(l[i] + c * inc);
+                            });
+                        }
                     }
                     Paradigm::MoravecElfes | Paradigm::Konolige => {
                         unreachable!("{kind:?} has its own state")

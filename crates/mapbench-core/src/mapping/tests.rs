@@ -753,6 +753,160 @@ fn ray_cells_equal_the_box_test() {
 }
 
 #[test]
+fn laser_spans_are_the_cell_by_cell_update() {
+    // The laser's span update (`laser_span`, in the baseline build and in every vector width
+    // this processor has) against the update before it, cell by cell through `ray_cells`:
+    // the same log-odds to the bit, on random rays over a 40 x 50 grid of random log-odds
+    // (some at the clamps, some -0.0), widths from a sliver to several cells, echoes and
+    // no-echoes, readings short of and past the extent, weights in [0, 1].
+    let mut next = uniforms(41);
+    let (rows, cols) = (40, 50);
+    let mut changed = 0usize;
+    for k in 0..6000 {
+        let (u, v, h) = random_sensor(&mut next, k, 16.0);
+        let mut p = Params::resolve(Paradigm::LogOddsLaser, &[]).unwrap();
+        p.ray_width = match k % 4 {
+            0 => 1.0,
+            1 => 0.2,
+            _ => 1e-3 + next() * 4.0,
+        };
+        p.thickness = 0.5 + 2.0 * next();
+        p.min_range = if k % 3 == 0 { 0.0 } else { 3.0 * next() };
+        p.max_range = 10.0 + 60.0 * next();
+        // Off the axis (a beam narrower than 0, which the parameters' check refuses): the
+        // model gives 0 everywhere, and the cells inside still take `clamp(l + 0)`.
+        p.beam_width = if k % 11 == 0 { -1.0 } else { 0.0 };
+        let r = if k % 5 == 0 {
+            p.max_range
+        } else {
+            next() * 1.2 * p.max_range
+        };
+        let echo = r < p.max_range;
+        let weight = if k % 2 == 0 { 1.0 } else { next() };
+        let extent = (r + p.thickness / 2.0).min(p.max_range);
+        let half_width = p.ray_width / 2.0;
+        let start: Vec<f64> = (0..rows * cols)
+            .map(|i| match (i + k) % 9 {
+                0 => p.l_max,
+                1 => -p.l_max,
+                2 => -0.0,
+                _ => (next() * 2.0 - 1.0) * p.l_max,
+            })
+            .collect();
+        let mut want = start.clone();
+        ray_cells(rows, cols, (u, v, h), half_width, extent, |i, s| {
+            let inc = models::inverse_range_sensor_model(s, 0.0, r, echo, &p);
+            want[i] = (want[i] + weight * inc).clamp(-p.l_max, p.l_max);
+        });
+        let m = LaserTerms {
+            cone: 0.0f64 <= p.beam_width / 2.0,
+            min_range: p.min_range,
+            limit: p.max_range.min(r + p.thickness / 2.0),
+            echo,
+            r,
+            half_thickness: p.thickness / 2.0,
+            l_occ: p.l_occ,
+            l_free: p.l_free,
+            weight,
+            l_max: p.l_max,
+            extent,
+            half_width,
+        };
+        let mut levels = vec![VectorLevel::Baseline];
+        for level in [VectorLevel::Avx2, VectorLevel::Avx512] {
+            if (level as u8) <= (detected_level() as u8) {
+                levels.push(level);
+            }
+        }
+        for level in levels {
+            let mut got = start.clone();
+            ray_spans(rows, cols, (u, v, h), half_width, extent, |span| {
+                laser_span_at(level, &mut got, &span, &m)
+            });
+            let same = got
+                .iter()
+                .zip(&want)
+                .all(|(a, b)| a.to_bits() == b.to_bits());
+            assert!(
+                same,
+                "{level:?}: pose ({u}, {v}, {h}), width {}, r {r}",
+                p.ray_width
+            );
+        }
+        changed += want
+            .iter()
+            .zip(&start)
+            .filter(|(a, b)| a.to_bits() != b.to_bits())
+            .count();
+    }
+    assert!(changed > 20_000, "the rays updated only {changed} cells"); // 59 383 here
+}
+
+#[test]
+fn wide_strip_bounds_are_the_baseline_to_the_bit() {
+    // `strip_bounds` in the AVX2 and AVX-512 variants this processor has: the same spans and
+    // offsets as the baseline build's on random rays' constraints, blocks of 1 to 64 lines.
+    let mut next = uniforms(43);
+    for k in 0..20_000 {
+        let pick = |x: f64, k: usize| if k % 5 == 0 { 0.0 } else { x };
+        let t = StripBounds {
+            lower: [
+                (
+                    next() * 40.0 - 20.0,
+                    pick(next() * 2.0 - 1.0, k),
+                    1.0 / (next() - 1.5),
+                ),
+                if k % 3 == 0 {
+                    (f64::NEG_INFINITY, 0.0, 1.0)
+                } else {
+                    (next() * 9.0, next(), -2.0)
+                },
+            ],
+            upper: [
+                (
+                    next() * 40.0 - 20.0,
+                    next() * 2.0 - 1.0,
+                    1.0 / (next() + 0.5),
+                ),
+                if k % 4 == 0 {
+                    (f64::INFINITY, 0.0, 1.0)
+                } else {
+                    (next() * 9.0, -next(), 3.0)
+                },
+            ],
+            fixed: [
+                if k % 7 == 0 {
+                    (next() - 0.5, next() - 0.5)
+                } else {
+                    (f64::INFINITY, 0.0)
+                },
+                (f64::INFINITY, 0.0),
+            ],
+            box0: -20.0 * next(),
+            box1: 20.0 * next(),
+            u: 30.0 * next(),
+            v: 30.0 * next(),
+            c0: (10.0 * next()) as i64,
+            c1: 20 + (30.0 * next()) as i64,
+        };
+        let first = (next() * 60.0).floor();
+        let n = 1 + (next() * ROW_BLOCK as f64) as usize % ROW_BLOCK;
+        let mut want = LineSpans::new();
+        strip_bounds(&t, first, n, &mut want);
+        for level in [VectorLevel::Avx2, VectorLevel::Avx512] {
+            if (level as u8) <= (detected_level() as u8) {
+                let mut got = LineSpans::new();
+                strip_bounds_at(level, &t, first, n, &mut got);
+                assert_eq!(got.a[..n], want.a[..n], "{level:?} case {k}");
+                assert_eq!(got.b[..n], want.b[..n], "{level:?} case {k}");
+                let dy = |s: &LineSpans| s.dy[..n].iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(dy(&got), dy(&want), "{level:?} case {k}");
+            }
+        }
+    }
+}
+
+#[test]
 fn bearing_bins_equal_the_formula() {
     // Cells of random cones (sensors at cell centres, corners, edges and anywhere; headings on
     // the bin boundaries, the axes and the diagonals, and anywhere, also far from 0), for every
