@@ -1122,9 +1122,194 @@ fn laser_span(l: &mut [f64], span: &Span, m: &LaserTerms) {
     }
 }
 
+/// Cells of a grid row that [`laser_ray`] updates at once.
+const WINDOW: usize = 8;
+
+/// The laser's log-odds update of one ray ([`laser_span`]'s, cell for cell) in windows of
+/// [`WINDOW`] contiguous cells of a grid row, each a few vector instructions: for a ray nearer
+/// the `u` axis, its lines are rows and a window covers up to 8 cells of a line's span; for one
+/// nearer the `v` axis, its lines are columns, and a window covers a row of a group of 8
+/// consecutive lines, from the lowest to the highest candidate row of the group. Every cell of
+/// a window takes [`ray_cells`]' exact test (a cell outside the lines' candidate spans fails
+/// it: the spans hold every cell that passes), and each cell of the ray is assigned to one
+/// window only, so it is updated once, as in [`laser_span`]. Grids narrower than a window take
+/// [`laser_span`].
+#[inline(always)]
+fn laser_ray(l: &mut [f64], rows: usize, cols: usize, pose: (f64, f64, f64), m: &LaserTerms) {
+    let (u, v, h) = pose;
+    let (s, c) = h.sin_cos();
+    let (half_width, extent) = (m.half_width, m.extent);
+    if cols < WINDOW {
+        ray_spans(rows, cols, pose, half_width, extent, |span| {
+            laser_span(l, &span, m)
+        });
+        return;
+    }
+    let t = LaserWindow::new(m);
+    // The lines' spans block by block, in this function's body (no closure: a closure would be
+    // compiled apart, without the wide variant's vector instructions).
+    let row_major = s.abs() <= c.abs();
+    let prepared = if row_major {
+        strip_prepare(rows, cols, (u, v, c, s), half_width, extent)
+    } else {
+        strip_prepare(cols, rows, (v, u, s, c), half_width, extent)
+    };
+    let Some((bounds, r0, r1)) = prepared else {
+        return;
+    };
+    let mut spans = LineSpans::new();
+    // Lines are columns: the group of WINDOW lines being gathered, (first column, rows lo..=hi).
+    let mut group: Option<(usize, usize, usize)> = None;
+    let mut start = r0;
+    while start <= r1 {
+        let n = (r1 + 1 - start).min(ROW_BLOCK);
+        strip_bounds(&bounds, start as i64 as f64, n, &mut spans);
+        for j in 0..n {
+            let (a, b) = (spans.a[j], spans.b[j]);
+            if b < a {
+                continue;
+            }
+            let (line, a, b) = (start + j, a as usize, b as usize);
+            if row_major {
+                let dy = spans.dy[j];
+                let mut k = a;
+                while k <= b {
+                    let first = k.min(cols - WINDOW);
+                    let hi = b.min(first + WINDOW - 1);
+                    let mut dx = [0.0; WINDOW];
+                    let mut mine = [false; WINDOW];
+                    let at = first as i64 as f64;
+                    for q in 0..WINDOW {
+                        dx[q] = (at + OFFSETS[q]) + 0.5 - u;
+                        mine[q] = (first + q >= k) & (first + q <= hi);
+                    }
+                    let i = line * cols + first;
+                    t.update(&mut l[i..i + WINDOW], &dx, &[dy; WINDOW], &mine, (c, s));
+                    k = hi + 1;
+                }
+            } else {
+                // Groups of WINDOW columns from the strip's first line r0.
+                let g0 = r0 + (line - r0) / WINDOW * WINDOW;
+                group = match group {
+                    Some((g, lo, hi)) if g == g0 => Some((g, lo.min(a), hi.max(b))),
+                    Some(done) => {
+                        t.columns(l, cols, done, (u, v), (s, c));
+                        Some((g0, a, b))
+                    }
+                    None => Some((g0, a, b)),
+                };
+            }
+        }
+        start += n;
+    }
+    if let Some(done) = group {
+        t.columns(l, cols, done, (u, v), (s, c));
+    }
+}
+
+/// One laser reading's constants of [`laser_ray`]'s windows, the model's tests with the
+/// reading-wide ones folded in (as in [`laser_span`]).
+struct LaserWindow {
+    extent: f64,
+    half_width: f64,
+    min_range: f64,
+    limit: f64,
+    r: f64,
+    band: f64,
+    l_occ: f64,
+    l_free: f64,
+    weight: f64,
+    l_max: f64,
+}
+
+impl LaserWindow {
+    fn new(m: &LaserTerms) -> LaserWindow {
+        LaserWindow {
+            extent: m.extent,
+            half_width: m.half_width,
+            min_range: m.min_range,
+            limit: if m.cone { m.limit } else { f64::NEG_INFINITY },
+            r: m.r,
+            band: if m.echo { m.half_thickness } else { -1.0 },
+            l_occ: m.l_occ,
+            l_free: m.l_free,
+            weight: m.weight,
+            l_max: m.l_max,
+        }
+    }
+
+    /// The windows of a group of WINDOW lines that are columns `g0..g0 + WINDOW` of the grid
+    /// (a ray nearer the `v` axis), one per grid row from `lo` to `hi`: the strip's frame is
+    /// the grid's transposed, its line offset `dy = col + 0.5 - u`, its cells' `dx = row + 0.5 -
+    /// v`, its direction `(s, c)`.
+    #[inline(always)]
+    fn columns(
+        &self,
+        l: &mut [f64],
+        cols: usize,
+        (g0, lo, hi): (usize, usize, usize),
+        (u, v): (f64, f64),
+        sc: (f64, f64),
+    ) {
+        let first = g0.min(cols - WINDOW);
+        let mut dy = [0.0; WINDOW];
+        let mut mine = [false; WINDOW];
+        let at = first as i64 as f64;
+        for q in 0..WINDOW {
+            dy[q] = (at + OFFSETS[q]) + 0.5 - u;
+            mine[q] = (first + q >= g0) & (first + q < g0 + WINDOW);
+        }
+        for row in lo..=hi {
+            let dx = row as i64 as f64 + 0.5 - v;
+            let i = row * cols + first;
+            self.update(&mut l[i..i + WINDOW], &[dx; WINDOW], &dy, &mine, sc);
+        }
+    }
+
+    /// The window's cells `cells[j]` at offsets `(dx[j], dy[j])` in the strip's frame (the ray
+    /// along `(c, s)`): `clamp(l + weight inc)` for those of `mine` inside the ray, the others
+    /// as they are. [`laser_span`]'s expressions, in the same order.
+    #[inline(always)]
+    #[allow(clippy::needless_range_loop)] // one index over four arrays, which LLVM vectorises
+    fn update(
+        &self,
+        cells: &mut [f64],
+        dx: &[f64; WINDOW],
+        dy: &[f64; WINDOW],
+        mine: &[bool; WINDOW],
+        (c, s): (f64, f64),
+    ) {
+        let cells: &mut [f64; WINDOW] = cells.try_into().expect("a window of WINDOW cells");
+        for j in 0..WINDOW {
+            let (dx, dy, old) = (dx[j], dy[j], cells[j]);
+            let along = dx * c + dy * s;
+            let inside = mine[j]
+                & (along >= 0.0)
+                & (along <= self.extent)
+                & ((c * dy - s * dx).abs() <= self.half_width);
+            let zero = (along < self.min_range) | (along > self.limit);
+            let free = if along <= self.r { self.l_free } else { 0.0 };
+            let inc = if (along - self.r).abs() < self.band {
+                self.l_occ
+            } else {
+                free
+            };
+            let inc = if zero { 0.0 } else { inc };
+            let new = (old + self.weight * inc).clamp(-self.l_max, self.l_max);
+            cells[j] = if inside { new } else { old };
+        }
+    }
+}
+
 widened! {
-    /// [`laser_span`] in the widest vectors this processor has (see [`widened`]).
-    fn laser_span_wide, laser_span_at = laser_span(l: &mut [f64], span: &Span, m: &LaserTerms)
+    /// [`laser_ray`] in the widest vectors this processor has (see [`widened`]).
+    fn laser_ray_wide, laser_ray_at = laser_ray(
+        l: &mut [f64],
+        rows: usize,
+        cols: usize,
+        pose: (f64, f64, f64),
+        m: &LaserTerms,
+    )
 }
 
 /// One laser reading's constants of [`laser_span`]: [`models::inverse_range_sensor_model`]'s
@@ -1154,19 +1339,43 @@ struct LaserTerms {
 fn strip_lines(
     lines: usize,
     n: usize,
-    (u, v, c, s): (f64, f64, f64, f64),
+    ray: (f64, f64, f64, f64),
     half_width: f64,
     extent: f64,
     mut f: impl FnMut(usize, usize, usize, f64),
 ) {
+    let Some((t, r0, r1)) = strip_prepare(lines, n, ray, half_width, extent) else {
+        return;
+    };
+    let mut spans = LineSpans::new();
+    let mut start = r0;
+    while start <= r1 {
+        let n = (r1 + 1 - start).min(ROW_BLOCK);
+        strip_bounds_wide(&t, start as i64 as f64, n, &mut spans);
+        for j in 0..n {
+            let (a, b) = (spans.a[j], spans.b[j]);
+            if b >= a {
+                f(start + j, a as usize, b as usize, spans.dy[j]);
+            }
+        }
+        start += n;
+    }
+}
+
+/// [`strip_lines`]' constraints of the ray and its lines `r0..=r1` (`None`: the ray's box
+/// misses the grid).
+#[inline(always)]
+fn strip_prepare(
+    lines: usize,
+    n: usize,
+    (u, v, c, s): (f64, f64, f64, f64),
+    half_width: f64,
+    extent: f64,
+) -> Option<(StripBounds, usize, usize)> {
     let (rows, cols) = (lines, n);
     let (u1, v1) = (u + extent * c, v + extent * s);
-    let Some((c0, c1)) = span(u.min(u1) - half_width, u.max(u1) + half_width, cols) else {
-        return;
-    };
-    let Some((r0, r1)) = span(v.min(v1) - half_width, v.max(v1) + half_width, rows) else {
-        return;
-    };
+    let (c0, c1) = span(u.min(u1) - half_width, u.max(u1) + half_width, cols)?;
+    let (r0, r1) = span(v.min(v1) - half_width, v.max(v1) + half_width, rows)?;
     const SLACK: f64 = 1e-6;
     // Each constraint `k dx <= m0 + m1 dy` bounds dx on one side for a row (k != 0), at
     // `(m0 + m1 dy) / k`, widened by the slack (and computed with the reciprocal of `k`:
@@ -1203,19 +1412,7 @@ fn strip_lines(
             nf += 1;
         }
     }
-    let mut spans = LineSpans::new();
-    let mut start = r0;
-    while start <= r1 {
-        let n = (r1 + 1 - start).min(ROW_BLOCK);
-        strip_bounds_wide(&t, start as i64 as f64, n, &mut spans);
-        for j in 0..n {
-            let (a, b) = (spans.a[j], spans.b[j]);
-            if b >= a {
-                f(start + j, a as usize, b as usize, spans.dy[j]);
-            }
-        }
-        start += n;
-    }
+    Some((t, r0, r1))
 }
 
 /// [`strip_lines`]' constraints of one ray: per line, the lower and upper bounds `(m0 + m1
@@ -1585,15 +1782,7 @@ impl GridBuilder {
                                 extent,
                                 half_width,
                             };
-                            ray_spans(rows, cols, pose, half_width, extent, |span| {
-                                // Short spans (most lines of an oblique ray) without the
-                                // dispatch to the wide variant.
-                                if span.b - span.a < 8 {
-                                    laser_span(l, &span, &m)
-                                } else {
-                                    laser_span_wide(l, &span, &m)
-                                }
-                            });
+                            laser_ray_wide(l, rows, cols, pose, &m);
                         } else {
                             ray_cells(rows, cols, pose, half_width, extent, |i, s| {
                                 let inc = models::inverse_range_sensor_model(s, 0.0, r, echo, &p);

@@ -754,15 +754,22 @@ fn ray_cells_equal_the_box_test() {
 
 #[test]
 fn laser_spans_are_the_cell_by_cell_update() {
-    // The laser's span update (`laser_span`, in the baseline build and in every vector width
-    // this processor has) against the update before it, cell by cell through `ray_cells`:
+    // The laser's update by windows (`laser_ray`, in the baseline build and in every vector
+    // width this processor has) against the update before it, cell by cell through `ray_cells`:
     // the same log-odds to the bit, on random rays over a 40 x 50 grid of random log-odds
     // (some at the clamps, some -0.0), widths from a sliver to several cells, echoes and
     // no-echoes, readings short of and past the extent, weights in [0, 1].
     let mut next = uniforms(41);
-    let (rows, cols) = (40, 50);
     let mut changed = 0usize;
-    for k in 0..6000 {
+    for k in 0..8000 {
+        // Mostly a 40 x 50 grid; some grids narrower or lower than a window (8 cells), or
+        // just one wide, where the windows meet the grid's edges.
+        let (rows, cols) = match k % 8 {
+            0 => (9, 5),
+            1 => (6, 8),
+            2 => (30, 9),
+            _ => (40, 50),
+        };
         let (u, v, h) = random_sensor(&mut next, k, 16.0);
         let mut p = Params::resolve(Paradigm::LogOddsLaser, &[]).unwrap();
         p.ray_width = match k % 4 {
@@ -820,9 +827,7 @@ fn laser_spans_are_the_cell_by_cell_update() {
         }
         for level in levels {
             let mut got = start.clone();
-            ray_spans(rows, cols, (u, v, h), half_width, extent, |span| {
-                laser_span_at(level, &mut got, &span, &m)
-            });
+            laser_ray_at(level, &mut got, rows, cols, (u, v, h), &m);
             let same = got
                 .iter()
                 .zip(&want)
