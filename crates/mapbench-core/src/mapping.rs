@@ -103,7 +103,10 @@
 //! divisions per cell ([`models::moravec_elfes_fast`], [`models::konolige_first_return_fast`]),
 //! Matthies and Elfes's terms from [`tables::MatthiesTables`], Konolige's density dropped beyond
 //! [`models::KONOLIGE_DENSITY_NEGLIGIBLE`] spreads, and Konolige's cells without density updated
-//! in the first pass over the cone (their ratio does not depend on the others').
+//! in the first pass over the cone (their ratio does not depend on the others'). The plain
+//! log-odds models change no rounding at all: the sonar's cells decided inside the cone are
+//! updated a row block at a time ([`log_odds_block`]), the laser's a window of 8 contiguous
+//! cells at a time ([`laser_ray`]), with the same expressions as cell by cell.
 //!
 //! # Parameters
 //!
@@ -1752,17 +1755,20 @@ impl GridBuilder {
                     }
                     Paradigm::LogOddsSonar => {
                         let extent = (r + p.thickness / 2.0).min(p.max_range);
-                        cone_cells::<false, FAST>(
-                            rows,
-                            cols,
-                            pose,
-                            half,
-                            extent,
-                            &mut |i, d, a, _, _| {
-                                let inc = models::inverse_range_sensor_model(d, a, r, echo, &p);
-                                l[i] = clamp(l[i] + c * inc);
-                            },
-                        );
+                        let mut sink = LogOddsCone::<FAST> {
+                            l,
+                            p: &p,
+                            r,
+                            echo,
+                            c,
+                            terms: LogOddsTerms::new(&p, r, echo, c),
+                            done: [false; ROW_BLOCK],
+                        };
+                        // With the angles (the fast row pass and its vector update): the
+                        // model reads the angle only to test it against the cone, which every
+                        // cell handed over passes, so the cells and increments are those of
+                        // the pass without angles.
+                        cone_cells::<true, FAST>(rows, cols, pose, half, extent, &mut sink);
                     }
                     Paradigm::LogOddsLaser => {
                         let extent = (r + p.thickness / 2.0).min(p.max_range);
@@ -2071,6 +2077,120 @@ impl<const FAST: bool> ConeSink for MatthiesCone<'_, FAST> {
             self.cell(i, d, a, dx, dy);
         }
     }
+}
+
+/// The plain log-odds model's sink ([`models::inverse_range_sensor_model`], `l = clamp(l + c
+/// inc)` a cell): in the fast kernel, the cells of each classified block decided inside the
+/// cone (class 1) are updated in vector instructions first ([`log_odds_block`]: a row's block
+/// is contiguous in the grid), the others (the sensor's own cell, the undecided edge cells)
+/// cell by cell after; each cell is updated once, so the order is free.
+struct LogOddsCone<'a, const FAST: bool> {
+    l: &'a mut [f64],
+    p: &'a Params,
+    r: f64,
+    echo: bool,
+    c: f64,
+    terms: LogOddsTerms,
+    /// Of the last block: the cells [`log_odds_block`] has updated.
+    done: [bool; ROW_BLOCK],
+}
+
+impl<const FAST: bool> ConeSink for LogOddsCone<'_, FAST> {
+    #[inline(always)]
+    fn cell(&mut self, i: usize, d: f64, a: f64, _dx: f64, _dy: f64) {
+        let p = self.p;
+        let inc = models::inverse_range_sensor_model(d, a, self.r, self.echo, p);
+        self.l[i] = (self.l[i] + self.c * inc).clamp(-p.l_max, p.l_max);
+    }
+
+    #[inline(always)]
+    fn block(&mut self, first: usize, block: &RowBlock, n: usize) {
+        if FAST {
+            let cells = &mut self.l[first..first + n];
+            log_odds_block_wide(&self.terms, block, n, cells, &mut self.done);
+        }
+    }
+
+    #[inline(always)]
+    fn block_cell(&mut self, k: usize, i: usize, d: f64, a: f64, dx: f64, dy: f64) {
+        if FAST && self.done[k] {
+            return;
+        }
+        self.cell(i, d, a, dx, dy)
+    }
+}
+
+/// One reading's constants of [`log_odds_block`]: [`models::inverse_range_sensor_model`]'s
+/// tests (`half = beam_width / 2`, `limit = min(max_range, R + thickness / 2)`, `band` half
+/// the thickness for an echo and -1 for none, which no `|d - R|` is below), its values, the
+/// reading's weight and the clamp.
+struct LogOddsTerms {
+    half: f64,
+    min_range: f64,
+    limit: f64,
+    r: f64,
+    band: f64,
+    l_occ: f64,
+    l_free: f64,
+    weight: f64,
+    l_max: f64,
+}
+
+impl LogOddsTerms {
+    fn new(p: &Params, r: f64, echo: bool, weight: f64) -> LogOddsTerms {
+        LogOddsTerms {
+            half: p.beam_width / 2.0,
+            min_range: p.min_range,
+            limit: p.max_range.min(r + p.thickness / 2.0),
+            r,
+            band: if echo { p.thickness / 2.0 } else { -1.0 },
+            l_occ: p.l_occ,
+            l_free: p.l_free,
+            weight,
+            l_max: p.l_max,
+        }
+    }
+}
+
+/// The update of the cells of a classified block decided inside the cone (class 1; `done[k]`
+/// then, the others keep their value and take the scalar path): the model's expressions
+/// without branches, the same numbers to the bit in any vector width.
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // one index over four arrays, which LLVM vectorises
+fn log_odds_block(
+    t: &LogOddsTerms,
+    block: &RowBlock,
+    n: usize,
+    cells: &mut [f64],
+    done: &mut [bool; ROW_BLOCK],
+) {
+    let n = n.min(ROW_BLOCK).min(cells.len());
+    for k in 0..n {
+        let (d, a, old) = (block.dist[k], block.angle[k], cells[k]);
+        let zero = (a.abs() > t.half) | (d < t.min_range) | (d > t.limit);
+        let free = if d <= t.r { t.l_free } else { 0.0 };
+        let inc = if (d - t.r).abs() < t.band {
+            t.l_occ
+        } else {
+            free
+        };
+        let inc = if zero { 0.0 } else { inc };
+        let new = (old + t.weight * inc).clamp(-t.l_max, t.l_max);
+        let inside = block.class[k] == 1;
+        cells[k] = if inside { new } else { old };
+        done[k] = inside;
+    }
+}
+
+widened! {
+    /// [`log_odds_block`] in the widest vectors this processor has (see [`widened`]).
+    fn log_odds_block_wide, log_odds_block_at = log_odds_block(
+        t: &LogOddsTerms,
+        block: &RowBlock,
+        n: usize,
+        cells: &mut [f64],
+        done: &mut [bool; ROW_BLOCK],
+    )
 }
 
 /// What [`matthies_front`] needs of one reading: where its front ends (`x = d - r` at most

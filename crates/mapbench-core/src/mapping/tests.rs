@@ -848,6 +848,79 @@ fn laser_spans_are_the_cell_by_cell_update() {
 }
 
 #[test]
+#[allow(clippy::needless_range_loop)] // one index over the block's arrays and the cells
+fn wide_log_odds_block_is_the_cell_by_cell_update() {
+    // The plain log-odds model's block pass (`log_odds_block`, the baseline build and every
+    // vector width this processor has) on random blocks: the cells decided inside (class 1)
+    // take `clamp(l + c inc)` with `inc` = inverse_range_sensor_model, to the bit; the others
+    // keep their value (some at the clamps or -0.0) and are left to the scalar path.
+    let mut next = uniforms(47);
+    let mut updated = 0usize;
+    for case in 0..20_000 {
+        let mut p = Params::resolve(Paradigm::LogOddsSonar, &[]).unwrap();
+        p.thickness = 0.5 + 3.0 * next();
+        p.min_range = 3.0 * next();
+        let r = if case % 4 == 0 {
+            p.max_range
+        } else {
+            next() * 1.1 * p.max_range
+        };
+        let echo = r < p.max_range;
+        let weight = if case % 2 == 0 { 1.0 } else { next() };
+        let n = 1 + (next() * ROW_BLOCK as f64) as usize % ROW_BLOCK;
+        let mut block = RowBlock::new();
+        for k in 0..n {
+            block.dist[k] = next() * 1.2 * p.max_range;
+            block.angle[k] = (next() * 2.0 - 1.0) * p.beam_width * 0.6;
+            block.class[k] = (next() * 4.0) as u8;
+        }
+        let start: Vec<f64> = (0..n)
+            .map(|k| match (k + case) % 7 {
+                0 => p.l_max,
+                1 => -p.l_max,
+                2 => -0.0,
+                _ => (next() * 2.0 - 1.0) * p.l_max,
+            })
+            .collect();
+        let t = LogOddsTerms::new(&p, r, echo, weight);
+        let mut want = start.clone();
+        for k in 0..n {
+            if block.class[k] == 1 {
+                let inc =
+                    models::inverse_range_sensor_model(block.dist[k], block.angle[k], r, echo, &p);
+                want[k] = (want[k] + weight * inc).clamp(-p.l_max, p.l_max);
+                updated += 1;
+            }
+        }
+        for level in [
+            VectorLevel::Baseline,
+            VectorLevel::Avx2,
+            VectorLevel::Avx512,
+        ] {
+            if (level as u8) > (detected_level() as u8) {
+                continue;
+            }
+            let mut got = start.clone();
+            let mut done = [false; ROW_BLOCK];
+            log_odds_block_at(level, &t, &block, n, &mut got, &mut done);
+            let same = got
+                .iter()
+                .zip(&want)
+                .all(|(a, b)| a.to_bits() == b.to_bits());
+            assert!(same, "{level:?} case {case}");
+            for k in 0..n {
+                assert_eq!(
+                    done[k],
+                    block.class[k] == 1,
+                    "{level:?} case {case} cell {k}"
+                );
+            }
+        }
+    }
+    assert!(updated > 100_000, "only {updated} cells inside");
+}
+
+#[test]
 fn wide_strip_bounds_are_the_baseline_to_the_bit() {
     // `strip_bounds` in the AVX2 and AVX-512 variants this processor has: the same spans and
     // offsets as the baseline build's on random rays' constraints, blocks of 1 to 64 lines.
