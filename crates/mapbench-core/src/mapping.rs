@@ -105,8 +105,8 @@
 //! [`models::KONOLIGE_DENSITY_NEGLIGIBLE`] spreads, and Konolige's cells without density updated
 //! in the first pass over the cone (their ratio does not depend on the others'). The plain
 //! log-odds models change no rounding at all: the sonar's cells decided inside the cone are
-//! updated a row block at a time ([`log_odds_block`]), the laser's a window of 8 contiguous
-//! cells at a time ([`laser_ray`]), with the same expressions as cell by cell.
+//! updated a row block at a time (`log_odds_block`), the laser's a window of 8 contiguous
+//! cells at a time (`laser_ray`), with the same expressions as cell by cell.
 //!
 //! # Parameters
 //!
