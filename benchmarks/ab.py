@@ -19,10 +19,14 @@ Give the same file twice for an A/A run, which shows the noise floor of the meth
 machine. Workloads (``--workloads``, comma-separated): the sonar presets' kernels
 (``konolige``, ``matthies-elfes``, ``moravec-elfes``, ``log-odds``) on a simulated office run
 of the Pioneer ring at 10 Hz (``--duration`` seconds, default 600), each the builders' batch
-path (``integrate_steps`` of the whole run, one kernel call), and ``laser``, the log-odds
-laser kernel on a 2-minute run of a 180-beam laser, as in ``benchmarks.paradigms``. Times are
-the process's CPU time of the kernel call (``time.process_time``), so that run it pinned to one
-core (``taskset -c 1``); nothing else of mapbench is swapped, only the kernel's class.
+path (``integrate_steps`` of the whole run, one kernel call); ``laser``, the log-odds
+laser kernel on a 2-minute run of a 180-beam laser, as in ``benchmarks.paradigms``; and
+``edt`` and ``voronoi``, :func:`mapbench.distance_transform` and
+:func:`mapbench.kernels.voronoi_graph` (radius 0, no pruning) on ``python -m benchmarks``' map
+tiled to ``--side`` (default 2048; these need the peers of ``pip install -e '.[bench]'``, as
+that harness does), compared by their distances and skeletons. Times are the process's CPU
+time of the call (``time.process_time``), so run it pinned to one core (``taskset -c 1``);
+nothing else of mapbench is swapped, only the kernel's class or module.
 """
 
 from __future__ import annotations
@@ -51,7 +55,8 @@ from mapbench.builders import make
 from mapbench.logs import SensorLog
 
 SONAR = ("konolige", "matthies-elfes", "moravec-elfes", "log-odds")
-WORKLOADS = (*SONAR, "laser")
+GRIDS = ("edt", "voronoi")
+WORKLOADS = (*SONAR, "laser", *GRIDS)
 
 
 def load_core(path: Path, scratch: Path, tag: str) -> ModuleType:
@@ -78,10 +83,14 @@ def _digest(p: np.ndarray) -> str:
 
 
 def workload(
-    name: str, duration_s: float, laser_s: float = 120.0
+    name: str, duration_s: float, laser_s: float = 120.0, side: int = 2048
 ) -> Callable[[ModuleType], tuple[float, np.ndarray]]:
-    """``run(core) -> (seconds, occupancy)`` for the workload ``name`` on the kernel class of
-    the module ``core`` (a sonar run of ``duration_s`` seconds, a laser run of ``laser_s``)."""
+    """``run(core) -> (seconds, result)`` for the workload ``name`` on the module ``core``: a
+    map builder's kernel class on a sonar run of ``duration_s`` seconds or a laser run of
+    ``laser_s`` (the result its occupancy), or the distance transform or the Voronoi graph of
+    the benchmarks' map tiled to ``side`` x ``side`` (the distances; the skeleton)."""
+    if name in GRIDS:
+        return _grid_workload(name, side)
     log: SensorLog
     if name == "laser":
         log = mapbench.sim.simulate("office", rig=_laser_rig(), duration_s=laser_s, seed=0)
@@ -104,6 +113,40 @@ def workload(
         builder.integrate_steps(poses, ranges)
         seconds = time.process_time() - t
         return seconds, np.asarray(builder.occupancy(), np.float64)
+
+    return run
+
+
+def _grid_workload(name: str, side: int) -> Callable[[ModuleType], tuple[float, np.ndarray]]:
+    """:func:`workload` for the grid kernels, on ``python -m benchmarks``' map (which needs the
+    peers installed: ``pip install -e '.[bench]'``), through :mod:`mapbench.kernels` with its
+    module ``_core`` swapped for the call."""
+    from benchmarks.__main__ import Inputs, load_source
+    from mapbench import kernels
+
+    source, _ = load_source()
+    x = Inputs(source, side)
+    call: Callable[[], np.ndarray]
+    if name == "edt":
+        obstacles = x.obstacles
+        call = lambda: np.asarray(kernels.distance_transform(obstacles), np.float64)  # noqa: E731
+    else:
+        free = x.free
+
+        def call() -> np.ndarray:
+            graph = kernels.voronoi_graph(free, robot_radius_m=0.0, min_branch_m=0.0)
+            return np.asarray(graph.skeleton, np.float64)
+
+    def run(core: ModuleType) -> tuple[float, np.ndarray]:
+        original = kernels._core
+        kernels._core = core  # type: ignore[attr-defined]
+        try:
+            t = time.process_time()
+            result = call()
+            seconds = time.process_time() - t
+        finally:
+            kernels._core = original  # type: ignore[attr-defined]
+        return seconds, result
 
     return run
 
@@ -172,6 +215,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--duration", type=float, default=600.0, help="the sonar run's seconds (default 600)"
     )
+    parser.add_argument(
+        "--side", type=int, default=2048, help="the grid workloads' side (default 2048)"
+    )
     args = parser.parse_args(argv)
     chosen = [w.strip() for w in args.workloads.split(",") if w.strip()]
     unknown = [w for w in chosen if w not in WORKLOADS]
@@ -189,7 +235,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         b = load_core(args.b, Path(tmp), "b")
         for name in chosen:
             print(f"- {name} ...", flush=True, file=sys.stderr)
-            rows[name] = compare(workload(name, args.duration), a, b, args.rounds)
+            run = workload(name, args.duration, side=args.side)
+            rows[name] = compare(run, a, b, args.rounds)
     print(report(rows, (str(args.a), str(args.b)), load))
     return 0
 

@@ -47,3 +47,19 @@ def test_differing_maps_are_counted() -> None:
     assert not got["same"] and got["cells"] == 2 and got["max_diff"] == 0.25
     assert got["median"] == 0.5 and got["best_a"] == 1.0 and got["best_b"] == 2.0
     assert "differ: 2 cells, up to 0.25" in ab.report({"x": got}, ("A", "B"), (0.0, 0.0, 0.0))
+
+
+def test_the_grid_kernels_swap_their_module(tmp_path: Path) -> None:
+    # The distance transform and the Voronoi graph through mapbench.kernels with its _core
+    # swapped for the call, on the benchmarks' map (whose harness needs the bench peers).
+    pytest.importorskip("skimage", reason="benchmarks' map harness needs pip install -e '.[bench]'")
+    pytest.importorskip("cv2", reason="benchmarks' map harness needs pip install -e '.[bench]'")
+    from mapbench import kernels
+
+    so = Path(_core.__file__)
+    a = ab.load_core(so, tmp_path, "a")
+    b = ab.load_core(so, tmp_path, "b")
+    for name in ("edt", "voronoi"):
+        got = ab.compare(ab.workload(name, 0.0, side=256), a, b, rounds=2)
+        assert got["same"] and got["cells"] == 0, name
+    assert kernels._core is _core  # put back

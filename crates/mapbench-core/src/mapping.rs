@@ -1333,6 +1333,25 @@ struct LaserTerms {
     half_width: f64,
 }
 
+impl LaserTerms {
+    fn new(p: &Params, r: f64, echo: bool, weight: f64, extent: f64, half_width: f64) -> Self {
+        LaserTerms {
+            cone: 0.0f64 <= p.beam_width / 2.0,
+            min_range: p.min_range,
+            limit: p.max_range.min(r + p.thickness / 2.0),
+            echo,
+            r,
+            half_thickness: p.thickness / 2.0,
+            l_occ: p.l_occ,
+            l_free: p.l_free,
+            weight,
+            l_max: p.l_max,
+            extent,
+            half_width,
+        }
+    }
+}
+
 /// [`ray_spans`] on lines `0..lines` (a coordinate `y`, the line's centre at `line + 0.5`) of
 /// `n` cells each (`x`), for the ray from `(x, y)` along the unit vector `(c, s)`: calls
 /// `f(line, a, b, dy)` with the candidate cells `a..=b` of each line that may hold a cell whose
@@ -1774,20 +1793,7 @@ impl GridBuilder {
                         let extent = (r + p.thickness / 2.0).min(p.max_range);
                         let half_width = p.ray_width / 2.0;
                         if FAST {
-                            let m = LaserTerms {
-                                cone: 0.0f64 <= p.beam_width / 2.0,
-                                min_range: p.min_range,
-                                limit: p.max_range.min(r + p.thickness / 2.0),
-                                echo,
-                                r,
-                                half_thickness: p.thickness / 2.0,
-                                l_occ: p.l_occ,
-                                l_free: p.l_free,
-                                weight: c,
-                                l_max: p.l_max,
-                                extent,
-                                half_width,
-                            };
+                            let m = LaserTerms::new(&p, r, echo, c, extent, half_width);
                             laser_ray_wide(l, rows, cols, pose, &m);
                         } else {
                             ray_cells(rows, cols, pose, half_width, extent, |i, s| {

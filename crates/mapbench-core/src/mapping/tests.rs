@@ -805,20 +805,7 @@ fn laser_spans_are_the_cell_by_cell_update() {
             let inc = models::inverse_range_sensor_model(s, 0.0, r, echo, &p);
             want[i] = (want[i] + weight * inc).clamp(-p.l_max, p.l_max);
         });
-        let m = LaserTerms {
-            cone: 0.0f64 <= p.beam_width / 2.0,
-            min_range: p.min_range,
-            limit: p.max_range.min(r + p.thickness / 2.0),
-            echo,
-            r,
-            half_thickness: p.thickness / 2.0,
-            l_occ: p.l_occ,
-            l_free: p.l_free,
-            weight,
-            l_max: p.l_max,
-            extent,
-            half_width,
-        };
+        let m = LaserTerms::new(&p, r, echo, weight, extent, half_width);
         let mut levels = vec![VectorLevel::Baseline];
         for level in [VectorLevel::Avx2, VectorLevel::Avx512] {
             if (level as u8) <= (detected_level() as u8) {
