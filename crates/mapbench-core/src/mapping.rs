@@ -1058,15 +1058,10 @@ fn ray_spans(
     }
 }
 
-/// The laser's log-odds update of the cells of one span ([`Span`]): each candidate that passes
-/// [`ray_cells`]'s test gets `l = clamp(l + c inc)`, `inc` the inverse range sensor model at
-/// its distance along the ray ([`models::inverse_range_sensor_model`] on the axis, with the
-/// reading's constants in `m`), the others keep their value. The same numbers as that
-/// function's cell by cell, without a branch per cell, so that a row's span (contiguous
-/// cells) becomes vector instructions: its cells read, updated where they pass, and written
-/// back.
-#[inline(always)]
-fn laser_span(l: &mut [f64], span: &Span, m: &LaserTerms) {
+/// The laser's log-odds update of the cells of one span ([`Span`]) on a grid narrower than a
+/// window ([`laser_ray`]'s way there): the span's cells copied into a window, updated by
+/// [`LaserWindow::update`] (its idle lanes not the ray's), and copied back.
+fn laser_span(l: &mut [f64], span: &Span, t: &LaserWindow) {
     let Span {
         base,
         stride,
@@ -1077,49 +1072,18 @@ fn laser_span(l: &mut [f64], span: &Span, m: &LaserTerms) {
         c,
         s,
     } = *span;
-    let cross_y = c * dy;
-    let along_y = dy * s;
-    // The model's tests with its reading-wide ones folded in: no cell is in the band of a
-    // no-echo reading (`|along - R| < -1` never holds), nor within the limit off the axis.
-    let (extent, half_width, min_range, r, l_occ, l_free) =
-        (m.extent, m.half_width, m.min_range, m.r, m.l_occ, m.l_free);
-    let band = if m.echo { m.half_thickness } else { -1.0 };
-    let limit = if m.cone { m.limit } else { f64::NEG_INFINITY };
-    let (weight, l_max) = (m.weight, m.l_max);
-    // The cell's new value, or its old one outside the ray.
-    let update = |dx: f64, old: f64| {
-        let along = dx * c + along_y;
-        let inside = (along >= 0.0) & (along <= extent) & ((cross_y - s * dx).abs() <= half_width);
-        let zero = (along < min_range) | (along > limit);
-        let free = if along <= r { l_free } else { 0.0 };
-        let inc = if (along - r).abs() < band {
-            l_occ
-        } else {
-            free
-        };
-        let inc = if zero { 0.0 } else { inc };
-        let new = (old + weight * inc).clamp(-l_max, l_max);
-        if inside {
-            new
-        } else {
-            old
-        }
-    };
     let mut k = a;
     while k <= b {
-        let n = (b + 1 - k).min(ROW_BLOCK);
-        let first = k as i64 as f64;
-        // (k + j) as f64 is first + OFFSETS[j], exactly (see OFFSETS).
-        if stride == 1 {
-            let cells = &mut l[base + k..base + k + n];
-            for (j, cell) in cells.iter_mut().enumerate() {
-                *cell = update((first + OFFSETS[j]) + 0.5 - u, *cell);
-            }
-        } else {
-            for (j, &offset) in OFFSETS[..n].iter().enumerate() {
-                let i = base + (k + j) * stride;
-                l[i] = update((first + offset) + 0.5 - u, l[i]);
-            }
+        let n = (b + 1 - k).min(WINDOW);
+        let (mut cells, mut dx, mut mine) = ([0.0; WINDOW], [0.0; WINDOW], [false; WINDOW]);
+        for q in 0..n {
+            cells[q] = l[base + (k + q) * stride];
+            dx[q] = (k + q) as i64 as f64 + 0.5 - u;
+            mine[q] = true;
+        }
+        t.update(&mut cells, &dx, &[dy; WINDOW], &mine, (c, s));
+        for (q, &cell) in cells[..n].iter().enumerate() {
+            l[base + (k + q) * stride] = cell;
         }
         k += n;
     }
@@ -1128,23 +1092,24 @@ fn laser_span(l: &mut [f64], span: &Span, m: &LaserTerms) {
 /// Cells of a grid row that [`laser_ray`] updates at once.
 const WINDOW: usize = 8;
 
-/// The laser's log-odds update of one ray ([`laser_span`]'s, cell for cell) in windows of
+/// The laser's log-odds update of one ray (the cell-by-cell one over [`ray_cells`], to the
+/// bit) in windows of
 /// [`WINDOW`] contiguous cells of a grid row, each a few vector instructions: for a ray nearer
 /// the `u` axis, its lines are rows and a window covers up to 8 cells of a line's span; for one
 /// nearer the `v` axis, its lines are columns, and a window covers a row of a group of 8
 /// consecutive lines, from the lowest to the highest candidate row of the group. Every cell of
 /// a window takes [`ray_cells`]' exact test (a cell outside the lines' candidate spans fails
 /// it: the spans hold every cell that passes), and each cell of the ray is assigned to one
-/// window only, so it is updated once, as in [`laser_span`]. Grids narrower than a window take
-/// [`laser_span`].
+/// window only, so it is updated once. Grids narrower than a window take [`laser_span`].
 #[inline(always)]
 fn laser_ray(l: &mut [f64], rows: usize, cols: usize, pose: (f64, f64, f64), m: &LaserTerms) {
     let (u, v, h) = pose;
     let (s, c) = h.sin_cos();
     let (half_width, extent) = (m.half_width, m.extent);
     if cols < WINDOW {
+        let t = LaserWindow::new(m);
         ray_spans(rows, cols, pose, half_width, extent, |span| {
-            laser_span(l, &span, m)
+            laser_span(l, &span, &t)
         });
         return;
     }
@@ -1211,7 +1176,8 @@ fn laser_ray(l: &mut [f64], rows: usize, cols: usize, pose: (f64, f64, f64), m: 
 }
 
 /// One laser reading's constants of [`laser_ray`]'s windows, the model's tests with the
-/// reading-wide ones folded in (as in [`laser_span`]).
+/// reading-wide ones folded in: no cell is in the band of a no-echo reading (`band = -1`:
+/// `|along - R| < -1` never holds), nor within the limit off the axis (`limit = -inf`).
 struct LaserWindow {
     extent: f64,
     half_width: f64,
@@ -1271,7 +1237,8 @@ impl LaserWindow {
 
     /// The window's cells `cells[j]` at offsets `(dx[j], dy[j])` in the strip's frame (the ray
     /// along `(c, s)`): `clamp(l + weight inc)` for those of `mine` inside the ray, the others
-    /// as they are. [`laser_span`]'s expressions, in the same order.
+    /// as they are. The expressions of [`ray_cells`]' test and of
+    /// [`models::inverse_range_sensor_model`], in the same order.
     #[inline(always)]
     #[allow(clippy::needless_range_loop)] // one index over four arrays, which LLVM vectorises
     fn update(
@@ -1315,9 +1282,11 @@ widened! {
     )
 }
 
-/// One laser reading's constants of [`laser_span`]: [`models::inverse_range_sensor_model`]'s
+/// One laser reading's constants: [`models::inverse_range_sensor_model`]'s
 /// (`cone` its test of the axis, `limit = min(max_range, R + thickness / 2)`), the strip's
 /// extent and half width, and the reading's weight.
+/// ([`laser_ray`] folds them into its [`LaserWindow`] itself: built by the caller and passed in,
+/// the window loop measured 1.1-1.2x slower.)
 struct LaserTerms {
     cone: bool,
     min_range: f64,
